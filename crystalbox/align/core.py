@@ -1,0 +1,227 @@
+"""The alignment pipeline: photo + scene geometry (+ hand-given points) -> camera.
+
+Stages (each feeds the next; see :mod:`.features` and :mod:`.solve`):
+
+1. find the texture's outer quadrilateral and its orientation;
+2. predict the cell-grid corners through the plane homography, refine them (multi-channel
+   ``cornerSubPix``), fit the homography again (RANSAC) and start the focal length from it
+   (Zhang 2000) unless EXIF gave one;
+3. pose by IPPE (both plane solutions tried; the one with the camera above the floor on
+   the box's open side and the smaller reprojection error is kept);
+4. refine pose, focal length and ``k1`` on the corners;
+5. sample every model edge (grid lines, the border's sides, the box edges) across its
+   predicted image curve, refine everything together, sample again closer, refine again.
+
+Free parameters: pose, ``f``, ``k1``, ``k2`` always; the principal point is free with a
+weak prior at the image centre (sigma: 2 % of the image width), which only non-coplanar
+features (box edges off the floor) or hand-given points off the floor can move far: with
+all features on the floor plane the principal point is not observable from one photo.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from .camera import PARAM_NAMES, Camera
+from .model import AlignModel
+from . import features as F
+from . import solve as S
+
+
+@dataclass
+class AlignOptions:
+    use_box_edges: bool = True
+    pp_prior_frac: float = 0.02
+    k2_prior: float = 0.5
+    f_prior_frac: float | None = None  # relative sigma of an EXIF focal length prior
+    fov_guess_deg: float = 50.0
+
+
+@dataclass
+class AlignResult:
+    camera: Camera
+    solution: S.Solution
+    detection: F.Detection
+    point_names: list
+    world: np.ndarray
+    pixels: np.ndarray
+    notes: list = field(default_factory=list)
+    coplanar: bool = True
+
+
+def _grid_arrays(model: AlignModel):
+    names, world, st = [], [], []
+    G = model.grid_st()
+    Xw = model.texture_to_world(G)
+    for j in range(G.shape[0]):
+        for i in range(G.shape[1]):
+            names.append(f"grid.{i}.{j}")
+            world.append(Xw[j, i])
+            st.append(G[j, i])
+    return names, np.array(world), np.array(st)
+
+
+def _free_and_priors(cam: Camera, opts: AlignOptions, f_exif: float | None, stage: str):
+    W, H = cam.width, cam.height
+    pri = {"cx": ((W - 1) / 2, opts.pp_prior_frac * W), "cy": ((H - 1) / 2, opts.pp_prior_frac * W),
+           "k2": (0.0, opts.k2_prior)}
+    if f_exif is not None and opts.f_prior_frac:
+        pri["f"] = (f_exif, opts.f_prior_frac * f_exif)
+    if stage == "corners":
+        free = ("rx", "ry", "rz", "tx", "ty", "tz", "f", "k1")
+        pri = {k: v for k, v in pri.items() if k in free}
+    else:
+        free = PARAM_NAMES
+    return free, pri
+
+
+def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | None = None,
+                     f_is_exif: bool = False, manual: list | None = None,
+                     opts: AlignOptions | None = None) -> AlignResult:
+    """Find the features in ``image`` (linear RGB or grey, any scale) and solve the camera.
+
+    ``manual``: list of ``(name or None, world (3,), pixel (2,))`` given by hand; a named
+    point replaces the detected one of that name.  Raises :class:`UserError` (with the
+    partial :class:`F.Detection` attached as ``.detection``) when features are not found.
+    """
+    opts = opts or AlignOptions()
+    img = F.perceptual(image)  # for finding things
+    lin = F.linear(image)  # for locating them
+    Hh, Ww = img.shape[:2]
+    noise = F.estimate_noise(lin)
+    det = F.Detection()
+    det.notes.append(f"noise (fraction of the 99.5th percentile, per channel): {noise:.4g}")
+    manual = list(manual or [])
+    man_names = {m[0] for m in manual if m[0]}
+
+    names, Xg, STg = _grid_arrays(model)
+    quad, qscore, alternatives = F.find_texture_quad(img, model)
+    det.score = qscore
+    cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
+    if f_guess is None:
+        f_guess = (Ww / 2) / np.tan(np.radians(opts.fov_guess_deg) / 2)
+    grad = F.gradients(lin)
+    cam = None
+    if quad is not None and qscore > 1.5:
+        trials = []
+        for q in alternatives:
+            import cv2
+            H0 = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32), q.astype(np.float32))
+            pred, half, size = F.grid_corner_half_window(model, H0)
+            ref, strength = F.refine_corners(grad, pred, half)
+            moved = np.linalg.norm(ref - pred, axis=1)
+            good = (moved < 0.35 * size) & (strength > 25 * noise ** 2)
+            if good.sum() < 8:
+                continue
+            Hr, inl = cv2.findHomography(STg[good], ref[good], cv2.RANSAC, 1.0)
+            if Hr is None:
+                continue
+            # one more prediction through the refined homography
+            pred2, half2, size2 = F.grid_corner_half_window(model, Hr)
+            ref2, strength2 = F.refine_corners(grad, pred2, half2)
+            good2 = (np.linalg.norm(ref2 - pred2, axis=1) < 0.25 * size2) & (strength2 > 25 * noise ** 2)
+            if good2.sum() < 8:
+                continue
+            Hr2, _ = cv2.findHomography(STg[good2], ref2[good2], cv2.RANSAC, 1.0)
+            Hr2 = Hr2 if Hr2 is not None else Hr
+            f0 = f_guess
+            if not f_is_exif:
+                fz = S.focal_from_homography(Hr2 @ np.linalg.inv(model.texture_plane_homography()), cx0, cy0)
+                if fz is not None and 0.2 * Ww < fz < 20 * Ww:
+                    f0 = fz
+            cam0 = Camera(f0, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
+            try:
+                c = S.initial_pose(Xg[good2], ref2[good2], cam0, model.camera_side_ok)
+            except UserError:
+                continue
+            err = np.median(np.linalg.norm(c.project(Xg[good2]) - ref2[good2], axis=1))
+            trials.append((err, c, ref2, good2, Hr2, q))
+        if trials:
+            trials.sort(key=lambda t: t[0])
+            err, cam, ref, good, Hbest, q = trials[0]
+            det.quad, det.homography = q, Hbest
+            det.notes.append(f"texture found: quad score {qscore:.2f}, {int(good.sum())} of "
+                             f"{len(good)} grid corners, start f = {cam.f:.1f} px")
+        else:
+            det.notes.append("texture outline found but its cell grid was not")
+    else:
+        det.notes.append("texture outline not found" if quad is None else
+                         f"texture outline unclear (score {qscore:.2f} <= 1.5)")
+
+    # hand-given points
+    man_world = np.array([m[1] for m in manual], float).reshape(-1, 3)
+    man_px = np.array([m[2] for m in manual], float).reshape(-1, 2)
+    man_label = [m[0] or f"manual.{k}" for k, m in enumerate(manual)]
+
+    if cam is None:
+        if len(manual) < 4:
+            err = UserError("the texture and its cell grid were not found in the photo ("
+                            + "; ".join(det.notes) + "); give at least 4 points with --points")
+            err.detection = det
+            raise err
+        cam0 = Camera(f_guess, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
+        cam = S.initial_pose(man_world, man_px, cam0, model.camera_side_ok)
+        ref = np.zeros((len(names), 2))
+        good = np.zeros(len(names), bool)
+
+    def points_now(ref, good):
+        keep = [k for k in range(len(names)) if good[k] and names[k] not in man_names]
+        nm = [names[k] for k in keep] + man_label
+        Xw = np.concatenate([Xg[keep], man_world]) if len(keep) else man_world
+        px = np.concatenate([ref[keep], man_px]) if len(keep) else man_px
+        return nm, Xw, px
+
+    f_exif = f_guess if f_is_exif else None
+    nm, Xw, px = points_now(ref, good)
+    free, pri = _free_and_priors(cam, opts, f_exif, "corners")
+    sol = S.refine(cam, Xw, px, free=free, priors=pri)
+    cam = sol.camera
+
+    # edges: wide reach first, then close
+    for rnd, reach in enumerate((None, 3.0)):
+        if reach is None:
+            Hs = det.homography if det.homography is not None else None
+            cell_px = 20.0
+            if Hs is not None:
+                _, _, size = F.grid_corner_half_window(model, Hs)
+                cell_px = float(np.percentile(size, 10))
+            reach = float(np.clip(0.35 * cell_px, 2.5, 8.0))
+        edges = F.detect_edges(lin, model, cam, reach_px=reach, noise=noise,
+                               include_box=opts.use_box_edges, box_reach_px=max(reach, 10.0 if rnd == 0 else 4.0))
+        # corners again, predicted through the camera (gradient-orthogonality corners,
+        # kept for the record and the first round) ...
+        if det.homography is not None:
+            pred = cam.project(Xg)
+            _, half, size = F.grid_corner_half_window(model, det.homography)
+            ref, strength = F.refine_corners(grad, pred, half)
+            good = (np.linalg.norm(ref - pred, axis=1) < 0.25 * size) & (strength > 25 * noise ** 2)
+            good &= (pred[:, 0] > 0) & (pred[:, 0] < Ww - 1) & (pred[:, 1] > 0) & (pred[:, 1] < Hh - 1)
+        if rnd == 0:
+            nm, Xw, px = points_now(ref, good)
+            use_edges = edges
+        else:
+            # ... and in the final round the corners as grid-line intersections
+            lc = F.corners_from_edges(model, edges)
+            keep = [k for k, n in enumerate(names) if n in lc and n not in man_names]
+            nm = [names[k] for k in keep] + man_label
+            Xw = np.concatenate([Xg[keep], man_world])
+            px = np.concatenate([np.array([lc[names[k]] for k in keep]).reshape(-1, 2), man_px])
+            use_edges = [e for e in edges if not e.name.startswith("gridline.")]
+            if len(keep) < 8:  # too few line corners: fall back on every edge
+                use_edges = edges
+        free, pri = _free_and_priors(cam, opts, f_exif, "all")
+        sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+        cam = sol.camera
+    edges = use_edges
+    det.edges = edges
+    det.points = {n: p for n, p in zip(nm, px)}
+    allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in edges]) if edges else Xw
+    coplanar = S.is_coplanar(allX, 1e-3)
+    res = AlignResult(camera=cam, solution=sol, detection=det, point_names=nm, world=Xw,
+                      pixels=px, notes=det.notes, coplanar=coplanar)
+    if coplanar:
+        res.notes.append("all features used lie on the floor plane: the principal point is held "
+                         "by its prior at the image centre (not observable from one planar view)")
+    return res

@@ -1,0 +1,447 @@
+"""Finding the scene's known features in a photo, to sub-pixel precision, without help.
+
+The features (see :mod:`crystalbox.align.model` for their names and world coordinates):
+
+- the texture's outer border: the outline of its grey border (three cells wide) against
+  the floor or the black box; found as a convex quadrilateral among the contours of the
+  photo thresholded at several levels, each candidate checked by rectifying the photo
+  through it and scoring the grey ring's uniformity and the cell grid's edges;
+- the cell-grid corners: predicted through the plane homography (later through the
+  solved camera) and refined by the multi-channel gradient-orthogonality condition that
+  OpenCV's ``cornerSubPix`` solves on one channel (Foerstner & Guelch 1987): the corner
+  ``q`` minimises ``sum_p sum_c (g_c(p) . (p - q))^2`` over a Gaussian window, i.e.
+  ``q = (sum G_p)^-1 sum G_p p`` with ``G_p = sum_c g_c g_c^T``;
+- edges: every grid line, the border's outer sides and the box's edges, sampled along
+  their predicted image curves by profiles across them; an edge sample is the peak of
+  ``e(d) = sum_c (dI_c/dd)^2`` along the profile, located to sub-pixel precision by a
+  parabola through ``log e`` at the three samples about the maximum (exact for a Gaussian
+  blur of a step).  A symmetric blur (defocus) leaves a straight edge's location
+  unbiased, which a blurred L- or T-junction is not; the solver therefore fits the edge
+  samples as point-to-curve distances and uses the corners mainly to start.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .model import AlignModel
+from .solve import EdgeObservation
+
+
+@dataclass
+class Detection:
+    """What was found: named points (pixels), edge samples, the outer quad, notes."""
+
+    points: dict = field(default_factory=dict)  # name -> (u, v)
+    edges: list = field(default_factory=list)  # EdgeObservation
+    quad: np.ndarray | None = None  # (4, 2) px of texture.0..3
+    homography: np.ndarray | None = None  # texture mm -> px
+    notes: list = field(default_factory=list)
+    score: float = 0.0
+
+
+# -- image preparation --------------------------------------------------------------------
+def perceptual(image: np.ndarray) -> np.ndarray:
+    """Float32 image (H, W, C) scaled by its 99.5th percentile and gamma 1/2.2, so dark
+    cells and black walls are told apart by thresholds and gradients alike."""
+    img = np.asarray(image, np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    img = np.maximum(img, 0)
+    hi = float(np.percentile(img.max(axis=2), 99.5))
+    if not np.isfinite(hi) or hi <= 0:
+        hi = 1.0
+    return np.clip(img / hi, 0, 1.5) ** (1 / 2.2)
+
+
+def linear(image: np.ndarray) -> np.ndarray:
+    """Float32 image (H, W, C) scaled by its 99.5th percentile, still linear in radiance.
+
+    Sub-pixel locations are measured on this one: blur is linear in radiance, so a blurred
+    step stays symmetric about the edge here, while any tone curve (the gamma of
+    :func:`perceptual`) would shift its apparent position towards the dark side."""
+    img = np.asarray(image, np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    hi = float(np.percentile(np.maximum(img, 0).max(axis=2), 99.5))
+    if not np.isfinite(hi) or hi <= 0:
+        hi = 1.0
+    return img / hi
+
+
+def luminance(img: np.ndarray) -> np.ndarray:
+    return img.mean(axis=2) if img.ndim == 3 else img
+
+
+# -- the outer quadrilateral --------------------------------------------------------------
+def _order_ccw(q: np.ndarray) -> np.ndarray:
+    c = q.mean(0)
+    a = np.arctan2(q[:, 1] - c[1], q[:, 0] - c[0])
+    return q[np.argsort(a)]
+
+
+def quad_candidates(gray: np.ndarray, min_area_frac: float = 0.01) -> list[np.ndarray]:
+    """Convex quadrilaterals (4, 2) among the contours at several threshold levels."""
+    import cv2
+    H, W = gray.shape
+    g8 = np.clip(gray * 255, 0, 255).astype(np.uint8)
+    otsu, _ = cv2.threshold(g8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    levels = sorted({int(otsu), int(0.5 * otsu), int(0.75 * otsu), int(otsu + 0.5 * (255 - otsu)),
+                     int(np.percentile(g8, 50)), int(np.percentile(g8, 80))})
+    out: list[np.ndarray] = []
+    kernel = np.ones((3, 3), np.uint8)
+    for lev in levels:
+        if lev <= 0 or lev >= 255:
+            continue
+        for inv in (False, True):
+            b = (g8 > lev) if not inv else (g8 <= lev)
+            b = cv2.morphologyEx(b.astype(np.uint8), cv2.MORPH_OPEN, kernel)
+            contours, _ = cv2.findContours(b, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+            for c in contours:
+                area = cv2.contourArea(c)
+                if area < min_area_frac * H * W or area > 0.97 * H * W:
+                    continue
+                hull = cv2.convexHull(c)
+                if cv2.contourArea(hull) > 1.15 * area:  # not convex enough to be the quad
+                    continue
+                peri = cv2.arcLength(hull, True)
+                for eps in (0.01, 0.02, 0.04):
+                    ap = cv2.approxPolyDP(hull, eps * peri, True)
+                    if len(ap) == 4:
+                        q = _order_ccw(ap.reshape(4, 2).astype(float))
+                        # a quad touching the image frame is a cut-off region, not the texture
+                        if (q[:, 0].min() > 1 and q[:, 1].min() > 1 and q[:, 0].max() < W - 2
+                                and q[:, 1].max() < H - 2):
+                            out.append(q)
+                        break
+    # de-duplicate
+    uniq: list[np.ndarray] = []
+    for q in out:
+        if not any(np.abs(q - u).max() < 3 for u in uniq):
+            uniq.append(q)
+    return uniq
+
+
+def _rectify(img: np.ndarray, model: AlignModel, Hst2px: np.ndarray, ppc: int) -> np.ndarray:
+    """The texture rectified at ``ppc`` pixels per cell (rows t, columns s)."""
+    import cv2
+    c = model.cell_mm
+    Wt, Ht = model.texture_size_mm
+    S = np.diag([c / ppc, c / ppc, 1.0])
+    S[:2, 2] = 0.5 * c / ppc  # rectified pixel centres at (k + 1/2) / ppc cells
+    M = Hst2px @ S
+    size = (int(round(Wt / c * ppc)), int(round(Ht / c * ppc)))
+    return cv2.warpPerspective(img, M, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def score_quad(img: np.ndarray, model: AlignModel, quad_px: np.ndarray, ppc: int = 8):
+    """How much the photo through ``quad_px`` (texture.0..3) looks like the texture.
+
+    Returns (score, rectified cell means (ny, nx, C)).  Score = grid-edge contrast ratio
+    (gradient energy on the cell boundaries over that at the cell centres) divided by
+    (1 + 10 x the grey ring's relative spread); a wrong quad or orientation scores low.
+    """
+    import cv2
+    Hh = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32),
+                                     quad_px.astype(np.float32))
+    r = _rectify(img, model, Hh, ppc)
+    b, (nx, ny) = model.border_cells, model.cells
+    lum = r.mean(axis=2) if r.ndim == 3 else r
+    # grey ring, away from its edges
+    m = ppc // 3
+    ring = np.zeros(lum.shape, bool)
+    ring[m:b * ppc - m, m:-m] = True
+    ring[-b * ppc + m:-m, m:-m] = True
+    ring[m:-m, m:b * ppc - m] = True
+    ring[m:-m, -b * ppc + m:-m] = True
+    vals = lum[ring]
+    spread = float(np.std(vals) / max(np.mean(vals), 1e-6)) if vals.size else 1.0
+    # cell region gradient energy on boundaries vs centres
+    cells = r[b * ppc:(b + ny) * ppc, b * ppc:(b + nx) * ppc]
+    cl = cells.reshape(cells.shape[0], cells.shape[1], -1)
+    gx = np.abs(np.diff(cl, axis=1)).sum(2)
+    gy = np.abs(np.diff(cl, axis=0)).sum(2)
+    col = np.arange(gx.shape[1]) + 1
+    on_x = (col % ppc == 0)
+    row = np.arange(gy.shape[0]) + 1
+    on_y = (row % ppc == 0)
+    e_on = gx[:, on_x].mean() + gy[on_y, :].mean()
+    e_off = gx[:, ~on_x].mean() + gy[~on_y, :].mean() + 1e-6
+    grid = float(e_on / e_off)
+    means = cl.reshape(ny, ppc, nx, ppc, -1)[:, 1:-1, :, 1:-1].mean(axis=(1, 3))
+    return grid / (1 + 10 * spread), means
+
+
+def find_texture_quad(img: np.ndarray, model: AlignModel):
+    """The outer quad (texture.0..3 in pixels, sub-pixel not yet) and its score; the
+    orientation among the 8 corner orderings is chosen by grid score, then by the cell
+    colours when the model has them (normalised correlation), else left for the pose check
+    (returned as the list of equally good orderings)."""
+    gray = luminance(img)
+    cands = quad_candidates(gray)
+    scored = []
+    for q in cands:
+        for flip in (False, True):
+            qq = q[::-1] if flip else q
+            for k in range(4):
+                o = np.roll(qq, -k, axis=0)
+                s, means = score_quad(img, model, o)
+                scored.append((s, o, means))
+    if not scored:
+        return None, 0.0, []
+    scored.sort(key=lambda x: -x[0])
+    best = scored[0][0]
+    good = [x for x in scored if x[0] >= 0.9 * best]
+    if model.cell_rgb is not None and img.ndim == 3 and img.shape[2] == model.cell_rgb.shape[2]:
+        ref = np.asarray(model.cell_rgb, float)
+        ref = ref ** (1 / 2.2)
+        ref = (ref - ref.mean()) / (ref.std() + 1e-12)
+
+        def corr(means):
+            mm = (means - means.mean()) / (means.std() + 1e-12)
+            return float((mm * ref).mean()) if mm.shape == ref.shape else -1.0
+        good.sort(key=lambda x: -corr(x[2]))
+        return good[0][1], good[0][0], [good[0][1]]
+    return good[0][1], best, [x[1] for x in good]
+
+
+# -- sub-pixel corners --------------------------------------------------------------------
+def _sample_stack(images: np.ndarray, xy: np.ndarray, linear: bool = False) -> np.ndarray:
+    """Sample a (H, W, K) float32 stack at points xy (..., 2) (bicubic, or bilinear)."""
+    import cv2
+    shp = xy.shape[:-1]
+    flat = xy.reshape(-1, 2).astype(np.float32)
+    n = len(flat)
+    cols = 1024  # OpenCV's maps must stay below 32767 on each side
+    rows = max(1, -(-n // cols))
+    pad = np.zeros((rows * cols, 2), np.float32)
+    pad[:n] = flat
+    mx = pad[:, 0].reshape(rows, cols)
+    my = pad[:, 1].reshape(rows, cols)
+    chans = []
+    for k in range(images.shape[2]):
+        chans.append(cv2.remap(np.ascontiguousarray(images[:, :, k]), mx, my, cv2.INTER_LINEAR if linear else cv2.INTER_CUBIC,
+                               borderMode=cv2.BORDER_REPLICATE).reshape(-1)[:n])
+    return np.stack(chans, axis=-1).reshape(shp + (images.shape[2],))
+
+
+def gradients(img: np.ndarray, sigma: float = 0.8) -> np.ndarray:
+    """Per-channel gradients (H, W, 2C) after a light Gaussian smoothing."""
+    import cv2
+    out = []
+    for c in range(img.shape[2]):
+        ch = cv2.GaussianBlur(np.ascontiguousarray(img[:, :, c]), (0, 0), sigma)
+        out.append(cv2.Sobel(ch, cv2.CV_32F, 1, 0, ksize=3) / 8)
+        out.append(cv2.Sobel(ch, cv2.CV_32F, 0, 1, ksize=3) / 8)
+    return np.stack(out, axis=-1)
+
+
+def refine_corners(grad: np.ndarray, pts: np.ndarray, half: np.ndarray, iters: int = 8):
+    """Multi-channel ``cornerSubPix`` (see the module docstring), vectorised over corners.
+
+    ``half`` (N,) is each corner's window half-size in pixels.  Returns refined points
+    (N, 2) and a strength (smallest eigenvalue of ``sum G_p``, per window sample)."""
+    pts = np.asarray(pts, float).copy()
+    half = np.asarray(half, float)
+    n = 9
+    g = np.linspace(-1, 1, 2 * n + 1)
+    ox, oy = np.meshgrid(g, g)
+    off = np.stack([ox.ravel(), oy.ravel()], axis=1)  # (P, 2) in units of half
+    w = np.exp(-0.5 * (off ** 2).sum(1) / 0.5 ** 2)  # Gaussian window, sigma = half/2
+    strength = np.zeros(len(pts))
+    C = grad.shape[2] // 2
+    for _ in range(iters):
+        P = pts[:, None, :] + off[None, :, :] * half[:, None, None]  # (N, P, 2)
+        gr = _sample_stack(grad, P, linear=True).reshape(len(pts), -1, C, 2)  # (N, P, C, 2)
+        G = np.einsum("npci,npcj->npij", gr, gr) * w[None, :, None, None]
+        A = G.sum(1)
+        b = np.einsum("npij,npj->ni", G, P)
+        det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
+        ok = det > 1e-12
+        inv = np.zeros_like(A)
+        inv[ok, 0, 0] = A[ok, 1, 1] / det[ok]
+        inv[ok, 1, 1] = A[ok, 0, 0] / det[ok]
+        inv[ok, 0, 1] = inv[ok, 1, 0] = -A[ok, 0, 1] / det[ok]
+        new = np.einsum("nij,nj->ni", inv, b)
+        step = new - pts
+        # never move more than half a window in one step
+        lim = np.linalg.norm(step, axis=1) > half * 0.5
+        step[lim] *= (half[lim] * 0.5 / np.linalg.norm(step[lim], axis=1))[:, None]
+        pts[ok] += step[ok]
+        tr = A[:, 0, 0] + A[:, 1, 1]
+        strength = 0.5 * (tr - np.sqrt(np.maximum(tr ** 2 - 4 * det, 0))) / w.sum()
+        if np.abs(step[ok]).max(initial=0) < 1e-3:
+            break
+    return pts, strength
+
+
+# -- edge samples -------------------------------------------------------------------------
+def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reach: np.ndarray,
+                 *, half_width: float = 4.0, step: float = 0.5, noise: float | None = None):
+    """Sub-pixel edge positions along profiles ``centre + d normal``.
+
+    Two steps.  Search: the largest ``sum_c (dI_c/dd)^2`` for ``|d| <= reach`` (pixel
+    steps, lightly smoothed) gives the edge to about a pixel.  Locate: on a profile of
+    half-width ``w = half_width`` centred there, the normalised profile
+    ``p(d) = (I(d) - I_lo) / (I_hi - I_lo)`` (plateaus ``I_lo, I_hi`` from the outer
+    quarters) has ``integral_{-w}^{w} p dd = w - d_edge`` for any blur symmetric about
+    the edge (the area, or first-moment, edge locator; Tabatabai & Mitchell 1984 use the
+    same moment-preservation idea), so ``d_edge = w - integral p``; linear in the image,
+    hence free of the ripple that peak-fitting an interpolated derivative has.  Channels
+    are combined weighted by contrast squared; the locate step runs twice, recentred.
+
+    Returns (positions (N, 2), ok (N,)); ``ok`` needs the contrast
+    ``sqrt(sum_c (I_hi - I_lo)^2)`` above 8 x ``noise`` (per-channel std).
+    """
+    centres = np.asarray(centres, float)
+    normals = np.asarray(normals, float)
+    N = len(centres)
+    reach = np.broadcast_to(np.asarray(reach, float), (N,))
+    # search
+    L = int(np.ceil(reach.max()))
+    d = np.arange(-L, L + 1, 0.5)
+    P = centres[:, None, :] + d[None, :, None] * normals[:, None, :]
+    v = _sample_stack(img, P, linear=True)
+    dv = np.diff(v, axis=1)
+    e = (dv ** 2).sum(-1)
+    e = 0.25 * e[:, :-2] + 0.5 * e[:, 1:-1] + 0.25 * e[:, 2:]
+    dm = 0.5 * (d[1:] + d[:-1])[1:-1]
+    e = np.where(np.abs(dm)[None, :] <= reach[:, None], e, -1)
+    off = dm[np.argmax(e, axis=1)]
+    ok = np.abs(off) < reach - 0.5
+    # locate (area method), twice
+    w = float(half_width)
+    dd = np.arange(-w, w + 1e-9, step)
+    q = max(1, int(round(0.25 * len(dd))))
+    trap = np.full(len(dd), step)
+    trap[0] = trap[-1] = step / 2
+    contrast = np.zeros(N)
+    for _ in range(2):
+        P = (centres + off[:, None] * normals)[:, None, :] + dd[None, :, None] * normals[:, None, :]
+        v = _sample_stack(img, P, linear=True)  # (N, D, C)
+        lo = v[:, :q].mean(1)
+        hi = v[:, -q:].mean(1)
+        c = hi - lo  # (N, C)
+        wc = c ** 2
+        num = ((v - lo[:, None, :]) * trap[None, :, None]).sum(1)  # integral of I - lo
+        # per channel: d_edge = w - integral(I - lo)/(hi - lo); weighted by contrast^2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            de = (wc * w - num * c).sum(1) / wc.sum(1)
+        de = np.where(np.isfinite(de), de, 0.0)
+        off = off + np.clip(de, -w / 2, w / 2)
+        contrast = np.sqrt(wc.sum(1))
+    ok &= np.abs(off) < reach
+    if noise is not None:
+        ok &= contrast > 8 * noise
+    return centres + off[:, None] * normals, ok
+
+
+def estimate_noise(img: np.ndarray) -> float:
+    """Robust per-channel noise std from the median absolute Laplacian-like residual."""
+    r = img[1:-1, 1:-1] - 0.25 * (img[:-2, 1:-1] + img[2:, 1:-1] + img[1:-1, :-2] + img[1:-1, 2:])
+    return float(1.4826 * np.median(np.abs(r)) / np.sqrt(1.25))
+
+
+def model_segments(model: AlignModel, include_box: bool = True):
+    """World segments to look for as edges: (name, a, b, sample fractions, kind)."""
+    segs = []
+    g = model.texture_to_world(model.grid_st())  # (ny+1, nx+1, 3)
+    nyp, nxp = g.shape[:2]
+    fr_cell = np.array([0.3, 0.5, 0.7])
+    for i in range(nxp):
+        f = ((np.arange(nyp - 1)[:, None] + fr_cell[None, :]) / (nyp - 1)).ravel()
+        segs.append((f"gridline.i{i}", g[0, i], g[-1, i], f, "grid"))
+    for j in range(nyp):
+        f = ((np.arange(nxp - 1)[:, None] + fr_cell[None, :]) / (nxp - 1)).ravel()
+        segs.append((f"gridline.j{j}", g[j, 0], g[j, -1], f, "grid"))
+    n_b = 6 * (max(model.cells) + 2 * model.border_cells)
+    fb = np.linspace(0.04, 0.96, n_b)
+    for name, a, b in model.texture_edges():
+        segs.append((name, a, b, fb, "border"))
+    if include_box:
+        for name, a, b in model.box_edges():
+            segs.append((name, a, b, np.linspace(0.03, 0.97, 60), "box"))
+    return segs
+
+
+def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: float,
+                 noise: float, include_box: bool = True, box_reach_px: float | None = None):
+    """Edge samples of every model segment, predicted through ``cam``."""
+    edges = []
+    W, H = cam.width, cam.height
+    for name, a, b, fr, kind in model_segments(model, include_box):
+        P = a[None, :] + fr[:, None] * (b - a)[None, :]
+        front = cam.in_front(P)
+        if front.sum() < 3:
+            continue
+        P, fr = P[front], fr[front]
+        q = cam.project(P)
+        eps = 1e-3 * np.linalg.norm(b - a)
+        q2 = cam.project(P + eps * (b - a) / np.linalg.norm(b - a))
+        t = q2 - q
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+        n = np.stack([-t[:, 1], t[:, 0]], axis=1)
+        reach = box_reach_px if (kind == "box" and box_reach_px) else reach_px
+        inside = (q[:, 0] > reach + 2) & (q[:, 0] < W - reach - 3) & (q[:, 1] > reach + 2) & (q[:, 1] < H - reach - 3)
+        if inside.sum() < 3:
+            continue
+        q, n, fr = q[inside], n[inside], fr[inside]
+        pos, ok = sample_edges(img, q, n, reach, noise=noise)
+        if ok.sum() >= 3:
+            edges.append(EdgeObservation(name=name, a=a, b=b, pixels=pos[ok], params=fr[ok]))
+    return edges
+
+
+def _fit_line(pts: np.ndarray):
+    """Total-least-squares line through pts: (point, unit direction, rms distance)."""
+    c = pts.mean(0)
+    u, s, vt = np.linalg.svd(pts - c, full_matrices=False)
+    rms = s[-1] / np.sqrt(len(pts)) if len(s) > 1 else np.inf
+    return c, vt[0], rms
+
+
+def corners_from_edges(model: AlignModel, edges: list, max_rms: float = 0.5) -> dict:
+    """Grid corners as intersections of the two grid lines through them, each line fitted
+    (total least squares) to its edge samples within one cell of the corner -- a local
+    straight-line fit, unbiased under symmetric blur like the edge samples themselves,
+    unlike a blurred junction's gradient-orthogonality corner.  Returns name -> (u, v)."""
+    nx, ny = model.cells
+    by_name = {e.name: e for e in edges if e.params is not None}
+    out = {}
+    for i in range(nx + 1):
+        ei = by_name.get(f"gridline.i{i}")
+        if ei is None:
+            continue
+        for j in range(ny + 1):
+            ej = by_name.get(f"gridline.j{j}")
+            if ej is None:
+                continue
+            si = np.abs(ei.params * ny - j) <= 1.0
+            sj = np.abs(ej.params * nx - i) <= 1.0
+            if si.sum() < 3 or sj.sum() < 3:
+                continue
+            c1, d1, r1 = _fit_line(ei.pixels[si])
+            c2, d2, r2 = _fit_line(ej.pixels[sj])
+            if r1 > max_rms or r2 > max_rms:
+                continue
+            A = np.array([d1, -d2]).T
+            if abs(np.linalg.det(A)) < 0.2:  # lines nearly parallel in the image
+                continue
+            t = np.linalg.solve(A, c2 - c1)
+            out[f"grid.{i}.{j}"] = c1 + t[0] * d1
+    return out
+
+
+def grid_corner_half_window(model: AlignModel, Hst2px: np.ndarray) -> np.ndarray:
+    """Per grid corner, 0.3 x the local cell size in pixels (min over directions)."""
+    import cv2
+    st = model.grid_st().reshape(-1, 2)
+    c = model.cell_mm
+    base = cv2.perspectiveTransform(st[None].astype(np.float64), Hst2px)[0]
+    du = cv2.perspectiveTransform((st + [c, 0])[None].astype(np.float64), Hst2px)[0] - base
+    dv = cv2.perspectiveTransform((st + [0, c])[None].astype(np.float64), Hst2px)[0] - base
+    size = np.minimum(np.linalg.norm(du, axis=1), np.linalg.norm(dv, axis=1))
+    return base, np.clip(0.3 * size, 2.0, 20.0), size

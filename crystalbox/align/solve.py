@@ -1,0 +1,258 @@
+"""Pose and intrinsics from 2D-3D correspondences: PnP start, then joint refinement.
+
+1. Start: for coplanar world points OpenCV's IPPE (Collins & Bartoli 2014, "Infinitesimal
+   Plane-based Pose Estimation") gives the two poses a plane admits
+   (``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)``); the better one by reprojection error among
+   those that put every point in front of the camera and the camera on the box's open side
+   is kept.  Non-coplanar points use SQPnP (Terzakis & Lourakis 2020).  Without EXIF the
+   focal length starts from the plane homography with the principal point at the image
+   centre (Zhang 2000, "A flexible new technique for camera calibration", eqs. (3)-(4):
+   ``h1^T w h2 = 0``, ``h1^T w h1 = h2^T w h2`` with ``w = K^-T K^-1``), else a 50 deg guess.
+2. Refinement: minimise ``sum (r_i / sigma)^2`` over rotation vector, translation, focal
+   length, principal point and radial distortion ``k1, k2`` with nlopt's LD_LBFGS, on a
+   parameterisation scaled by the Jacobian's column norms (so every scaled parameter moves
+   the image by about one pixel-norm per unit).  ``r`` holds the point reprojection
+   residuals (pixels) and, for edge features (3D segments seen as image edges), the
+   distance of each detected edge sample to the projected segment along its normal.
+   Weak Gaussian priors keep unobservable parameters put (the principal point when all
+   points are coplanar).  Gross outliers are rejected (residual above
+   ``max(4 x 1.4826 MAD, 0.5 px)``) and the problem is solved again.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from .camera import PARAM_NAMES, Camera
+
+
+@dataclass
+class EdgeObservation:
+    """Detected image samples ``pixels`` (M, 2) of the world segment ``a -> b``."""
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    pixels: np.ndarray
+    #: where along ``a -> b`` (0..1) each sample was looked for, when known
+    params: np.ndarray | None = None
+
+
+@dataclass
+class Solution:
+    camera: Camera
+    point_residuals: np.ndarray  # (N, 2) px, reprojected - detected
+    point_inliers: np.ndarray  # (N,) bool
+    edge_residuals: list = field(default_factory=list)  # per edge: (M,) px
+    edge_inliers: list = field(default_factory=list)
+    free: tuple = ()
+    iterations: int = 0
+    nlopt_result: int = 0
+
+
+def is_coplanar(X: np.ndarray, rel_tol: float = 1e-6) -> bool:
+    X = np.asarray(X, float)
+    if len(X) < 4:
+        return True
+    s = np.linalg.svd(X - X.mean(0), compute_uv=False)
+    return s[2] <= rel_tol * max(s[0], 1e-300)
+
+
+def focal_from_homography(H: np.ndarray, cx: float, cy: float) -> float | None:
+    """Focal length (px) from a plane-to-image homography with principal point ``(cx, cy)``
+    and square pixels (Zhang 2000, eqs. (3)-(4)); None when the view is fronto-parallel
+    or the constraints are inconsistent (negative f^2)."""
+    T = np.array([[1, 0, -cx], [0, 1, -cy], [0, 0, 1.0]])
+    Hc = T @ np.asarray(H, float)
+    h1, h2 = Hc[:, 0], Hc[:, 1]
+    # w = diag(1/f^2, 1/f^2, 1): unknown a = 1/f^2
+    # h1^T w h2 = a (h1x h2x + h1y h2y) + h1z h2z = 0
+    # h1^T w h1 - h2^T w h2 = a (|h1xy|^2 - |h2xy|^2) + h1z^2 - h2z^2 = 0
+    A = np.array([h1[0] * h2[0] + h1[1] * h2[1], h1[0] ** 2 + h1[1] ** 2 - h2[0] ** 2 - h2[1] ** 2])
+    b = -np.array([h1[2] * h2[2], h1[2] ** 2 - h2[2] ** 2])
+    denom = A @ A
+    if denom <= 0:
+        return None
+    a = (A @ b) / denom
+    if not np.isfinite(a) or a <= 0:
+        return None
+    return float(1 / np.sqrt(a))
+
+
+def initial_pose(X: np.ndarray, px: np.ndarray, cam0: Camera, side_ok=None) -> Camera:
+    """Pose by PnP for the intrinsics of ``cam0`` (see the module docstring)."""
+    import cv2
+    X = np.ascontiguousarray(np.asarray(X, float).reshape(-1, 3))
+    px = np.ascontiguousarray(np.asarray(px, float).reshape(-1, 2))
+    if len(X) < 4:
+        raise UserError(f"too few points for a pose: {len(X)} found, at least 4 needed")
+    candidates = []
+    if is_coplanar(X):
+        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist,
+                                                     flags=cv2.SOLVEPNP_IPPE)
+    else:
+        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist,
+                                                     flags=cv2.SOLVEPNP_SQPNP)
+    for rv, tv in zip(rvecs, tvecs):
+        cam = Camera(cam0.f, cam0.cx, cam0.cy, cam0.k1, cam0.k2, rv.reshape(3), tv.reshape(3),
+                     cam0.width, cam0.height)
+        front = cam.in_front(X).all()
+        side = side_ok(cam.centre) if side_ok is not None else True
+        err = np.sqrt(np.mean(np.sum((cam.project(X) - px) ** 2, axis=1)))
+        candidates.append((not (front and side), err, cam))
+    if not candidates:
+        raise UserError("no camera pose explains the points (PnP found no solution)")
+    candidates.sort(key=lambda c: (c[0], c[1]))
+    bad, err, cam = candidates[0]
+    if bad:
+        raise UserError("no PnP solution puts the points in front of the camera with the camera "
+                        "on the box's open side; check the point correspondences")
+    return cam
+
+
+def _edge_association(cam: Camera, edge: EdgeObservation, n_dense: int = 400):
+    """3D points on the segment nearest (in the image) to each sample, and the image
+    normals of the projected segment there."""
+    s = np.linspace(0.0, 1.0, n_dense)
+    P = edge.a[None, :] + s[:, None] * (edge.b - edge.a)[None, :]
+    front = cam.in_front(P)
+    P, s = P[front], s[front]
+    q = cam.project(P)
+    d2 = ((edge.pixels[:, None, :] - q[None, :, :]) ** 2).sum(-1)
+    k = np.argmin(d2, axis=1)
+    k0 = np.clip(k - 1, 0, len(s) - 1)
+    k1 = np.clip(k + 1, 0, len(s) - 1)
+    tangent = q[k1] - q[k0]
+    tn = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = tangent / np.maximum(tn, 1e-12)
+    # refine the parameter by projecting the sample onto the local chord
+    ds = (s[k1] - s[k0])
+    along = ((edge.pixels - q[k0]) * tangent).sum(1) / np.maximum(tn[:, 0], 1e-12)
+    s_best = np.clip(s[k0] + along * ds, 0.0, 1.0)
+    X = edge.a[None, :] + s_best[:, None] * (edge.b - edge.a)[None, :]
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    return X, normal
+
+
+def residuals(cam: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservation]):
+    """Point residuals (N, 2) and, per edge, signed normal distances (M,) in pixels."""
+    rp = cam.project(X) - px if len(X) else np.zeros((0, 2))
+    re = []
+    for e in edges:
+        Xe, n = _edge_association(cam, e)
+        re.append(((cam.project(Xe) - e.pixels) * n).sum(1))
+    return rp, re
+
+
+def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservation] | None = None,
+           *, free: tuple[str, ...] = PARAM_NAMES, priors: dict | None = None,
+           reject: bool = True, outer: int = 4, max_eval: int = 2000) -> Solution:
+    """Joint refinement by reprojection error with nlopt LD_LBFGS (see module docstring).
+
+    ``priors`` maps a parameter name to ``(mean, sigma)``; sigma in that parameter's units,
+    weighed against the data's robust noise level.
+    """
+    import nlopt
+
+    X = np.asarray(X, float).reshape(-1, 3)
+    px = np.asarray(px, float).reshape(-1, 2)
+    edges = list(edges or [])
+    priors = dict(priors or {})
+    free_idx = np.array([PARAM_NAMES.index(n) for n in free], int)
+    pt_in = np.ones(len(X), bool)
+    ed_in = [np.ones(len(e.pixels), bool) for e in edges]
+    cam = cam0
+    sigma = 1.0
+    result = 0
+    n_iter = 0
+    for it in range(outer):
+        # fix edge associations for this round
+        assoc = [_edge_association(cam, e) for e in edges]
+        Xp = X[pt_in]
+        pxp = px[pt_in]
+        Xe = [a[0][m] for a, m in zip(assoc, ed_in)]
+        ne = [a[1][m] for a, m in zip(assoc, ed_in)]
+        pe = [e.pixels[m] for e, m in zip(edges, ed_in)]
+        Xe_all = np.concatenate(Xe) if Xe else np.zeros((0, 3))
+        ne_all = np.concatenate(ne) if ne else np.zeros((0, 2))
+        pe_all = np.concatenate(pe) if pe else np.zeros((0, 2))
+        p0 = cam.params()
+        prior_idx = [(PARAM_NAMES.index(k), m, s) for k, (m, s) in priors.items()]
+
+        def full_res_jac(p):
+            c = cam.with_params(p)
+            parts, jacs = [], []
+            if len(Xp):
+                q, J = c.project(Xp, jacobian=True)
+                parts.append((q - pxp).reshape(-1))
+                jacs.append(J)
+            if len(Xe_all):
+                q, J = c.project(Xe_all, jacobian=True)
+                J = J.reshape(-1, 2, J.shape[1])
+                parts.append(((q - pe_all) * ne_all).sum(1))
+                jacs.append((J * ne_all[:, :, None]).sum(1))
+            for k, m, s in prior_idx:
+                w = sigma / s
+                parts.append(np.array([(p[k] - m) * w]))
+                row = np.zeros((1, len(p)))
+                row[0, k] = w
+                jacs.append(row)
+            return np.concatenate(parts), np.concatenate(jacs, axis=0)
+
+        r0, J0 = full_res_jac(p0)
+        scale = np.linalg.norm(J0[:, free_idx], axis=0)
+        scale = np.where(scale > 0, scale, 1.0)
+
+        def to_p(x):
+            p = p0.copy()
+            p[free_idx] = p0[free_idx] + x / scale
+            return p
+
+        best = {"f": np.inf, "x": np.zeros(len(free_idx))}
+
+        def objective(x, grad):
+            r, J = full_res_jac(to_p(x))
+            if grad.size > 0:
+                grad[:] = 2 * (J[:, free_idx].T @ r) / scale
+            val = float(r @ r)
+            if val < best["f"]:
+                best["f"], best["x"] = val, np.array(x, float)
+            return val
+
+        opt = nlopt.opt(nlopt.LD_LBFGS, len(free_idx))
+        opt.set_min_objective(objective)
+        opt.set_ftol_rel(1e-15)
+        opt.set_xtol_abs(1e-9)
+        opt.set_maxeval(max_eval)
+        try:
+            x = opt.optimize(np.zeros(len(free_idx)))
+            result = opt.last_optimize_result()
+        except (nlopt.RoundoffLimited, RuntimeError):
+            # L-BFGS's line search gives up at the noise floor of the cost; the best point
+            # it evaluated is the answer (tracked by the objective)
+            x = best["x"]
+            result = nlopt.ROUNDOFF_LIMITED
+        if best["f"] < float("inf") and objective(np.asarray(x), np.zeros(0)) > best["f"]:
+            x = best["x"]
+        n_iter += opt.get_numevals()
+        cam = cam.with_params(to_p(np.asarray(x)))
+        # robust noise level and outlier rejection
+        rp, re = residuals(cam, X, px, edges)
+        all_r = np.concatenate([np.linalg.norm(rp, axis=1)[pt_in] / np.sqrt(2)]
+                               + [np.abs(r)[m] for r, m in zip(re, ed_in)])
+        if len(all_r):
+            mad = 1.4826 * np.median(np.abs(all_r))
+            sigma = max(mad, 1e-3)
+        if reject and it < outer - 1:
+            thr = max(4 * sigma, 0.5)
+            new_pt = np.linalg.norm(rp, axis=1) / np.sqrt(2) <= thr
+            new_ed = [np.abs(r) <= thr for r in re]
+            changed = (new_pt != pt_in).any() or any((a != b).any() for a, b in zip(new_ed, ed_in))
+            pt_in, ed_in = new_pt, new_ed
+            if not changed and it >= 1:
+                break
+    rp, re = residuals(cam, X, px, edges)
+    return Solution(camera=cam, point_residuals=rp, point_inliers=pt_in, edge_residuals=re,
+                    edge_inliers=ed_in, free=tuple(free), iterations=n_iter, nlopt_result=result)
