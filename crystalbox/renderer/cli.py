@@ -1,0 +1,117 @@
+"""``crystalbox render``: the crystal tracer from the command line."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import UserError
+
+
+def _resolution(text: str):
+    try:
+        w, h = text.lower().split("x")
+        w, h = int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH (e.g. 480x435), got {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError("width and height must be >= 1")
+    return w, h
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render", help="render a scene with the polarized spectral crystal tracer",
+        description="Render SCENE (a scene file or a bundled scene name) to a linear OpenEXR "
+                    "with colour channels R, G, B and the Stokes channels S0-S3, a PNG preview "
+                    "and a JSON record of the settings. Renders in passes, checkpointing after "
+                    "each; an interrupted render (Ctrl-C, SIGTERM) resumes when run again.")
+    p.add_argument("scene")
+    p.add_argument("-o", "--output", required=True, help="output OpenEXR file")
+    p.add_argument("--spp", type=int, help="samples per pixel (default: the scene's)")
+    p.add_argument("--seed", type=int, help="random seed (default: the scene's)")
+    p.add_argument("--resolution", type=_resolution, help="WxH (the camera's view is kept)")
+    p.add_argument("--depth", type=int, help="maximum crystal interface events per path")
+    p.add_argument("--spectral", choices=("fixed", "continuous"),
+                   help="wavelength sampling (default: the scene's)")
+    p.add_argument("--observer", default="cie1931",
+                   help="'cie1931' (linear sRGB) or 'camera:<name>' (colour-science camera RGB)")
+    p.add_argument("--no-polarization", action="store_true",
+                   help="carry scalar intensities only (an approximation, recorded as such)")
+    p.add_argument("--pass-spp", type=int, help="samples per pixel per pass (memory bound)")
+    p.add_argument("--target-error", type=float,
+                   help="stop when the estimated relative RMSE of the luminance falls below this")
+    p.add_argument("--time-budget", type=float, help="stop after this many seconds")
+    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=run)
+
+
+def settings_from_scene(scene, args=None):
+    """(RenderScene, TraceSettings, spp, seed) from a loaded scene and CLI overrides."""
+    from . import spectral as sp
+    from .tracer import TraceSettings
+    from .world import from_scene
+
+    rs = from_scene(scene)
+    r = scene.render
+    spec = r.spectral
+    mode = getattr(args, "spectral", None) or spec.mode
+    if mode == "fixed":
+        wl = spec.wavelengths_nm if spec.mode == "fixed" else ()
+        ss = sp.SpectralSettings(mode="fixed", wavelengths_nm=tuple(wl),
+                                 observer=getattr(args, "observer", "cie1931") or "cie1931") if wl else \
+            sp.SpectralSettings(mode="fixed", observer=getattr(args, "observer", "cie1931"))
+    else:
+        ss = sp.SpectralSettings(mode="continuous", observer=getattr(args, "observer", "cie1931"))
+    depth = getattr(args, "depth", None) or r.depth
+    settings = TraceSettings(max_depth=depth, spectral=ss,
+                             polarization=not getattr(args, "no_polarization", False))
+    res = getattr(args, "resolution", None)
+    if res:
+        rs.camera = rs.camera.resized(*res)
+    spp = getattr(args, "spp", None) or r.spp
+    seed = getattr(args, "seed", None)
+    seed = r.seed if seed is None else seed
+    return rs, settings, spp, seed
+
+
+def _effects(scene, settings):
+    try:
+        from ..scenes.effects import analyze
+    except ImportError:
+        return {}
+    try:
+        eff = analyze(scene)
+    except Exception as exc:  # the effect analysis is informative here, never fatal
+        return {"error": str(exc)}
+    d = eff.to_dict() if hasattr(eff, "to_dict") else {k: v for k, v in vars(eff).items()}
+    if not settings.polarization:
+        d["approximations"] = list(d.get("approximations", [])) + ["polarization forced off"]
+    return d
+
+
+def run(args) -> int:
+    from ..scenes.loader import load_scene
+    from .render import render
+
+    scene = load_scene(args.scene)
+    rs, settings, spp, seed = settings_from_scene(scene, args)
+    out = Path(args.output)
+    if out.suffix.lower() != ".exr":
+        raise UserError("the output must be an OpenEXR file (.exr)", field="--output")
+    if not out.parent.exists():
+        raise UserError("the output folder does not exist", file=str(out.parent))
+    effects = _effects(scene, settings)
+    try:
+        image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
+                             resume=not args.no_resume, progress=not args.quiet,
+                             time_budget_s=args.time_budget, target_error=args.target_error,
+                             effects=effects)
+    except KeyboardInterrupt as exc:
+        print(f"crystalbox render: {exc}")
+        return 130
+    t = meta["timings_s"]
+    print(f"wrote {out} ({meta['resolution'][0]}x{meta['resolution'][1]}, {meta['spp']} spp, "
+          f"stopped by {meta['stop_reason']}, {t['elapsed_total']:.1f} s; "
+          f"est. rel. RMSE {meta['estimated_relative_rmse']})")
+    return 0

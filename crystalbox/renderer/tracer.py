@@ -1,0 +1,419 @@
+r"""The polarized spectral crystal tracer (backward, camera -> light).
+
+Wavefront design: every pass traces ``W * H * spp_pass`` paths; each bounce
+is a handful of Dr.Jit kernels over the live lanes. Lanes that hit a crystal
+are grouped by the (incident medium, transmitted medium) pair, so each group
+calls the local model (:func:`crystalbox.renderer.interface.solve`) with
+media known statically (isotropic or not): no anisotropic work where both
+sides are isotropic.
+
+Backward tracing with a forward local model (derivation in docs/renderer.md):
+
+* **Time reversal.** The backward state at an interface -- the camera-side
+  path arriving with wave normal ``k`` (and, in a crystal, mode ``m`` and ray
+  direction ``s``) -- is itself a valid forward incident wave (lossless media
+  with real symmetric epsilon are time-reversal invariant; a mode reversed is
+  the same mode). Solving it forward gives outgoing waves ``j``; the time
+  reverse of each is a physical wave that feeds the camera-side wave, with the
+  same power coefficient (reciprocity of the power-normalised scattering
+  matrix). The path continues along the ray (Poynting) direction of ``j``.
+* **Choice of wave.** Among all propagating outgoing waves, ``j`` is chosen
+  with probability ``p_j = P_j / sum P`` (``P_j`` its power for unpolarized
+  light, or for the incident mode); for lossless media ``sum P = 1`` and the
+  weights stay near one.
+* **Polarization.** ``M`` (4x4, per lane) maps the Stokes vector of light
+  arriving at the current vertex, on the frame ``(e1, k_phys x e1)``, to the
+  Stokes vector at the camera (``e1`` = image right). Each event multiplies
+  ``M`` on the right by the *reciprocal* transfer ``X / p_j``:
+
+  - isotropic -> isotropic wave with Mueller ``T`` (from the local model, on
+    the reversed bases): ``X = Delta T^T Delta``, ``Delta = diag(1, 1, -1, 1)``
+    (Sekera's reciprocity relation);
+  - isotropic incidence -> mode with power row ``w`` (``P = w . S``): the
+    physical mode leaving the crystal towards the camera has Stokes
+    ``2 Delta w``: ``X = (2 Delta w) e0^T``;
+  - mode -> isotropic wave with Stokes ``s`` (unit incident power): the
+    physical light entering the crystal into the mode has power row
+    ``(1/2) Delta s``: ``X = e0 ((1/2) Delta s)^T``;
+  - mode -> mode with power ``P``: ``X = P e0 e0^T``.
+
+  Inside an anisotropic medium only column 0 of ``M`` is non-zero: the state
+  is the mode with a scalar intensity. Emitters are unpolarized: a path
+  that reaches one with radiance ``L`` adds ``L M[:, 0]`` to the pixel.
+* **Dispersion.** Indices come from the Sellmeier formulas at the path's hero
+  wavelength (lane 0); where anything disperses, lanes 1-3 are switched off
+  and lane 0 is weighted by 4.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from . import spectral as sp
+from .world import RenderScene, build_mitsuba
+
+DELTA = (1.0, 1.0, -1.0, 1.0)
+
+
+@dataclass
+class TraceSettings:
+    max_depth: int = 15           # crystal interface events per path (the paper's trace depth)
+    spectral: sp.SpectralSettings = field(default_factory=sp.SpectralSettings)
+    precision: str = "float32"
+    polarization: bool = True     # carry Stokes/Mueller; False: scalar (unpolarized powers)
+    dispersion: bool | None = None  # None: from the scene
+    variant: str = "llvm_ad_spectral_polarized"
+
+    def to_dict(self) -> dict:
+        return {"max_depth": self.max_depth, "precision": self.precision,
+                "polarization": self.polarization, "dispersion": self.dispersion,
+                "variant": self.variant,
+                "spectral": {"mode": self.spectral.mode, "count": self.spectral.count,
+                             "lo_nm": self.spectral.lo_nm, "hi_nm": self.spectral.hi_nm,
+                             "observer": self.spectral.observer}}
+
+
+#: output channels in order
+CHANNELS = ("R", "G", "B", "S0", "S1", "S2", "S3")
+
+
+def _sorted_medium(medium, wl_ref=589.3):
+    """(permutation, axes rows) so the local model gets ascending indices."""
+    n = np.array([float(x) for x in medium.principal_indices(wl_ref)])
+    perm = np.argsort(n, kind="stable")
+    axes = np.asarray(medium.axes, float)[perm]
+    return perm, axes
+
+
+def _gather(T, x, ids):
+    """Gather lanes ``ids`` of a flat or nested (vector, spectrum) Dr.Jit array."""
+    import drjit as dr
+
+    if dr.depth_v(x) == 1:
+        return dr.gather(T, x, ids)
+    return T(*[_gather(type(x[i]), x[i], ids) for i in range(len(x))])
+
+
+def _scatter(target, value, ids):
+    """Scatter ``value`` into lanes ``ids`` of ``target`` (flat or nested), in place."""
+    import drjit as dr
+
+    if dr.depth_v(target) == 1:
+        dr.scatter(target, value, ids)
+        return
+    for i in range(len(target)):
+        _scatter(target[i], value[i], ids)
+
+
+class Tracer:
+    """Renders a :class:`RenderScene` in passes; :meth:`render_pass` returns per-pixel sums."""
+
+    def __init__(self, rs: RenderScene, settings: TraceSettings):
+        from ..jit import mitsuba, precision
+
+        self.rs = rs
+        self.settings = settings
+        self.mi = mi = mitsuba(settings.variant)
+        if not settings.variant.startswith("llvm_ad_spectral") and not settings.variant.startswith("cuda_ad_spectral"):
+            raise UserError(f"the crystal tracer needs a spectral variant, got {settings.variant!r}",
+                            field="render.variant")
+        self.P = precision(settings.precision)
+        if self.P.name != "float32":
+            raise UserError("the renderer's kernels run in float32 (Mitsuba's variant); "
+                            "use float64 through the verification suite", field="render.precision")
+        self.scene, info = build_mitsuba(mi, rs)
+        self.crystal_of_id = info["crystal_of_id"]
+        self._keepalive = info["keepalive"]
+        import drjit as dr
+
+        size = max(self.crystal_of_id) + 1
+        table = np.zeros(size, np.uint32)
+        for sid, c in self.crystal_of_id.items():
+            table[sid] = c
+        self._crystal_table = mi.UInt32(table)
+        # media: 0 = ambient, i = crystal i interior
+        self.media = [rs.ambient] + [c.medium for c in rs.crystals]
+        self.sorted_media = [_sorted_medium(m) for m in self.media]
+        self.dispersive = rs.dispersive if settings.dispersion is None else bool(settings.dispersion)
+        self.spectral = sp.SpectralSampler(mi, settings.spectral)
+        if rs.absorbing:
+            raise UserError("absorbing crystals (pleochroism) are not supported by this tracer yet",
+                            field="crystals.material.absorption")
+        self.stats = {"lost_paths": 0, "truncated_paths": 0}
+
+    # ------------------------------------------------------------------ media on lanes
+    def _medium_arrays(self, m: int, lam):
+        """interface.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
+        from . import interface as itf
+
+        med = self.media[m]
+        perm, axes = self.sorted_media[m]
+        mat = med.material
+        if self.dispersive and mat.dispersive:
+            vals = [f.dr(lam, self.P.Float) for f in mat.indices]
+            if mat.kind == "isotropic":
+                n3 = [vals[0]] * 3
+            elif mat.kind == "uniaxial":
+                n3 = [vals[0], vals[0], vals[1]]
+            else:
+                n3 = list(vals)
+            n = [n3[i] for i in perm]
+        else:
+            n3 = [float(x) for x in med.principal_indices(589.3 if self.dispersive is False and
+                                                          mat.dispersive else 589.3)]
+            n = [n3[i] for i in perm]
+        ax = tuple(tuple(float(x) for x in axes[i]) for i in range(3))
+        return itf.medium(self.P, n, ax, isotropic=(mat.kind == "isotropic"))
+
+    # ------------------------------------------------------------------ one pass
+    def render_pass(self, pass_index: int, spp: int, seed: int = 0):
+        """Trace ``spp`` samples per pixel; returns a (H, W, 7) float64 array of sums."""
+        import drjit as dr
+
+        mi = self.mi
+        cam = self.rs.camera
+        W, H = cam.width, cam.height
+        n = W * H * spp
+        if n >= 2**31:
+            raise UserError("too many samples in one pass", field="render.pass_spp")
+        idx = dr.arange(mi.UInt32, n)
+        init = (int(seed) * 0x9E3779B1 + int(pass_index) * 0x85EBCA77 + 0x2545F491) & 0xFFFFFFFFFFFF
+        rng = mi.PCG32(n, init, idx)
+        pix = idx // spp
+        px = mi.Float(pix % W) + rng.next_float32()
+        py = mi.Float(pix // W) + rng.next_float32()
+        u_lens = mi.Point2f(rng.next_float32(), rng.next_float32())
+        o, d, valid, e1 = cam.generate(mi, px, py, None, u_lens)
+        # every state array must have one entry per lane (scatters below write into them)
+        o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
+        valid = valid & dr.full(mi.Bool, True, n)
+        wl, wlw = self.spectral.sample(rng.next_float32())
+        if self.dispersive:
+            wlw = mi.UnpolarizedSpectrum(wlw[0] * sp.LANES, 0.0, 0.0, 0.0)
+
+        film = [dr.zeros(mi.Float, W * H) for _ in CHANNELS]
+        st = {
+            "o": o, "d": d, "e1": e1, "wn": mi.Vector3f(d),
+            "M": [[mi.Float(1.0 if i == j else 0.0) + 0 * px for j in range(4)] for i in range(4)],
+            "med": dr.zeros(mi.UInt32, n), "mode": dr.zeros(mi.Int32, n) + 1,
+            "active": mi.Bool(valid), "pix": pix, "rng": rng, "wl": wl, "wlw": wlw,
+            "tp": mi.UnpolarizedSpectrum(1.0) + 0 * px,
+        }
+        self._eval(st)
+        t0 = time.perf_counter()
+        depth = 0
+        while True:
+            si = self.scene.ray_intersect(mi.Ray3f(st["o"], st["d"], 0.0, st["wl"]), st["active"])
+            sid = dr.reinterpret_array(mi.UInt32, si.shape)
+            crystal = dr.gather(mi.UInt32, self._crystal_table, sid, si.is_valid() & st["active"])
+            hit_crystal = st["active"] & si.is_valid() & (crystal > 0)
+            # emission (only reachable from the ambient medium)
+            em_mask = st["active"] & si.is_valid() & (crystal == 0) & (st["med"] == 0)
+            Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
+            self._splat(film, st, Le, em_mask)
+            lost = st["active"] & si.is_valid() & (crystal == 0) & (st["med"] != 0)
+            if depth >= self.settings.max_depth:
+                self.stats["truncated_paths"] += int(dr.count(hit_crystal)[0])
+                break
+            st["active"] = hit_crystal
+            self.stats["lost_paths"] += int(dr.count(lost)[0])
+            if not dr.any(hit_crystal):
+                break
+            self._interfaces(st, si, crystal, hit_crystal)
+            self._eval(st)
+            depth += 1
+        dr.eval(film)
+        dr.sync_thread()
+        self.last_trace_s = time.perf_counter() - t0
+        out = np.stack([np.asarray(f, np.float64).reshape(H, W) for f in film], axis=-1)
+        colour = sp.to_output_colour(self.settings.spectral, out[..., :3])
+        out[..., :3] = colour
+        return out
+
+    def _eval(self, st):
+        import drjit as dr
+
+        dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
+                st["active"], st["rng"], st["tp"])
+
+    def _splat(self, film, st, Le, mask):
+        import drjit as dr
+
+        mi = self.mi
+        lam, wlw, tp = st["wl"], st["wlw"], st["tp"]
+        col = [mi.Float(0.0)] * 3
+        yb = mi.Float(0.0)
+        for k in range(sp.LANES):
+            f = Le[k] * tp[k] * wlw[k] / sp.LANES
+            r = self.spectral.response(lam[k])
+            col = [col[c] + r[c] * f for c in range(3)]
+            yb = yb + self.spectral.ybar(lam[k]) * f
+        M = st["M"]
+        vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
+        for ch, v in enumerate(vals):
+            dr.scatter_reduce(dr.ReduceOp.Add, film[ch], v, st["pix"], mask)
+
+    # ------------------------------------------------------------------ interfaces
+    def _interfaces(self, st, si, crystal, hit):
+        """Handle every lane that hit a crystal face, grouped by the media pair."""
+        import drjit as dr
+
+        mi = self.mi
+        n_geo = si.n  # outward (triangles are counter-clockwise about the outward normal)
+        entering = dr.dot(st["d"], n_geo) < 0
+        K = len(self.rs.crystals)
+        # exterior of every crystal: the ambient medium (0)
+        inc_med = dr.select(entering, mi.UInt32(0), crystal)
+        out_med = dr.select(entering, crystal, mi.UInt32(0))
+        mismatch = hit & (inc_med != st["med"])
+        # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
+        # cannot continue in an anisotropic medium without its mode: drop it, and count it
+        self.stats["lost_paths"] += int(dr.count(mismatch)[0])
+        hit = hit & ~mismatch
+        st["active"] = st["active"] & ~mismatch
+        N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
+        p = si.p
+        pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
+        for (a, b) in pairs:
+            mask = hit & (inc_med == a) & (out_med == b)
+            ids = dr.compress(mask)
+            if dr.width(ids) == 0:
+                continue
+            self._event(st, ids, a, b, N, p)
+
+    def _event(self, st, ids, a, b, N_all, p_all):
+        """One media pair: solve, choose an outgoing wave, update the lanes ``ids``."""
+        import drjit as dr
+
+        from . import interface as itf
+
+        mi, P = self.mi, self.P
+        g = lambda T, x: _gather(T, x, ids)  # noqa: E731
+        d = g(mi.Vector3f, st["d"])
+        wn = g(mi.Vector3f, st["wn"])
+        e1 = g(mi.Vector3f, st["e1"])
+        N = g(mi.Vector3f, N_all)
+        pos = g(mi.Point3f, p_all)
+        mode = g(mi.Int32, st["mode"])
+        M = [[g(mi.Float, st["M"][i][j]) for j in range(4)] for i in range(4)]
+        wl = g(mi.UnpolarizedSpectrum, st["wl"])
+        rng = mi.PCG32(st["rng"])
+        rng.state = dr.gather(type(st["rng"].state), st["rng"].state, ids)
+        rng.inc = dr.gather(type(st["rng"].inc), st["rng"].inc, ids)
+        lam = wl[0]
+        A = self._medium_arrays(a, lam)
+        B = self._medium_arrays(b, lam)
+        iso_a = A.isotropic is True
+        iso_b = B.isotropic is True
+        tup = lambda v: (v.x, v.y, v.z)  # noqa: E731
+        if iso_a:
+            k_in = d  # in an isotropic medium the wave normal is the ray direction
+            sol = itf.solve(P, A, B, tup(N), tup(k_in), e1=tup(e1))
+        else:
+            k_in = wn
+            sol = itf.solve(P, A, B, tup(N), tup(k_in), mode=mode)
+
+        # candidates: (side, slot or None for an isotropic wave)
+        cands = []
+        for side, iso_side in (("reflected", iso_a), ("transmitted", iso_b)):
+            if iso_side:
+                cands.append((side, None))
+            else:
+                cands.extend([(side, "fast"), (side, "slow")])
+        powers, X = [], []
+        dl = DELTA
+        for side, slot in cands:
+            if slot is None:
+                wave = sol.wave(side, "fast")
+                if iso_a:
+                    T = itf.iso_mueller(sol, side)
+                    Pu = T[0][0]
+                    Xj = [[dl[r] * dl[c] * T[c][r] for c in range(4)] for r in range(4)]
+                else:
+                    s = itf.mode_stokes_out(sol, side)
+                    Pu = s[0]
+                    Xj = [[0.5 * dl[c] * s[c] if r == 0 else None for c in range(4)] for r in range(4)]
+                prop = sol.wave(side, "fast").propagating | sol.wave(side, "slow").propagating
+            else:
+                wave = sol.wave(side, slot)
+                prop = wave.propagating
+                if iso_a:
+                    w = itf.power_row(sol, wave)
+                    Pu = w[0]
+                    Xj = [[2.0 * dl[r] * w[r] if c == 0 else None for c in range(4)] for r in range(4)]
+                else:
+                    Pu = itf.power(sol, wave)
+                    Xj = [[Pu if (r == 0 and c == 0) else None for c in range(4)] for r in range(4)]
+            Pu = dr.select(prop, dr.maximum(Pu, 0.0), 0.0)
+            powers.append(mi.Float(Pu))
+            X.append(Xj)
+        total = powers[0]
+        for q in powers[1:]:
+            total = total + q
+        u = rng.next_float32() * total
+        chosen = mi.UInt32(len(cands) - 1)
+        acc = mi.Float(0.0)
+        found = mi.Bool(False)
+        for j, q in enumerate(powers):
+            acc = acc + q
+            take = ~found & (u < acc)
+            chosen = dr.select(take, j, chosen)
+            found |= take
+        alive = total > 1e-12
+        # weight 1/p_j = total / P_j folded into X_j
+        newM = [[mi.Float(0.0) for _ in range(4)] for _ in range(4)]
+        new_dir = mi.Vector3f(d)
+        new_wn = mi.Vector3f(wn)
+        new_e1 = mi.Vector3f(e1)
+        new_mode = mi.Int32(mode)
+        new_med = mi.UInt32(a)
+        side_sign = mi.Float(1.0)
+        pol = self.settings.polarization
+        for j, (side, slot) in enumerate(cands):
+            sel = chosen == j
+            inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
+            Xj = X[j]
+            # M X_j (entries None are zero)
+            for r in range(4):
+                for c in range(4):
+                    if not pol and (r > 0 or c > 0):
+                        continue
+                    acc_rc = None
+                    for k in range(4):
+                        if Xj[k][c] is None or (not pol and k > 0):
+                            continue
+                        t = M[r][k] * Xj[k][c]
+                        acc_rc = t if acc_rc is None else acc_rc + t
+                    if acc_rc is not None:
+                        newM[r][c] = dr.select(sel, acc_rc * inv, newM[r][c])
+            wave = sol.wave(side, slot or "fast")
+            wdir = mi.Vector3f(*wave.ray) if slot is not None else mi.Vector3f(*wave.wave_normal)
+            new_dir = dr.select(sel, wdir, new_dir)
+            new_wn = dr.select(sel, mi.Vector3f(*wave.wave_normal), new_wn)
+            if slot is None:
+                new_e1 = dr.select(sel, mi.Vector3f(*sol.s_direction), new_e1)
+            else:
+                new_mode = dr.select(sel, 1 if slot == "fast" else -1, new_mode)
+            new_med = dr.select(sel, a if side == "reflected" else b, new_med)
+            side_sign = dr.select(sel, 1.0 if side == "reflected" else -1.0, side_sign)
+        new_dir = dr.normalize(new_dir)
+        eps = 2e-5 * (1.0 + dr.max(dr.abs(pos)))
+        new_o = pos + N * (side_sign * eps)
+        # scatter back
+        s = lambda arr, v: _scatter(arr, v, ids)  # noqa: E731
+        s(st["o"], new_o)
+        s(st["d"], new_dir)
+        s(st["wn"], dr.normalize(new_wn))
+        s(st["e1"], dr.normalize(new_e1))
+        s(st["mode"], new_mode)
+        s(st["med"], new_med)
+        for r in range(4):
+            for c in range(4):
+                s(st["M"][r][c], newM[r][c])
+        dr.scatter(st["active"], alive, ids)
+        dr.scatter(st["rng"].state, rng.state, ids)
+        dr.scatter(st["rng"].inc, rng.inc, ids)

@@ -1,0 +1,283 @@
+"""What the tracer renders: crystals, emitting/black surfaces, a camera, as plain data.
+
+:class:`RenderScene` is the renderer's own view of a scene, built from the
+scene format by :func:`from_scene` (:mod:`crystalbox.scenes`) or directly by
+tests and benchmarks. :func:`build_mitsuba` turns it into a Mitsuba scene:
+
+* crystals: triangle meshes (``mi.Mesh`` filled from vertices and faces,
+  outward counter-clockwise triangles), with a ``null`` BSDF for the crystal
+  tracer or Mitsuba's ``dielectric`` for an isotropic twin rendered by
+  Mitsuba's own ``path`` integrator;
+* surfaces (box walls, lamps): rectangles, one-sided, emitting along their
+  normal ``edge_u x edge_v`` (inwards for box walls) as Mitsuba ``area``
+  emitters whose ``radiance`` is an RGB ``bitmap`` texture, spectrally upsampled
+  by Mitsuba (Jakob & Hanika 2019 coefficients, emitters scaled by the D65
+  illuminant so that RGB (1, 1, 1) gives luminance 1); non-emitting surfaces
+  are black (``diffuse`` with reflectance 0, no emitter).
+
+Shapes are identified per lane by their registry id
+(``dr.reinterpret_array(mi.UInt32, si.shape)``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from .media import Medium, load_material
+
+
+@dataclass
+class Crystal:
+    """A closed crystal: triangles counter-clockwise about the outward normal (mm)."""
+
+    name: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    medium: Medium
+
+    def __post_init__(self):
+        self.vertices = np.asarray(self.vertices, float)
+        self.triangles = np.asarray(self.triangles, np.int64)
+        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3 or len(self.triangles) < 4:
+            raise UserError("a crystal needs (V, 3) vertices and at least 4 triangles",
+                            field=f"crystals.{self.name}")
+        # volume must be positive (outward orientation)
+        a, b, c = (self.vertices[self.triangles[:, i]] for i in range(3))
+        vol = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6
+        if vol <= 0:
+            raise UserError("crystal faces must be counter-clockwise seen from outside "
+                            f"(signed volume {vol:.4g} mm^3)", field=f"crystals.{self.name}")
+
+
+@dataclass
+class Surface:
+    """A rectangle ``origin + s edge_u + t edge_v`` (s, t in [0, 1]) seen from the side of
+    ``edge_u x edge_v``; texture coordinate u along edge_u, v along edge_v.
+
+    ``texture``: (H, W, 3) linear sRGB, row 0 at v = 0; or ``rgb`` constant; ``scale``
+    multiplies the radiance; ``emitting=False`` makes it black.
+    """
+
+    name: str
+    origin: np.ndarray
+    edge_u: np.ndarray
+    edge_v: np.ndarray
+    texture: np.ndarray | None = None
+    rgb: tuple = (0.0, 0.0, 0.0)
+    scale: float = 1.0
+    emitting: bool = True
+
+    @property
+    def normal(self) -> np.ndarray:
+        n = np.cross(self.edge_u, self.edge_v)
+        return n / np.linalg.norm(n)
+
+
+@dataclass
+class RenderScene:
+    crystals: list
+    surfaces: list
+    camera: object
+    ambient: Medium = field(default_factory=lambda: Medium(load_material("vacuum")))
+    name: str = "scene"
+    source_hash: str = ""
+
+    def digest(self) -> str:
+        """SHA-256 of the geometry, media, textures and camera (the scene hash of outputs)."""
+        h = hashlib.sha256()
+        h.update(self.source_hash.encode())
+        for c in self.crystals:
+            h.update(c.vertices.tobytes())
+            h.update(c.triangles.tobytes())
+            h.update(c.medium.material.name.encode())
+            h.update(np.asarray(c.medium.axes).tobytes())
+        for s in self.surfaces:
+            for v in (s.origin, s.edge_u, s.edge_v):
+                h.update(np.asarray(v, float).tobytes())
+            if s.texture is not None:
+                h.update(np.ascontiguousarray(s.texture, np.float32).tobytes())
+            h.update(json.dumps([list(map(float, s.rgb)), s.scale, s.emitting]).encode())
+        h.update(json.dumps(self.camera.to_dict(), sort_keys=True).encode())
+        return h.hexdigest()
+
+    # effects the tracer needs to know about
+    @property
+    def dispersive(self) -> bool:
+        return any(c.medium.material.dispersive for c in self.crystals) or \
+            self.ambient.material.dispersive
+
+    @property
+    def anisotropic(self) -> bool:
+        return any(c.medium.material.anisotropic for c in self.crystals)
+
+    @property
+    def absorbing(self) -> bool:
+        return any(c.medium.material.absorbing for c in self.crystals)
+
+
+def _rect_transform(mi, s: Surface):
+    u, v = np.asarray(s.edge_u, float), np.asarray(s.edge_v, float)
+    n = s.normal
+    c = np.asarray(s.origin, float) + (u + v) / 2
+    M = np.eye(4)
+    M[:3, 0] = u / 2
+    M[:3, 1] = v / 2
+    M[:3, 2] = n
+    M[:3, 3] = c
+    return mi.ScalarTransform4f(M.tolist())
+
+
+def _mesh(mi, name, V, T, bsdf):
+    import drjit as dr
+
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    m = mi.Mesh(name, len(V), len(T), props, False, False)
+    p = mi.traverse(m)
+    p["vertex_positions"] = dr.ravel(mi.Point3f(np.ascontiguousarray(V.T, np.float32)))
+    p["faces"] = dr.ravel(mi.Vector3u(np.ascontiguousarray(T.T, np.uint32)))
+    p.update()
+    return m, (props, bsdf)  # the mesh holds raw references: the caller keeps these alive
+
+
+def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_wavelength_nm=589.3):
+    """Mitsuba scene of ``rs``.
+
+    ``twin_path=True`` gives every crystal Mitsuba's ``dielectric`` with its index at
+    ``twin_wavelength_nm`` (isotropic crystals only) so Mitsuba's ``path`` can render it.
+    Returns ``(scene, info)`` with ``info['crystal_of_id']``: registry id -> crystal
+    index + 1 (0: not a crystal).
+    """
+    import drjit as dr
+
+    d = {"type": "scene"}
+    keep = []
+    for i, c in enumerate(rs.crystals):
+        if twin_path:
+            if c.medium.material.anisotropic:
+                raise UserError(f"crystal {c.name!r} is {c.medium.kind}; Mitsuba's path integrator "
+                                "renders isotropic twins only", field=f"crystals.{c.name}")
+            n = float(c.medium.principal_indices(twin_wavelength_nm)[0])
+            n_amb = float(rs.ambient.principal_indices(twin_wavelength_nm)[0])
+            bsdf = mi.load_dict({"type": "dielectric", "int_ior": n, "ext_ior": n_amb})
+        else:
+            bsdf = mi.load_dict({"type": "null"})
+        d[f"crystal_{i}"], held = _mesh(mi, f"crystal_{i}", c.vertices, c.triangles, bsdf)
+        keep.append(held)
+    for j, s in enumerate(rs.surfaces):
+        sd = {"type": "rectangle", "to_world": _rect_transform(mi, s),
+              "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}}
+        if s.emitting:
+            if s.texture is not None:
+                tex = np.ascontiguousarray(np.asarray(s.texture, np.float32) * s.scale)
+                # Mitsuba's bitmap v axis runs from the last row up: flip so row 0 is v = 0
+                tex = np.ascontiguousarray(tex[::-1])
+                keep.append(tex)  # Bitmap may alias the NumPy buffer
+                rad = {"type": "bitmap", "bitmap": mi.Bitmap(tex), "raw": False,
+                       "filter_type": "nearest", "wrap_mode": "clamp"}
+            else:
+                rad = {"type": "rgb", "value": [float(x) * s.scale for x in s.rgb]}
+            sd["emitter"] = {"type": "area", "radiance": rad}
+        d[f"surface_{j}"] = sd
+    scene = mi.load_dict(d)
+    keep.extend(v for k, v in d.items() if k.startswith("crystal_"))
+    crystal_of_id = {}
+    for s in scene.shapes():
+        sid = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0])
+        if s.id().startswith("crystal_"):
+            crystal_of_id[sid] = int(s.id().split("_")[1]) + 1
+        else:
+            crystal_of_id[sid] = 0
+    return scene, {"crystal_of_id": crystal_of_id, "keepalive": keep}
+
+
+# ----------------------------------------------------------------------------- from the scene format
+
+def _wall_surface(wall, placement, px_per_mm: float) -> Surface:
+    """A box wall as a :class:`Surface`, its texture rasterised at ``px_per_mm``."""
+    from ..scenes.texture import read_image_linear
+
+    a, b = wall.size_mm
+    u = np.asarray(wall.u_axis, float) * a
+    v = np.asarray(wall.v_axis, float) * b
+    origin = np.asarray(wall.origin, float)
+    flip = np.dot(np.cross(u, v), wall.inward_normal) < 0
+    tex, rgb = None, tuple(wall.rgb)
+    if wall.kind == "image":
+        tex = read_image_linear(wall.image)
+    elif wall.kind == "layout":
+        W = max(1, int(round(a * px_per_mm)))
+        H = max(1, int(round(b * px_per_mm)))
+        s = (np.arange(W) + 0.5) / W * a
+        t = (np.arange(H) + 0.5) / H * b
+        ss, tt = np.meshgrid(s, t)
+        pts = (np.asarray(wall.origin, float) + ss[..., None] * wall.u_axis
+               + tt[..., None] * wall.v_axis)
+        lu, lv = placement.from_world(pts)
+        tex = placement.layout.sample(lu, lv, outside_rgb=tuple(wall.rgb)).astype(np.float32)
+    if flip:  # emit along the inward normal: run v the other way (rows reversed)
+        origin, v = origin + v, -v
+        tex = None if tex is None else np.ascontiguousarray(tex[::-1])
+    return Surface(wall.name, origin, u, v, texture=tex, rgb=rgb,
+                   scale=float(wall.scale), emitting=bool(wall.emits))
+
+
+def camera_from_scene(cam):
+    """The renderer's sensor for a scene camera (crystalbox.scenes.model)."""
+    from . import sensors
+
+    kind = cam.kind
+    if kind in ("pinhole", "thin_lens", "thinlens", "opencv"):
+        K = cam.intrinsics()
+        pose = cam.pose
+        if pose is None:
+            raise UserError("the camera needs a pose", field="camera.pose")
+        R_wc = np.asarray(pose.R, float).T
+        aperture = float(getattr(cam, "aperture_mm", 0.0) or 0.0) / 2
+        focus = float(getattr(cam, "focus_distance_mm", 0.0) or 0.0) or None
+        if kind == "opencv" and any(abs(x) > 0 for x in cam.distortion):
+            raise UserError("lens distortion is not rendered; undistort the photo instead "
+                            "(cv2.undistort) and give distortion = []", field="camera.distortion")
+        return sensors.Camera(cam.width_px, cam.height_px, float(K[0, 0]), float(K[1, 1]),
+                              float(K[0, 2]), float(K[1, 2]), R_wc, pose.origin,
+                              aperture_radius=aperture, focus_distance=focus,
+                              kind="paper_pinhole" if kind == "pinhole" else kind)
+    if kind == "conoscope":
+        axis = np.asarray(cam.axis, float)
+        fwd = -axis / np.linalg.norm(axis)
+        right = np.cross(fwd, cam.up)
+        right /= np.linalg.norm(right)
+        down = np.cross(fwd, right)
+        R = np.stack([right, down, fwd], axis=1)
+        return sensors.Conoscope(cam.width_px, cam.height_px, float(cam.na),
+                                 np.asarray(cam.focus_mm, float), R)
+    raise UserError(f"camera kind {kind!r} is not rendered by the crystal tracer yet "
+                    "(pinhole, thin_lens, opencv and conoscope are)", field="camera.kind")
+
+
+def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
+    """Build the renderer's :class:`RenderScene` from a loaded :class:`crystalbox.scenes.model.Scene`."""
+    unsupported = [(name, objs) for name, objs in (
+        ("plates", scene.plates), ("filters", scene.filters), ("screens", scene.screens),
+        ("polarizers", scene.polarizers), ("lamps", scene.lamps)) if objs]
+    if unsupported:
+        names = ", ".join(f"{k} ({len(v)})" for k, v in unsupported)
+        raise UserError(f"the crystal tracer does not render {names} yet; it renders box walls, "
+                        "crystals and cameras", file=str(scene.path) if scene.path else None,
+                        field=unsupported[0][0])
+    crystals = []
+    for c in scene.crystals:
+        V, T, _ = c.mesh()
+        crystals.append(Crystal(c.name, V, T, c.medium))
+    surfaces = []
+    if scene.box is not None:
+        for wall in scene.box.walls.values():
+            placement = scene.texture if (scene.texture is not None and
+                                          scene.texture.wall == wall.name) else None
+            surfaces.append(_wall_surface(wall, placement, px_per_mm))
+    return RenderScene(crystals, surfaces, camera_from_scene(scene.camera),
+                       ambient=Medium(scene.ambient), name=scene.name, source_hash=scene.sha256)
