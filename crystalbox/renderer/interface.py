@@ -1,0 +1,840 @@
+r"""The local model: a plane wave at a planar interface between two media.
+
+This is the one procedure the paper's numerical tests (section 3) verify and
+the renderer runs at every crystal interface. It is written once, vectorised
+over lanes with Dr.Jit, and generic over precision: the renderer calls it with
+``float32`` arrays inside its kernels, the verification suite and the protocol
+server (:mod:`crystalbox.verify.server`) with ``float64``.
+
+Physics (Born & Wolf ch. 15; Fedorov & Filippov 1976). Media are lossless,
+non-magnetic, with a real symmetric relative permittivity ``epsilon``; we use
+its inverse ``eta = epsilon^-1`` with principal values
+``eta_alpha >= eta_beta >= eta_gamma`` (``1/n_alpha^2 ...``) along principal
+axes ``a_alpha, a_beta, a_gamma``. Wave vectors ``k`` are in units of the
+vacuum wavenumber, so ``|k| = n`` (the phase index) for a propagating wave.
+
+* **Tangential matching.** Every outgoing wave shares the incident wave's
+  tangential wave vector ``k_t``; ``k = k_t + q N`` with ``N`` the unit normal
+  pointing into the incident medium.
+* **Index surface, one sheet at a time.** For a real wave vector the two
+  eigenvalues of ``eta`` restricted to the plane normal to ``k`` are
+  (Born & Wolf §15.3, with the angles to the binormals ``b_1, b_2``)
+
+  .. math:: \lambda_\pm |k|^2 = \tfrac12\left[\operatorname{tr}\eta\,|k|^2 - k\cdot\eta k
+            \pm (\eta_\alpha-\eta_\gamma)\,|k\times b_1|\,|k\times b_2|\right]
+
+  and a propagating wave on sheet ``±`` satisfies ``F_±(q) = λ_±|k|^2 − 1 = 0``
+  ("+" is the fast wave: larger ``λ``, smaller index). Solving each sheet on its
+  own, instead of the Booker quartic ``det(k k^T − |k|^2 I + epsilon) = 0``,
+  keeps full precision where the two sheets meet (optic axes, binormals): the
+  splitting term is a product of norms, never a difference of nearly equal
+  numbers. Each root is found by safeguarded Newton iteration inside a bracket,
+  and is assigned to the reflected or the transmitted side by the sign of the
+  normal energy flux (``dF/dq``), not by the sign of ``q`` (in an anisotropic
+  medium a reflected wave normal may point towards the interface).
+* **Evanescent waves** (``F_± > 0`` on the whole line: total internal
+  reflection, or one sheet cut off) have complex ``q``; they are found by complex
+  Newton iteration on the Booker quartic from the quadratic model of the sheet,
+  taking the root that decays away from the interface, and carry no power.
+* **Eigen-polarizations.** For a real ``k`` the electric displacement ``D`` of
+  each wave is the eigenvector of the restricted ``eta`` (the angle
+  ``phi = ½ atan2(2 A_uv, A_uu − A_vv)`` on a basis ``u, v`` normal to ``k``,
+  ``u`` the s direction); ``E = eta D``, ``H = k × E`` (reduced units). In an
+  isotropic medium the pair is exactly (s, p). Evanescent fields are the null
+  vector of ``k k^T − (k·k) I + epsilon`` (complex ``k``).
+* **Boundary conditions.** Continuity of tangential ``E`` and ``H``: a 4×4
+  complex linear system for the two reflected and the two transmitted
+  amplitudes, one right-hand side per incident basis state, solved by Gaussian
+  elimination with partial pivoting in every lane.
+* **Powers** are normal energy fluxes ``Re(E × H*) · N`` relative to the
+  incident one. The cross term between the two waves of one side (zero for
+  exact eigenmodes of distinct ``q``, by the Lorentz reciprocity argument, but
+  not for a degenerate pair whose basis is free) is shared between them, so
+  the reported powers add up to the flux the boundary conditions conserve.
+
+API
+---
+``medium(P, n, axes, isotropic=None)`` builds :class:`MediumArrays` from principal
+indices sorted ascending (``n_alpha <= n_beta <= n_gamma``) and their axes.
+``solve(P, incident, transmitted, normal, wave_normal, e1=..., mode=...)``
+returns :class:`Solution` with four :class:`Wave` slots, ``reflected`` and
+``transmitted`` × ``fast`` and ``slow`` (in an isotropic medium the slots are
+the s and p components of one wave). Polarization transfer: for each wave,
+``amplitudes`` holds one complex amplitude per incident basis state (isotropic
+incidence: the states ``e1`` and ``e2 = wave_normal × e1``; anisotropic
+incidence: the one incident mode), normalised so that ``|a|² · flux_ratio`` is
+the power. Helpers :func:`power`, :func:`power_row`, :func:`iso_stokes` and
+:func:`iso_mueller` turn these into what the renderer and the protocol need.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import drjit as dr
+
+from . import cmath as cm
+from .cmath import C
+
+SLOTS = ("fast", "slow")
+SIDES = ("reflected", "transmitted")
+
+
+@dataclass
+class Settings:
+    """Iteration counts of the root finders (fixed, so kernels have no data-dependent loops)."""
+
+    newton_iterations: int = 10
+    split_iterations: int = 4
+    complex_newton_iterations: int = 8
+
+    @staticmethod
+    def for_precision(P) -> "Settings":
+        if P.name == "float32":
+            return Settings(newton_iterations=5, split_iterations=2, complex_newton_iterations=6)
+        return Settings()
+
+
+# ----------------------------------------------------------------------------- media
+
+
+@dataclass
+class MediumArrays:
+    """A medium as Dr.Jit arrays (per lane or broadcast).
+
+    ``eta``: principal inverse permittivities, ``eta[0] >= eta[1] >= eta[2]``;
+    ``axes``: the matching principal directions (world frame, orthonormal);
+    ``isotropic``: a Python bool when known for all lanes (lets the tracer drop
+    the anisotropic work), else a per-lane Bool.
+    """
+
+    eta: tuple
+    axes: tuple
+    isotropic: object
+    trace: object = field(init=False)
+    split: object = field(init=False)  # eta_alpha - eta_gamma
+    b1: tuple = field(init=False)
+    b2: tuple = field(init=False)
+
+    def __post_init__(self):
+        ea, eb, eg = self.eta
+        self.trace = ea + eb + eg
+        self.split = ea - eg
+        # binormals in the alpha-gamma plane at V from the gamma axis:
+        # tan^2 V = (eta_a - eta_b) / (eta_b - eta_g)
+        sa = dr.sqrt(dr.maximum(ea - eb, 0))
+        sg = dr.sqrt(dr.maximum(eb - eg, 0))
+        r = dr.sqrt(sa * sa + sg * sg)
+        safe = r > 0
+        cosV = dr.select(safe, sg / dr.select(safe, r, 1), 1)
+        sinV = dr.select(safe, sa / dr.select(safe, r, 1), 0)
+        xa, _, xg = self.axes
+        self.b1 = cm.add(cm.scale(xg, cosV), cm.scale(xa, sinV))
+        self.b2 = cm.sub(cm.scale(xg, cosV), cm.scale(xa, sinV))
+
+    def apply_eta(self, v):
+        return cm.tensor_apply(self.eta, self.axes, v)
+
+    def is_iso(self):
+        """Per-lane Bool (or Python bool) for 'isotropic'."""
+        return self.isotropic
+
+
+def medium(P, n, axes=None, isotropic=None) -> MediumArrays:
+    """Medium from principal indices ``n = (n_alpha, n_beta, n_gamma)`` (ascending) and their axes.
+
+    ``axes`` are three world-frame vectors (each a 3-tuple of floats or arrays);
+    default: the world x, y, z axes. ``isotropic`` defaults to "all three
+    indices equal" evaluated statically when the indices are Python numbers.
+    """
+    F = P.Float
+    n = [x if isinstance(x, F) else F(x) for x in n]
+    eta = tuple(1.0 / (x * x) for x in n)
+    if axes is None:
+        axes = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    axes = tuple(tuple(c if isinstance(c, F) else F(c) for c in a) for a in axes)
+    if isotropic is None:
+        isotropic = (eta[0] == eta[2])
+        if dr.width(isotropic) == 1:
+            isotropic = bool(isotropic[0])
+    return MediumArrays(eta, axes, isotropic)
+
+
+# ----------------------------------------------------------------------------- waves
+
+
+@dataclass
+class Wave:
+    side: str            # 'reflected' | 'transmitted'
+    slot: str            # 'fast' | 'slow'  (isotropic: 's' | 'p' component)
+    propagating: object  # Bool
+    q: C                 # normal component of k (complex when evanescent)
+    k: tuple             # complex wave vector
+    E: tuple             # complex unit electric field
+    H: tuple             # complex magnetic field, k x E
+    flux: object         # |Re(E x H*) . N| (zero when evanescent)
+    wave_normal: tuple   # unit Re(k)
+    ray: tuple           # unit Poynting direction
+    n: object            # phase index |Re k| (propagating)
+    sheet: object = None  # +1 fast / -1 slow: the index-surface sheet the wave lies on (per lane)
+    amplitudes: list = field(default_factory=list)  # one C per incident basis state
+    power_cross: object = None  # the pair's cross flux coefficient (shared half-half)
+    incident_cross: list = field(default_factory=list)  # reflected waves: cross flux with each incident state
+
+
+@dataclass
+class Solution:
+    waves: list          # [r_fast, r_slow, t_fast, t_slow]
+    incident_flux: object
+    incident_ray: tuple  # unit Poynting direction of the incident wave
+    valid: object        # Bool: the incident energy flows towards the interface
+    incident_k: tuple
+    incident_E: list     # per incident basis state
+    basis_e1: tuple      # transverse basis of the isotropic incident wave (or None)
+    basis_e2: tuple
+    s_direction: tuple   # e1 of isotropic outgoing waves: normalize(N x k_t) or the incident e1
+    total_internal_reflection: object
+    normal: tuple
+    incident_isotropic: bool
+
+    def wave(self, side: str, slot: str) -> Wave:
+        return self.waves[SIDES.index(side) * 2 + SLOTS.index(slot)]
+
+
+def sheet_eigenvalue(med: MediumArrays, s, sigma: int):
+    """λ_σ(s) = 1/n_σ² for a unit wave normal ``s`` on sheet σ (+1 fast, −1 slow)."""
+    es = med.apply_eta(s)
+    g = cm.norm(cm.cross(s, med.b1)) * cm.norm(cm.cross(s, med.b2))
+    return 0.5 * (med.trace - cm.dot(s, es) + sigma * med.split * g)
+
+
+def phase_index(med: MediumArrays, s, sigma: int):
+    """Phase index n_σ of the wave with unit wave normal ``s`` on sheet σ."""
+    return dr.rsqrt(sheet_eigenvalue(med, s, sigma))
+
+
+def _sheet(med, kt, N, q, sigma, kt2):
+    """F_σ(q) = λ_σ|k|² − 1 and dF/dq on the line k = k_t + q N (``kt2`` = |k_t|², k_t ⊥ N)."""
+    k = cm.madd(kt, N, q)
+    ek = med.apply_eta(k)
+    k2 = dr.fma(q, q, kt2)
+    T = med.trace * k2 - cm.dot(k, ek)
+    dT = 2 * med.trace * q - 2 * cm.dot(N, ek)
+    if med.isotropic is True:
+        return 0.5 * T - 1, 0.5 * dT
+    x1 = cm.cross(k, med.b1)
+    x2 = cm.cross(k, med.b2)
+    g1 = cm.norm(x1)
+    g2 = cm.norm(x2)
+    y1 = cm.cross(N, med.b1)
+    y2 = cm.cross(N, med.b2)
+    dg1 = dr.select(g1 > 0, cm.dot(x1, y1) / dr.select(g1 > 0, g1, 1), 0)
+    dg2 = dr.select(g2 > 0, cm.dot(x2, y2) / dr.select(g2 > 0, g2, 1), 0)
+    F = 0.5 * (T + sigma * med.split * g1 * g2) - 1
+    dF = 0.5 * (dT + sigma * med.split * (dg1 * g2 + g1 * dg2))
+    return F, dF
+
+
+def _vertex(med, kt, N, sigma, kt2, settings):
+    """A point of (near-)minimal F_σ on the line: (q_v, F(q_v), curvature a_σ ≈ F''/2).
+
+    Starts from the vertex of the average sheet's quadratic ½T − 1 and takes secant
+    steps on F' (exact after one step for the quadratic sheets of isotropic and
+    uniaxial media). Near a binormal the sheets have a conical point where F_σ has
+    a kink, which defeats derivative steps; the points of the line closest to
+    each binormal are therefore candidates too, and the lowest F seen wins.
+    """
+    eN = med.apply_eta(N)
+    a = 0.5 * (med.trace - cm.dot(N, eN))
+    if med.isotropic is True:
+        q = 0 * a
+        F, _ = _sheet(med, kt, N, q, sigma, kt2)
+        return q, F, a
+    b = -cm.dot(N, med.apply_eta(kt))
+    q0 = -b / (2 * a)
+    F0, d0 = _sheet(med, kt, N, q0, sigma, kt2)
+    best_q, best_F = q0, F0
+    q1 = q0 - d0 / (2 * a)
+    curv = a
+    for _ in range(settings.split_iterations):
+        F1, d1 = _sheet(med, kt, N, q1, sigma, kt2)
+        better = F1 < best_F
+        best_q = dr.select(better, q1, best_q)
+        best_F = dr.select(better, F1, best_F)
+        dq = q1 - q0
+        # a secant over a step that rounding dominates says nothing: keep the last curvature
+        ok = dr.abs(dq) > 1e-4 * a
+        slope = dr.select(ok, (d1 - d0) / dr.select(ok, dq, 1), 2 * curv)
+        good = slope > 0.25 * a
+        slope = dr.select(good, slope, 2 * curv)
+        curv = 0.5 * slope
+        q0, d0 = q1, d1
+        q1 = q1 - d1 / slope
+    F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
+    better = F1 < best_F
+    best_q = dr.select(better, q1, best_q)
+    best_F = dr.select(better, F1, best_F)
+    if med.isotropic is not True:
+        for bn in (med.b1, med.b2):
+            nb = cm.cross(N, bn)
+            nb2 = cm.norm2(nb)
+            ok = nb2 > 1e-12
+            qc = -cm.dot(cm.cross(kt, bn), nb) / dr.select(ok, nb2, 1)
+            Fc, _ = _sheet(med, kt, N, qc, sigma, kt2)
+            better = ok & (Fc < best_F)
+            best_q = dr.select(better, qc, best_q)
+            best_F = dr.select(better, Fc, best_F)
+    return best_q, best_F, curv
+
+
+def _quartic(med, kt, N):
+    """Coefficients c4..c0 of the Booker quartic det(k k^T − |k|² I + epsilon) in q.
+
+    In the principal frame, det M = |k|² Σ ε_i k_i² − c₂|k|² + Σ (det ε / ε_i) k_i² + det ε
+    with c₂ = ε₁ε₂ + ε₁ε₃ + ε₂ε₃ (from det(A + k k^T) = det A + k^T adj(A) k).
+    """
+    eps = [1.0 / e for e in med.eta]
+    det = eps[0] * eps[1] * eps[2]
+    c2 = eps[0] * eps[1] + eps[0] * eps[2] + eps[1] * eps[2]
+    A0 = A1 = A2 = B0 = B1 = B2 = 0
+    for i in range(3):
+        ti = cm.dot(kt, med.axes[i])
+        ni = cm.dot(N, med.axes[i])
+        adj = det / eps[i]
+        A0 = A0 + eps[i] * ti * ti
+        A1 = A1 + 2 * eps[i] * ti * ni
+        A2 = A2 + eps[i] * ni * ni
+        B0 = B0 + adj * ti * ti
+        B1 = B1 + 2 * adj * ti * ni
+        B2 = B2 + adj * ni * ni
+    kt2 = cm.norm2(kt)
+    return (A2, A1, A0 + kt2 * A2 - c2 + B2, kt2 * A1 + B1, kt2 * A0 - c2 * kt2 + B0 + det)
+
+
+def _complex_newton_quartic(coef, q: C, iterations: int) -> C:
+    c4, c3, c2, c1, c0 = coef
+    for _ in range(iterations):
+        p = (((q * c4 + c3) * q + c2) * q + c1) * q + c0
+        dp = ((q * (4 * c4) + 3 * c3) * q + 2 * c2) * q + c1
+        ok = dp.abs2() > 0
+        step = p / dp
+        q = cselect_c(ok, q - step, q)
+    return q
+
+
+def cselect_c(mask, a, b):
+    return cm.cselect(mask, a, b)
+
+
+def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known_mask=None):
+    """Real root q of sheet σ on one side (+1: flux along +N, reflected; −1: along −N, transmitted).
+
+    ``known``: the incident wave's q where this is the incident wave's own sheet
+    (``known_mask`` per lane, or all lanes when None): the sheet then certainly
+    propagates on the reflected side too, and the reflected root starts from the
+    mirror image 2 q_v − q_in (exact for quadratic sheets).
+    Returns (q, propagating Bool).
+    """
+    q_v, F_v, curv = vertex
+    propagating = F_v < 0
+    q = q_v + side * dr.sqrt(dr.maximum(-F_v / curv, 0))
+    R = 2.0 * dr.rsqrt(med.eta[2]) + 1.0
+    lo = q_v if side > 0 else q_v - R
+    hi = q_v + R if side > 0 else q_v
+    deflate = None
+    if known is not None:
+        # The incident wave's own sheet: F(q_in) = 0 with F'(q_in) < 0, so the reflected root is
+        # the root of G(q) = F(q) / (q − q_in) above q_in, where G(q_in) = F'(q_in) < 0 < G(∞):
+        # a safe bracket that needs no vertex.
+        mask = known_mask if known_mask is not None else (propagating | True)
+        mirror = dr.maximum(2 * q_v - known, known)
+        q = dr.select(mask, mirror, q)
+        propagating = propagating | mask
+        lo = dr.select(mask, known, lo)
+        hi = dr.select(mask, known + R, hi)
+        deflate = (mask, known)
+    if med.isotropic is True:
+        return q, propagating
+    for _ in range(settings.newton_iterations):
+        F, dF = _sheet(med, kt, N, q, sigma, kt2)
+        if deflate is not None:
+            mask, q0 = deflate
+            d = q - q0
+            dok = d > 0
+            dd = dr.select(dok, d, 1)
+            G = F / dd
+            dG = (dF - G) / dd
+            # at q == q_in (exactly grazing or the first step) use G = F'(q_in)
+            G = dr.select(dok, G, dF)
+            F = dr.select(mask, G, F)
+            dF = dr.select(mask, dr.select(dok, dG, 1), dF)
+        below = F < 0  # inside the sheet
+        if side > 0:   # F increases with q on this side
+            lo = dr.select(below, q, lo)
+            hi = dr.select(below, hi, q)
+        else:          # F decreases with q
+            hi = dr.select(below, q, hi)
+            lo = dr.select(below, lo, q)
+        ok = dF != 0
+        q_new = q - F / dr.select(ok, dF, 1)
+        inside = ok & (q_new >= lo) & (q_new <= hi)
+        q = dr.select(inside, q_new, 0.5 * (lo + hi))
+    return q, propagating
+
+
+def _deflate2(coef, r1, r2):
+    """Quartic c4..c0 divided by (q − r1)(q − r2), real r1, r2: quadratic (d2, d1, d0)."""
+    c4, c3, c2, c1, _ = coef
+    b3 = c4
+    b2 = c3 + r1 * b3
+    b1 = c2 + r1 * b2
+    d2 = b3
+    d1 = b2 + r2 * d2
+    d0 = b1 + r2 * d1
+    return d2, d1, d0
+
+
+def _deflate_pair(coef, z: C):
+    """Quartic divided by (q − z)(q − conj z) = q² − 2 Re z q + |z|²: quadratic (d2, d1, d0)."""
+    c4, c3, c2, _, _ = coef
+    p = -2 * z.re
+    r = z.abs2()
+    d2 = c4
+    d1 = c3 - p * d2
+    d0 = c2 - p * d1 - r * d2
+    return d2, d1, d0
+
+
+def _quadratic_complex_root(d2, d1, d0, side):
+    """Root of d2 q² + d1 q + d0 with Im q·side > 0 (the decaying one), or the real one nearest."""
+    disc = d1 * d1 - 4 * d2 * d0
+    sq = dr.sqrt(dr.abs(disc))
+    re = -d1 / (2 * d2)
+    im = dr.select(disc < 0, side * sq / (2 * dr.abs(d2)), 0)
+    return C(re, im)
+
+
+def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None):
+    """The two sheets' q on one side: {σ: (q as C, propagating)}.
+
+    Evanescent q come from the Booker quartic deflated by the other sheet's two
+    real roots (when that sheet propagates), otherwise from complex Newton
+    iteration and deflation by the pair it finds. Deflation keeps a sheet's
+    evanescent root from converging onto the other sheet's real one.
+    """
+    vert = {sg: _vertex(med, kt, N, sg, kt2, settings) for sg in (+1, -1)}
+    real = {}
+    for sg in (+1, -1):
+        kn, km = known.get(sg, (None, None)) if known else (None, None)
+        real[sg] = _real_root(med, kt, N, sg, side, kt2, settings, vert[sg], kn, km)
+    out = {}
+    if med.isotropic is True:
+        for sg in (+1, -1):
+            q_v, F_v, curv = vert[sg]
+            q_ev = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
+            q, prop = real[sg]
+            out[sg] = (C(dr.select(prop, q, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, None)
+        return out
+    coef = _quartic(med, kt, N)
+    other_side = {}
+    for sg in (+1, -1):
+        q_o, _ = _real_root(med, kt, N, sg, -side, kt2, settings, vert[sg])
+        other_side[sg] = q_o
+    # both evanescent: one complex Newton solve, then deflation
+    q_v, F_v, curv = vert[+1]
+    guess_f = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
+    z = _complex_newton_quartic(coef, guess_f, settings.complex_newton_iterations)
+    z = C(z.re, dr.select(z.im * side > 0, z.im, -z.im))
+    w = _quadratic_complex_root(*_deflate_pair(coef, z), side)
+    for sg in (+1, -1):
+        q_v, F_v, curv = vert[sg]
+        guess = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
+        q_r, prop = real[sg]
+        o_prop = real[-sg][1]
+        d2, d1, d0 = _deflate2(coef, real[-sg][0], other_side[-sg])
+        defl = _quadratic_complex_root(d2, d1, d0, side)
+        q_ev = cm.cselect(o_prop, defl, z if sg > 0 else w)
+        if med.isotropic is not False:
+            q_ev = cm.cselect(med.isotropic, guess, q_ev)
+        # Real roots left after deflation although sheet σ looked evanescent: either the
+        # vertex search missed a shallow dip of sheet σ, or (strong biaxial media, near a
+        # conical point, near grazing) the other sheet crosses the line four times. Take the
+        # remaining root whose energy flows to this side, on whichever sheet vanishes there.
+        disc = d1 * d1 - 4 * d2 * d0
+        fix = ~prop & o_prop & (disc >= 0)
+        if med.isotropic is not False:
+            fix = fix & ~med.isotropic
+        sq = dr.sqrt(dr.maximum(disc, 0))
+        cand = []
+        for r in ((-d1 + sq) / (2 * d2), (-d1 - sq) / (2 * d2)):
+            Fs, dFs = _sheet(med, kt, N, r, sg, kt2)
+            Fo, dFo = _sheet(med, kt, N, r, -sg, kt2)
+            own = dr.abs(Fs) <= dr.abs(Fo)
+            slope = dr.select(own, dFs, dFo)
+            cand.append((r, own, slope * side > 0))
+        (r1, own1, up1), (r2, own2, up2) = cand
+        r = dr.select(up1, r1, r2)
+        own = dr.select(up1, own1, own2)
+        for _ in range(3):  # polish on the sheet it belongs to
+            Fs, dFs = _sheet(med, kt, N, r, sg, kt2)
+            Fo, dFo = _sheet(med, kt, N, r, -sg, kt2)
+            Fx = dr.select(own, Fs, Fo)
+            dFx = dr.select(own, dFs, dFo)
+            r = dr.select(dFx != 0, r - Fx / dr.select(dFx != 0, dFx, 1), r)
+        fix = fix & (up1 | up2)
+        q_r = dr.select(fix, r, q_r)
+        prop = prop | fix
+        flipped = fix & ~own
+        out[sg] = (C(dr.select(prop, q_r, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, flipped)
+    return out
+
+
+def _mode_field_real(med, k, sigma, u_ref, flipped=None):
+    """Unit E (real) for a propagating wave of sheet σ (−σ where ``flipped``) with real k."""
+    khat = cm.normalize(k)
+    u = cm.normalize(cm.madd(u_ref, khat, -cm.dot(khat, u_ref)))
+    v = cm.cross(khat, u)
+    if med.isotropic is True:
+        D = u if sigma > 0 else v
+    else:
+        eu = med.apply_eta(u)
+        ev = med.apply_eta(v)
+        Auu = cm.dot(u, eu)
+        Avv = cm.dot(v, ev)
+        Auv = cm.dot(u, ev)
+        phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
+        if med.isotropic is not False:
+            phi = dr.select(med.isotropic, 0, phi)
+        sn, cs = dr.sincos(phi)
+        D_fast = cm.add(cm.scale(u, cs), cm.scale(v, sn))
+        D_slow = cm.sub(cm.scale(v, cs), cm.scale(u, sn))
+        D = D_fast if sigma > 0 else D_slow
+        if flipped is not None:
+            D = cm.vselect(flipped, D_slow if sigma > 0 else D_fast, D)
+        if med.isotropic is not False:
+            D = cm.vselect(med.isotropic, u if sigma > 0 else v, D)
+    E = D if med.isotropic is True else cm.normalize(med.apply_eta(D))
+    return E
+
+
+def _mode_field_complex(med, k, sigma, u_ref):
+    """Unit complex E for an evanescent wave (complex k) of sheet σ."""
+    kk = cm.cv_dot(k, k)
+    # isotropic closed form: s = u_ref, p = (k x s)/n
+    s = cm.cv(u_ref)
+    n_iso = cm.csqrt(kk)
+    p = cm.cv_scale(cm.cv_cross(k, s), C(1 + 0 * kk.re) / n_iso)
+    E_iso = s if sigma > 0 else p
+    if med.isotropic is True:
+        return _cv_normalize(E_iso)
+    # null vector of M = k k^T - (k.k) I + epsilon, from cross products of its rows
+    eps_axes = med.axes
+    inv = [1.0 / e for e in med.eta]
+    rows = []
+    for i in range(3):
+        ei = [0.0, 0.0, 0.0]
+        ei[i] = 1.0
+        # epsilon e_i = sum_j eps_j a_j (a_j . e_i)
+        eps_col = [sum(inv[j] * eps_axes[j][i] * eps_axes[j][m] for j in range(3)) for m in range(3)]
+        row = tuple(k[i] * k[m] + C(eps_col[m]) - (kk if m == i else C(0 * kk.re)) for m in range(3))
+        rows.append(row)
+    cands = [cm.cv_cross(rows[0], rows[1]), cm.cv_cross(rows[1], rows[2]), cm.cv_cross(rows[2], rows[0])]
+    norms = [cm.cv_norm2(c) for c in cands]
+    best = cands[0]
+    bn = norms[0]
+    for c, nn in zip(cands[1:], norms[1:]):
+        take = nn > bn
+        best = cm.cv_select(take, c, best)
+        bn = dr.select(take, nn, bn)
+    E = _cv_normalize(best)
+    if med.isotropic is not False:
+        E = cm.cv_select(med.isotropic, _cv_normalize(E_iso), E)
+    return E
+
+
+def _cv_normalize(v):
+    n2 = cm.cv_norm2(v)
+    inv = dr.select(n2 > 0, dr.rsqrt(dr.select(n2 > 0, n2, 1)), 0)
+    return cm.cv_scale(v, inv)
+
+
+def _tangential(E, H, t1, t2):
+    return [cm.cv_dot_real(E, t1), cm.cv_dot_real(E, t2), cm.cv_dot_real(H, t1), cm.cv_dot_real(H, t2)]
+
+
+def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
+    k_re = cm.madd(kt, N, q.re)
+    k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
+    E_prop = cm.cv(_mode_field_real(med, k_re, sigma, u_ref, flipped))
+    E_ev = _mode_field_complex(med, k, sigma, u_ref)
+    E = cm.cv_select(prop, E_prop, E_ev)
+    H = cm.cv_cross(k, E)
+    S = cm.poynting(E, H)
+    flux = dr.select(prop, dr.abs(cm.dot(S, N)), 0)
+    return Wave(
+        side="reflected" if side > 0 else "transmitted",
+        slot="fast" if sigma > 0 else "slow",
+        propagating=prop,
+        q=q,
+        k=k,
+        E=E,
+        H=H,
+        flux=flux,
+        wave_normal=cm.normalize(k_re),
+        ray=cm.normalize(S),
+        n=cm.norm(k_re),
+        sheet=(sigma if flipped is None else dr.select(flipped, -sigma, sigma)),
+    )
+
+
+def _frame_tangent(N):
+    """A unit vector normal to N (deterministic, continuous away from its switch)."""
+    ax = dr.abs(N[0]) < 0.9
+    ref = cm.vselect(ax, (1.0 + 0 * N[0], 0 * N[0], 0 * N[0]), (0 * N[0], 1.0 + 0 * N[0], 0 * N[0]))
+    return cm.normalize(cm.madd(ref, N, -cm.dot(ref, N)))
+
+
+def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_normal, *,
+          e1=None, mode=None, settings: Settings | None = None) -> Solution:
+    """Solve the interface problem for every lane.
+
+    Parameters
+    ----------
+    P : crystalbox.jit.Precision
+    incident, transmitted : MediumArrays
+    normal : unit normal (3-tuple of Float), pointing **into the incident medium**
+    wave_normal : unit incident wave normal (``wave_normal · normal < 0``)
+    e1 : isotropic incidence only: unit transverse vector defining the incident
+         basis ``e1``, ``e2 = wave_normal × e1`` (default: the s direction)
+    mode : anisotropic incidence only: +1 (fast) or −1 (slow), a Python int or
+           an Int array of ±1 per lane
+    """
+    settings = settings or Settings.for_precision(P)
+    F = P.Float
+    N = tuple(x if isinstance(x, F) else F(x) for x in normal)
+    s_in = tuple(x if isinstance(x, F) else F(x) for x in wave_normal)
+    iso_in = incident.isotropic is True
+    if not iso_in and mode is None:
+        raise ValueError("an anisotropic incident medium needs mode=+1 (fast) or -1 (slow)")
+
+    # incident wave vector
+    if iso_in:
+        n_in = dr.rsqrt(incident.eta[0])
+    else:
+        lam_f = sheet_eigenvalue(incident, s_in, +1)
+        lam_s = sheet_eigenvalue(incident, s_in, -1)
+        sig = mode if isinstance(mode, int) else None
+        if sig is not None:
+            n_in = dr.rsqrt(lam_f if sig > 0 else lam_s)
+        else:
+            n_in = dr.rsqrt(dr.select(mode > 0, lam_f, lam_s))
+    k_in = cm.scale(s_in, n_in)
+    kt = cm.madd(k_in, N, -cm.dot(k_in, N))
+    kt2 = n_in * n_in * cm.norm2(cm.cross(s_in, N))  # |k_t|² without cancellation
+
+    # s direction (e1 of isotropic waves), with the incident e1 at normal incidence
+    sdir = cm.cross(N, kt)
+    s2 = cm.norm2(sdir)
+    if e1 is not None:
+        e1v = tuple(x if isinstance(x, F) else F(x) for x in e1)
+        fallback = cm.normalize(cm.madd(e1v, N, -cm.dot(e1v, N)))
+        fb_ok = cm.norm2(cm.madd(e1v, N, -cm.dot(e1v, N))) > 1e-20
+        fallback = cm.vselect(fb_ok, fallback, _frame_tangent(N))
+    else:
+        fallback = _frame_tangent(N)
+    tiny = 1e-30
+    u_ref = cm.vselect(s2 > tiny, cm.normalize(sdir), fallback)
+    t1 = u_ref
+    t2 = cm.cross(N, t1)
+
+    # incident basis states
+    if iso_in:
+        if e1 is None:
+            b1 = cm.normalize(cm.madd(u_ref, s_in, -cm.dot(u_ref, s_in)))
+        else:
+            b1 = cm.normalize(cm.madd(e1v, s_in, -cm.dot(e1v, s_in)))
+        b2 = cm.cross(s_in, b1)
+        E_inc = [cm.cv(b1), cm.cv(b2)]
+    else:
+        if isinstance(mode, int):
+            E_inc = [cm.cv(_mode_field_real(incident, k_in, mode, u_ref))]
+        else:
+            Ef = _mode_field_real(incident, k_in, +1, u_ref)
+            Es = _mode_field_real(incident, k_in, -1, u_ref)
+            E_inc = [cm.cv(cm.vselect(mode > 0, Ef, Es))]
+        b1 = b2 = None
+    kc_in = cm.cv(k_in)
+    H_inc = [cm.cv_cross(kc_in, E) for E in E_inc]
+    S_inc = cm.poynting(E_inc[0], H_inc[0])
+    inc_normal_flux = cm.dot(S_inc, N)
+    inc_flux = dr.abs(inc_normal_flux)
+    inc_flux = dr.maximum(inc_flux, 1e-300 if P.name == "float64" else 1e-37)
+
+    # outgoing waves
+    waves = []
+    q_in = cm.dot(k_in, N)
+    known = {}
+    for sigma in (+1, -1):
+        if iso_in or (isinstance(mode, int) and mode == sigma):
+            known[sigma] = (q_in, None)     # the incident wave's sheet in every lane
+        elif not isinstance(mode, int):
+            known[sigma] = (q_in, (mode > 0) if sigma > 0 else (mode < 0))
+    for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
+        qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn)
+        for sigma in (+1, -1):
+            waves.append(_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]))
+
+    # boundary conditions: [psi_rf, psi_rs, -psi_tf, -psi_ts] x = -psi_inc
+    cols = []
+    for i, w in enumerate(waves):
+        psi = _tangential(w.E, w.H, t1, t2)
+        cols.append(psi if i < 2 else [-p for p in psi])
+    A = [[cols[c][r] for c in range(4)] for r in range(4)]
+    B = [[-_tangential(E, H, t1, t2)[r] for E, H in zip(E_inc, H_inc)] for r in range(4)]
+    X = cm.solve_complex(A, B)
+    scale_amp = []
+    for i, w in enumerate(waves):
+        w.amplitudes = [X[i][b] for b in range(len(E_inc))]
+
+    # share the cross term of each side's pair (see module docstring)
+    for side_idx in range(2):
+        wf, ws = waves[2 * side_idx], waves[2 * side_idx + 1]
+        both = wf.propagating & ws.propagating
+        if side_idx == 0:
+            both = both & ~_as_bool(incident.isotropic, both)
+        else:
+            both = both & ~_as_bool(transmitted.isotropic, both)
+        Xc = cm.cross_flux(wf.E, wf.H, ws.E, ws.H, N)
+        sgn = 1.0 if side_idx == 0 else -1.0
+        Xc = C(dr.select(both, Xc.re * sgn, 0), dr.select(both, Xc.im * sgn, 0))
+        wf.power_cross = Xc
+        ws.power_cross = Xc
+
+    # cross terms of each reflected wave with the incident wave (zero for exact eigenmodes of
+    # distinct q; they matter near grazing incidence, where the two q approach each other)
+    # (isotropic incident media: exactly zero, so skipped; evaluating it would only add rounding)
+    for w in waves[:2] if not iso_in else ():
+        w.incident_cross = []
+        use = w.propagating & ~_as_bool(incident.isotropic, w.propagating)
+        for E, H in zip(E_inc, H_inc):
+            Xi = cm.cross_flux(w.E, w.H, E, H, N)
+            w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
+
+    tir = ~(waves[2].propagating | waves[3].propagating)
+    return Solution(waves=waves, incident_flux=inc_flux, incident_ray=cm.normalize(S_inc),
+                    valid=inc_normal_flux < 0, incident_k=k_in, incident_E=E_inc,
+                    basis_e1=b1, basis_e2=b2, s_direction=u_ref, total_internal_reflection=tir,
+                    normal=N, incident_isotropic=iso_in)
+
+
+def _as_bool(flag, like):
+    if flag is True:
+        return like | True
+    if flag is False:
+        return like & False
+    return flag
+
+
+# ----------------------------------------------------------------------------- derived quantities
+
+
+def incident_coherency(stokes):
+    """2×2 coherency J_bc = <E_b E_c*> from Stokes (S0..S3) on (e1, e2)."""
+    S0, S1, S2, S3 = stokes
+    return [[C(0.5 * (S0 + S1)), C(0.5 * S2, -0.5 * S3)],
+            [C(0.5 * S2, 0.5 * S3), C(0.5 * (S0 - S1))]]
+
+
+def _quad(a, J, b):
+    """sum_bc a_b J_bc conj(b_c)"""
+    acc = None
+    for i in range(len(a)):
+        for j in range(len(b)):
+            t = a[i] * J[i][j] * b[j].conj()
+            acc = t if acc is None else acc + t
+    return acc
+
+
+def power(sol: Solution, wave: Wave, stokes=None):
+    """Power of one wave slot (fraction of the incident flux, times S0 for isotropic incidence).
+
+    ``stokes``: the incident Stokes vector (isotropic incidence) or None
+    (anisotropic incidence: the incident mode with unit power).
+    """
+    J = incident_coherency(stokes) if stokes is not None else [[C(1.0 + 0 * sol.incident_flux)]]
+    if stokes is None and len(wave.amplitudes) == 2:
+        raise ValueError("isotropic incidence needs the incident Stokes vector")
+    ratio = wave.flux / sol.incident_flux
+    p = _quad(wave.amplitudes, J, wave.amplitudes).re * ratio
+    # the pair's cross-term share
+    i = sol.waves.index(wave)
+    other = sol.waves[i ^ 1]
+    cross = _quad(sol.waves[i & ~1].amplitudes, J, sol.waves[(i & ~1) + 1].amplitudes)
+    p = p + 0.5 * (cross * wave.power_cross).re / sol.incident_flux
+    if wave.incident_cross:
+        acc = None
+        for c, Xc in enumerate(wave.incident_cross):
+            t = None
+            for b, a in enumerate(wave.amplitudes):
+                u = a * J[b][c]
+                t = u if t is None else t + u
+            u = (t * Xc).re
+            acc = u if acc is None else acc + u
+        p = p + acc / sol.incident_flux
+    return dr.select(wave.propagating, p, 0) + 0 * other.flux
+
+
+def power_row(sol: Solution, wave: Wave):
+    """4-vector w with power(wave) = w · S_in for isotropic incidence (linear in the Stokes vector)."""
+    rows = []
+    for j in range(4):
+        e = [0.0, 0.0, 0.0, 0.0]
+        e[j] = 1.0
+        S = tuple(0 * sol.incident_flux + x for x in e)
+        rows.append(power(sol, wave, S))
+    return rows
+
+
+def iso_jones(sol: Solution, side: str):
+    """Jones matrix T (rows s, p of the outgoing isotropic wave; columns: incident basis states).
+
+    Scaled so that |T E|² is the power: entries are amplitudes × sqrt(flux ratio).
+    """
+    wf, ws = sol.wave(side, "fast"), sol.wave(side, "slow")
+    f = dr.sqrt(wf.flux / sol.incident_flux)
+    return [[a * f for a in wf.amplitudes], [a * f for a in ws.amplitudes]]
+
+
+def _stokes_from_coherency(J):
+    """Stokes on (e1, e2) from J_ij = <E_i E_j*>."""
+    S0 = J[0][0].re + J[1][1].re
+    S1 = J[0][0].re - J[1][1].re
+    S2 = 2 * J[0][1].re
+    S3 = -2 * J[0][1].im
+    return (S0, S1, S2, S3)
+
+
+def iso_stokes(sol: Solution, side: str, stokes=None):
+    """Outgoing Stokes vector (S0 = power) of the isotropic wave on ``side``.
+
+    Basis: e1 = ``sol.s_direction``, e2 = wave_normal × e1.
+    """
+    T = iso_jones(sol, side)
+    Jin = incident_coherency(stokes) if stokes is not None else [[C(1.0 + 0 * sol.incident_flux)]]
+    Jout = [[_quad(T[i], Jin, T[j]) for j in range(2)] for i in range(2)]
+    return _stokes_from_coherency(Jout)
+
+
+def iso_mueller(sol: Solution, side: str):
+    """4×4 Mueller matrix (list of rows) from the incident Stokes (on e1, e2) to the outgoing one."""
+    cols = []
+    for j in range(4):
+        e = [0.0, 0.0, 0.0, 0.0]
+        e[j] = 1.0
+        cols.append(iso_stokes(sol, side, tuple(0 * sol.incident_flux + x for x in e)))
+    return [[cols[j][i] for j in range(4)] for i in range(4)]
+
+
+def mode_stokes_out(sol: Solution, side: str):
+    """Anisotropic incidence into an isotropic wave: outgoing Stokes for unit incident power."""
+    return iso_stokes(sol, side, None)
