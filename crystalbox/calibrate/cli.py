@@ -1,0 +1,99 @@
+"""CLI verbs of the calibrate room: ``simulate-photo`` and ``calibrate``."""
+from __future__ import annotations
+
+import argparse
+
+
+def _simulate(args) -> int:
+    from ..errors import UserError
+    from .simulate import PhotoSettings, photo_scene_from, simulate_shots, write_shots
+
+    overrides = {}
+    for item in args.set or []:
+        if "=" not in item:
+            raise UserError(f"--set expects NAME=VALUE, got {item!r}", field="--set")
+        k, v = item.split("=", 1)
+        overrides[k.strip()] = v.strip()
+    if args.size:
+        try:
+            w, h = (int(x) for x in args.size.lower().split("x"))
+        except ValueError:
+            raise UserError(f"--size expects WxH, got {args.size!r}", field="--size") from None
+        overrides.setdefault("width", str(w))
+        overrides.setdefault("height", str(h))
+    if args.camera_model:
+        overrides["camera_model"] = args.camera_model
+    if args.illuminant:
+        overrides["illuminant"] = args.illuminant
+    if args.no_noise:
+        overrides["noise"] = "false"
+    st = PhotoSettings().with_overrides(overrides)
+    st.validate()
+    scene = photo_scene_from(args.scene, width=st.width, height=st.height)
+    shots = simulate_shots(scene, seed=args.seed, settings=st)
+    truth = write_shots(shots, args.output, scene_file=args.scene)
+    print(f"wrote {', '.join(sorted(v['path'] for v in truth['files'].values()))} and "
+          f"truth.json to {args.output}")
+    if shots["crystal"] is None:
+        print(f"crystal shot: {truth['crystal_shot']}")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from .core import calibrate, write_calibration
+
+    res = calibrate(args.white, args.bare, args.scene, decode=args.decode,
+                    inner_fraction=args.inner_fraction)
+    out = write_calibration(res, args.output, px_per_mm=args.px_per_mm, force=args.force)
+    wb = res["white_balance"]["neutral_camera_rgb"]
+    spread = res["cells"]["stderr"].max()
+    print(f"white balance (camera neutral, G = 1): R {wb[0]:.4f} B {wb[2]:.4f}")
+    print(f"{res['layout'].rows} x {res['layout'].cols} cells measured "
+          f"({res['detection']['px_per_cell']:.1f} px per cell, largest standard error "
+          f"{spread:.4f}); colour matrix: {res['camera_to_xyz']['source']}")
+    print(f"wrote texture.exr, cells.json, white_balance.json, camera_to_xyz.json, "
+          f"calibration.json, scene.toml to {out}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate-photo",
+        help="simulate the white-sheet, bare-texture and crystal RAW shots of a scene",
+        description="Write white.dng, bare.dng (and crystal.dng when a crystal renderer is "
+                    "available) and truth.json: a simulated camera (real spectral "
+                    "sensitivities, lamp, printed inks, Bayer mosaic, noise, vignetting, "
+                    "distortion, defocus, a pose near the scene's). See docs/calibrate.md.")
+    p.add_argument("scene", help="scene file (TOML) with a [texture] table")
+    p.add_argument("-o", "--output", required=True, help="output directory")
+    p.add_argument("--seed", type=int, default=0, help="random seed (noise, pose jitter)")
+    p.add_argument("--size", help="image size WxH in pixels (default 1200x800)")
+    p.add_argument("--camera-model", help="camera sensitivities: 'Nikon 5100 (NPL)', "
+                   "'Sigma SDMerill (NPL)' or 'synthetic-rggb'")
+    p.add_argument("--illuminant", help="lamp spectrum: A (tungsten, default), D65, FL11, "
+                   "LED-B3, blackbody:T, ...")
+    p.add_argument("--no-noise", action="store_true", help="no shot or read noise")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="any simulator setting (repeatable), e.g. --set vignetting=0.2 "
+                        "--set distortion=-0.05,0.01,0,0,0; names in docs/calibrate.md")
+    p.set_defaults(func=_simulate)
+
+    c = subparsers.add_parser(
+        "calibrate",
+        help="recolour the scene's virtual texture from RAW photos of the printed texture",
+        description="White balance and flat field from the white-sheet photo, find and "
+                    "rectify the texture in the bare photo, measure every cell, and write the "
+                    "recoloured texture, the cell colours, the white balance, the camera-to-XYZ "
+                    "matrix and a scene file pointing at the new texture.")
+    c.add_argument("--white", required=True, help="RAW (or linear 16-bit TIFF) of the white sheet")
+    c.add_argument("--bare", required=True, help="RAW (or linear TIFF) of the bare texture")
+    c.add_argument("--scene", required=True, help="the scene file (its [texture] layout)")
+    c.add_argument("-o", "--output", required=True, help="output directory (created)")
+    c.add_argument("--decode", choices=("superpixel", "libraw"), default="superpixel",
+                   help="RAW decode: 2x2 superpixels (exact, default) or LibRaw's demosaic")
+    c.add_argument("--inner-fraction", type=float, default=0.6,
+                   help="side of the measured inner part of a cell, as a fraction (0.6)")
+    c.add_argument("--px-per-mm", type=float, default=4.0,
+                   help="resolution of the written texture.exr (default 4 px/mm)")
+    c.add_argument("--force", action="store_true", help="replace an existing output directory")
+    c.set_defaults(func=_calibrate)

@@ -1,0 +1,195 @@
+"""Spectra for the photo simulator: lamps, camera sensitivities, paper, printed inks.
+
+Everything is sampled on one wavelength grid, :data:`WAVELENGTHS` (380-780 nm, 5 nm);
+integrals are Riemann sums on it (``sum(f * g) * 5 nm``), the same rule everywhere, so
+ratios (white balance, reflectance relative to the white sheet) are exact on the grid.
+
+Sources
+-------
+* Illuminants: CIE tables shipped by colour-science (``colour.SDS_ILLUMINANTS``): ``A``
+  (tungsten, 2856 K), ``D65``, ``D50``, ``FL2``, ``FL11``, ``LED-B3``, ...; plus
+  ``"blackbody:T"`` (Planck's law at T kelvin).
+* Camera sensitivities: the measured NPL sets in colour-science
+  (``colour.MSDS_CAMERA_SENSITIVITIES``: ``"Nikon 5100 (NPL)"``, ``"Sigma SDMerill
+  (NPL)"``), and ``"synthetic-rggb"``, a smooth three-Gaussian model of a Bayer CMOS
+  (peaks 600/535/460 nm, with a secondary red lobe in the blue as real sensors have),
+  stated as synthetic.
+* CIE 1931 2° observer for XYZ.
+* Paper and inks: a *model*, not a measurement (see :func:`print_reflectance`). The print
+  is made subtractively: cyan, magenta, yellow (and black) ink layers over the paper, a
+  Beer-Lambert two-pass transmission ``rho(λ) = rho_paper(λ) Π_i T_i(λ)^(2 a_i)`` with the
+  ink amounts ``a_i`` from a naive printer conversion of the sRGB value. Its spectra are
+  therefore smooth band-stops, unlike the renderer's RGB upsampling, and its gamut is
+  limited (saturated sRGB primaries come out duller), which is exactly the difference
+  between virtual and printed texture the paper describes (§4.3.3, Fig. 13).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+#: The simulator's wavelength grid (nm).
+WAVELENGTHS = np.arange(380.0, 781.0, 5.0)
+DLAMBDA = 5.0
+
+CAMERAS = ("Nikon 5100 (NPL)", "Sigma SDMerill (NPL)", "synthetic-rggb")
+ILLUMINANTS = ("A", "D65", "D50", "FL2", "FL11", "LED-B3", "blackbody:T")
+
+
+def _align(sd_or_msds) -> np.ndarray:
+    """Values of a colour-science (multi) spectral distribution on :data:`WAVELENGTHS`.
+
+    Linear interpolation inside its domain, zero outside it.
+    """
+    wl = np.asarray(sd_or_msds.wavelengths, dtype=float)
+    vals = np.asarray(sd_or_msds.values, dtype=float)
+    if vals.ndim == 1:
+        vals = vals[:, None]
+    out = np.stack([np.interp(WAVELENGTHS, wl, vals[:, k], left=0.0, right=0.0)
+                    for k in range(vals.shape[1])], axis=-1)
+    return out
+
+
+@lru_cache(maxsize=None)
+def _illuminant_cached(name: str) -> np.ndarray:
+    if name.startswith("blackbody:"):
+        T = float(name.split(":", 1)[1])
+        lam = WAVELENGTHS * 1e-9
+        h, c, k = 6.62607015e-34, 2.99792458e8, 1.380649e-23
+        spd = 1.0 / (lam ** 5 * (np.exp(h * c / (lam * k * T)) - 1.0))
+    else:
+        import colour
+
+        if name not in colour.SDS_ILLUMINANTS:
+            raise KeyError(name)
+        spd = _align(colour.SDS_ILLUMINANTS[name])[:, 0]
+    spd = spd / spd[WAVELENGTHS == 560.0][0]  # relative, 1 at 560 nm
+    spd.setflags(write=False)
+    return spd
+
+
+def illuminant(name: str) -> np.ndarray:
+    """Relative spectral power of a lamp on :data:`WAVELENGTHS` (1 at 560 nm)."""
+    return _illuminant_cached(name)
+
+
+@lru_cache(maxsize=None)
+def _camera_cached(name: str) -> np.ndarray:
+    if name == "synthetic-rggb":
+        lam = WAVELENGTHS
+
+        def g(mu, sig):
+            return np.exp(-0.5 * ((lam - mu) / sig) ** 2)
+
+        r = g(600, 32) + 0.08 * g(445, 25)
+        gr = g(535, 38)
+        b = g(460, 30) + 0.03 * g(600, 40)
+        s = np.stack([r, gr, b], axis=-1)
+        # an IR-cut filter edge: the sensor sees nothing much beyond ~680 nm
+        s *= (1.0 / (1.0 + np.exp((lam - 670.0) / 8.0)))[:, None]
+    else:
+        import colour
+
+        if name not in colour.MSDS_CAMERA_SENSITIVITIES:
+            raise KeyError(name)
+        s = _align(colour.MSDS_CAMERA_SENSITIVITIES[name])
+    s = s / s.max()
+    s.setflags(write=False)
+    return s
+
+
+def camera_sensitivities(name: str) -> np.ndarray:
+    """(n_wavelengths, 3) relative spectral sensitivities (R, G, B) of a camera, max 1."""
+    return _camera_cached(name)
+
+
+@lru_cache(maxsize=None)
+def cie_cmfs() -> np.ndarray:
+    """(n_wavelengths, 3) CIE 1931 2° colour-matching functions x̄, ȳ, z̄."""
+    import colour
+
+    cmfs = _align(colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"])
+    cmfs.setflags(write=False)
+    return cmfs
+
+
+def integrate(spectra: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``∫ spectra(λ) weights_k(λ) dλ`` on the grid: (..., n_wl) x (n_wl, K) -> (..., K)."""
+    return np.tensordot(spectra, weights, axes=([-1], [0])) * DLAMBDA
+
+
+# -- paper and ink ----------------------------------------------------------------------
+def paper_reflectance(whiteness: float = 0.88, brightener: float = 0.04) -> np.ndarray:
+    """Diffuse reflectance of an office paper: ~``whiteness`` across the visible, falling
+    below ~420 nm (lignin/rosin absorption), with a small bump near 440 nm from optical
+    brighteners (fluorescence treated as reflectance, so it does not depend on the lamp's
+    UV -- a simplification).
+    """
+    lam = WAVELENGTHS
+    fall = 1.0 / (1.0 + np.exp(-(lam - 405.0) / 9.0))
+    bump = brightener * np.exp(-0.5 * ((lam - 445.0) / 18.0) ** 2)
+    rho = whiteness * (0.55 + 0.45 * fall) + bump
+    return np.clip(rho, 0.0, 1.0)
+
+
+def _band_stop(center, width, depth, floor=0.0):
+    """Transmittance of one ink layer: a smooth dip of optical density ``depth``."""
+    lam = WAVELENGTHS
+    if isinstance(center, tuple):  # a broad plateau between two edges (lo, hi)
+        lo, hi = center
+        prof = 1.0 / (1.0 + np.exp(-(lam - lo) / width)) * 1.0 / (1.0 + np.exp((lam - hi) / width))
+    else:
+        prof = np.exp(-0.5 * ((lam - center) / width) ** 2)
+    density = depth * prof + floor
+    return 10.0 ** (-density)
+
+
+@lru_cache(maxsize=None)
+def ink_transmittances() -> dict:
+    """One-pass transmittance of a full layer of each process ink (C, M, Y, K).
+
+    Cyan absorbs red (600-700 nm), magenta green (~540 nm), yellow blue (~440 nm), each
+    with the unwanted side absorptions real inks have; black is a near-neutral density.
+    """
+    t = {
+        "C": _band_stop((585.0, 760.0), 18.0, 0.85) * _band_stop(470.0, 40.0, 0.05),
+        "M": _band_stop(540.0, 38.0, 0.75) * _band_stop(430.0, 30.0, 0.08),
+        "Y": _band_stop((360.0, 490.0), 12.0, 0.70) * _band_stop(540.0, 30.0, 0.03),
+        "K": _band_stop(550.0, 400.0, 0.65, floor=0.05),
+    }
+    for v in t.values():
+        v.setflags(write=False)
+    return t
+
+
+def print_reflectance(linear_rgb, *, paper: np.ndarray | None = None, gcr: float = 0.5,
+                      dot_gain: float = 1.15) -> np.ndarray:
+    """Reflectance spectra of printed cells with the given *intended* linear sRGB colours.
+
+    The printer's naive conversion: the sRGB-encoded value ``e`` gives ink amounts
+    ``c, m, y = (1 - e)``; grey component replacement moves ``gcr * min(c, m, y)`` into
+    black; ``dot_gain`` > 1 darkens mid-tones (``a -> a^(1/dot_gain)``). Then the
+    two-pass Beer-Lambert model ``rho = rho_paper * Π_i T_i^(2 a_i)``.
+
+    Parameters
+    ----------
+    linear_rgb : (..., 3) intended linear sRGB in [0, 1].
+
+    Returns
+    -------
+    (..., n_wavelengths) reflectance in [0, 1].
+    """
+    from ..scenes.texture import srgb_encode
+
+    rgb = np.clip(np.asarray(linear_rgb, dtype=float), 0.0, 1.0)
+    enc = srgb_encode(rgb)
+    cmy = 1.0 - enc
+    k = gcr * cmy.min(axis=-1, keepdims=True)
+    cmy = cmy - k
+    amounts = np.concatenate([cmy, k], axis=-1) ** (1.0 / dot_gain)
+    paper = paper_reflectance() if paper is None else np.asarray(paper, dtype=float)
+    t = ink_transmittances()
+    log_t = np.stack([np.log(t[n]) for n in "CMYK"], axis=0)  # (4, n_wl)
+    rho = paper * np.exp(2.0 * amounts @ log_t)
+    return np.clip(rho, 0.0, 1.0)
