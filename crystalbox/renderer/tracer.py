@@ -192,8 +192,7 @@ class Tracer:
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
         wl, wlw = self.spectral.sample(rng.next_float32())
-        if self.dispersive:
-            wlw = mi.UnpolarizedSpectrum(wlw[0] * sp.LANES, 0.0, 0.0, 0.0)
+        wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
 
         film = [dr.zeros(mi.Float, W * H) for _ in CHANNELS]
         st = {
@@ -202,6 +201,7 @@ class Tracer:
             "med": dr.zeros(mi.UInt32, n), "mode": dr.zeros(mi.Int32, n) + 1,
             "active": mi.Bool(valid), "pix": pix, "rng": rng, "wl": wl, "wlw": wlw,
             "tp": mi.UnpolarizedSpectrum(1.0) + 0 * px,
+            "hero": dr.full(mi.Bool, False, n),  # True once a dispersive interface fixed lane 0
         }
         self._eval(st)
         t0 = time.perf_counter()
@@ -238,7 +238,7 @@ class Tracer:
         import drjit as dr
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
-                st["active"], st["rng"], st["tp"])
+                st["active"], st["rng"], st["tp"], st["wlw"], st["hero"])
 
     def _splat(self, film, st, Le, mask):
         import drjit as dr
@@ -415,5 +415,13 @@ class Tracer:
             for c in range(4):
                 s(st["M"][r][c], newM[r][c])
         dr.scatter(st["active"], alive, ids)
+        if self.dispersive and (self.media[a].material.dispersive or self.media[b].material.dispersive):
+            # a dispersive interface: only the hero wavelength (lane 0) follows this path
+            hero = dr.gather(mi.Bool, st["hero"], ids)
+            wlw = _gather(mi.UnpolarizedSpectrum, st["wlw"], ids)
+            w0 = dr.select(hero, wlw[0], wlw[0] * sp.LANES)
+            z = lambda k: dr.select(hero, wlw[k], 0.0)  # noqa: E731
+            _scatter(st["wlw"], mi.UnpolarizedSpectrum(w0, z(1), z(2), z(3)), ids)
+            dr.scatter(st["hero"], True, ids)
         dr.scatter(st["rng"].state, rng.state, ids)
         dr.scatter(st["rng"].inc, rng.inc, ids)
