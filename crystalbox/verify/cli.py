@@ -1,0 +1,185 @@
+"""``crystalbox verify`` (the numerical suite) and ``crystalbox interface`` (the bundled model).
+
+``crystalbox verify [--model CMD] [--json FILE] [--timeout S] [--cases N]`` runs the
+suite of :mod:`crystalbox.verify.numerical` against a local model that speaks the
+interface protocol (default: the bundled one, ``python -m crystalbox interface``),
+prints a table and exits 1 when a test fails. ``--visual`` is reserved for the visual
+tests of the paper's section 4 (not available yet).
+"""
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from ..errors import UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "verify", help="run the paper's numerical tests against a local model",
+        description="Run the numerical test suite (Debelov & Kozlov, section 3, plus energy conservation "
+                    "and the hard cases) against a local model speaking the interface protocol "
+                    "(docs/interface-protocol.md). Exit status 1 when a test fails.")
+    p.add_argument("--model", metavar="CMD", default=None,
+                   help="command that starts the model (shell-split); default: the bundled "
+                        "'python -m crystalbox interface'")
+    p.add_argument("--json", metavar="FILE", default=None, help="also write the results as JSON to FILE")
+    p.add_argument("--timeout", metavar="S", type=float, default=10.0,
+                   help="seconds to wait for each answer (default 10)")
+    p.add_argument("--startup-timeout", metavar="S", type=float, default=60.0,
+                   help="extra seconds for the first answer of a fresh model process (default 60)")
+    p.add_argument("--cases", metavar="N", type=int, default=20000,
+                   help="random cases for energy conservation (default 20000; the issue's full size is 1000000)")
+    p.add_argument("--full", action="store_true", help="the full-size run: --cases 1000000")
+    p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
+    p.add_argument("--only", metavar="PATTERN", action="append", default=None,
+                   help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")
+    p.add_argument("--list", action="store_true", help="list the tests and exit")
+    p.add_argument("--quiet", action="store_true", help="print only failing tests and the summary")
+    p.add_argument("--visual", action="store_true", help="the visual tests of section 4 (not available yet)")
+    p.set_defaults(func=run_verify)
+    import importlib
+
+    try:
+        server = importlib.import_module(f"{__package__}.server")
+    except ModuleNotFoundError as exc:  # the bundled model's server is not there yet
+        if exc.name != f"{__package__}.server":
+            raise
+        return
+    server.register_interface(subparsers)
+
+
+def _fmt_err(x: float) -> str:
+    if not math.isfinite(x):
+        return "inf"
+    return f"{x:.2e}" if x else "0"
+
+
+def format_table(results, *, quiet=False) -> str:
+    rows = [("test", "section", "statement", "tolerance", "worst error", "verdict")]
+    for r in results:
+        if quiet and r.passed:
+            continue
+        o = r.outcome
+        stmt = r.check.statement
+        if len(stmt) > 72:
+            stmt = stmt[:69] + "..."
+        tol = f"{r.check.tolerance:g}" + (f" {r.check.unit}" if r.check.unit else "")
+        rows.append((r.check.id, r.check.section, stmt, tol, _fmt_err(o.worst),
+                     "pass" if r.passed else "FAIL"))
+    widths = [max(len(row[i]) for row in rows) for i in range(6)]
+    lines = []
+    for j, row in enumerate(rows):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+        if j == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    details = []
+    for r in results:
+        o = r.outcome
+        if not r.passed:
+            where = f" (worst case {o.worst_case})" if o.worst_case else ""
+            details.append(f"  {r.check.id}: {o.failures} of {o.cases} cases over tolerance{where}"
+                           + (f"; {o.message}" if o.message else ""))
+        elif o.message and not quiet:
+            details.append(f"  {r.check.id}: {o.message[6:] if o.message.startswith('note: ') else o.message}")
+    if details:
+        lines += ["", "details:"] + details
+    return "\n".join(lines)
+
+
+def _suite_hash() -> str:
+    """Hash of the suite's own source: the 'input' that fixes every request and expected value."""
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for name in ("numerical.py", "closed_forms.py", "batch.py", "protocol.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def run_verify(args) -> int:
+    from .. import __version__
+    from . import numerical
+    from .protocol import ModelFailure, ModelSession, split_command
+
+    if args.visual:
+        print("crystalbox verify: the visual tests (--visual, section 4 of the paper) are not available yet",
+              file=sys.stderr)
+        return 2
+    if args.list:
+        for cs, ch in numerical.catalogue():
+            print(f"{ch.id:28s} {ch.section:12s} tol {ch.tolerance:<8g} {ch.statement}")
+        return 0
+    cases = 1_000_000 if args.full else args.cases
+    if cases < 1:
+        raise UserError("expected a positive number of cases", field="--cases")
+    if not (args.timeout > 0) or not (args.startup_timeout >= 0):
+        raise UserError("expected a positive number of seconds", field="--timeout")
+    argv = split_command(args.model)
+    patterns = args.only
+
+    def select(check_id):
+        return patterns is None or any(fnmatch.fnmatchcase(check_id, p) for p in patterns)
+
+    if patterns and not any(select(ch.id) for _, ch in numerical.catalogue()):
+        raise UserError(f"no test matches {', '.join(patterns)} (see 'crystalbox verify --list')", field="--only")
+    cfg = numerical.Config(cases=cases, seed=args.seed)
+    session = ModelSession(argv, timeout=args.timeout, startup_timeout=args.startup_timeout)
+    print(f"crystalbox verify: model {session.command}", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        # fail early and clearly when the command cannot even be started
+        try:
+            session._process()
+        except ModelFailure as exc:
+            if exc.kind == "start":
+                raise UserError(str(exc.message), field="--model") from None
+            raise
+        results = numerical.run_suite(session, cfg, select=select,
+                                      progress=None if args.quiet else (lambda m: print("  " + m, file=sys.stderr)))
+    finally:
+        session.close()
+    elapsed = time.perf_counter() - t0
+    failed = [r for r in results if not r.passed]
+    print(format_table(results, quiet=args.quiet))
+    rate = session.timing.requests / session.timing.seconds if session.timing.seconds else 0.0
+    print(f"\n{len(results) - len(failed)} of {len(results)} tests pass; {session.timing.requests} requests "
+          f"in {elapsed:.1f} s ({rate:,.0f} answers/s through the protocol), model started {session.starts} "
+          f"time(s)" + (f"; {len(session.failures)} model failure(s)" if session.failures else ""))
+    if args.json:
+        doc = {
+            "crystalbox_version": __version__,
+            "suite_sha256": _suite_hash(),
+            "model": session.command,
+            "settings": {"cases": cases, "seed": args.seed, "timeout_s": args.timeout,
+                         "startup_timeout_s": args.startup_timeout, "only": patterns},
+            "python": platform.python_version(),
+            "elapsed_s": round(elapsed, 3),
+            "requests": session.timing.requests,
+            "model_starts": session.starts,
+            "model_failures": session.failures,
+            "passed": not failed,
+            "tests": [r.as_dict() for r in results],
+        }
+        path = Path(args.json)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        try:
+            tmp.write_text(json.dumps(doc, indent=2) + "\n")
+            os.replace(tmp, path)
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            raise UserError(f"cannot write the results: {exc.strerror}", file=str(path), field="--json") from None
+    return 1 if failed else 0
+
+
+def main(argv=None) -> int:  # ``python -m crystalbox.verify``
+    from ..cli import main as cli_main
+
+    return cli_main(["verify", *(argv if argv is not None else sys.argv[1:])])

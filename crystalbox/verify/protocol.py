@@ -1,0 +1,291 @@
+"""Client side of the interface protocol (docs/interface-protocol.md, version 1).
+
+A *model* is any executable that reads JSON-lines requests on stdin and writes one
+JSON-lines response per request, in order, on stdout. :class:`ModelProcess` starts one,
+pipelines a batch of requests through it (a writer thread feeds stdin while the caller
+reads stdout, so neither pipe can fill up and deadlock) and checks every answer:
+
+* each response must arrive within ``timeout`` seconds of the previous one (the first
+  one of a fresh process gets ``startup_timeout`` more, for imports and JIT compiles);
+* it must be one JSON object per line with the request's ``id``.
+
+Anything else raises :class:`ModelFailure` with a ``kind`` (``crash``, ``timeout``,
+``garbage``, ``wrong_id``, ``start``) and a message for people; the process is then
+killed, and :class:`ModelSession` starts a fresh one for the next batch, so one broken
+answer fails one test and the run goes on.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import queue
+import shlex
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+
+from ..errors import UserError
+
+_EOF = object()
+
+
+def default_model_command() -> list[str]:
+    """The bundled local model: ``python -m crystalbox interface`` with this interpreter."""
+    return [sys.executable, "-m", "crystalbox", "interface"]
+
+
+def split_command(cmd: str | list[str] | None) -> list[str]:
+    """``--model CMD`` as an argv list (POSIX shell splitting); ``None``: the bundled model."""
+    if cmd is None:
+        return default_model_command()
+    if isinstance(cmd, (list, tuple)):
+        return list(cmd)
+    try:
+        argv = shlex.split(cmd)
+    except ValueError as exc:
+        raise UserError(f"cannot split the command {cmd!r}: {exc}", field="--model") from None
+    if not argv:
+        raise UserError("the model command is empty", field="--model")
+    return argv
+
+
+class ModelFailure(Exception):
+    """The model did not answer a batch properly."""
+
+    def __init__(self, kind: str, message: str, index: int | None = None):
+        super().__init__(message)
+        self.kind = kind
+        self.message = message
+        self.index = index  # request index in the batch where it happened
+
+    def __str__(self) -> str:
+        return f"model {self.kind}: {self.message}"
+
+
+def _finite_json(obj):
+    """Refuse NaN/Inf so no request ever carries them (the protocol's numbers are JSON numbers)."""
+    return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+
+
+@dataclass
+class Timing:
+    requests: int = 0
+    seconds: float = 0.0
+
+
+class ModelProcess:
+    """One running model process."""
+
+    def __init__(self, argv: list[str], *, timeout: float = 10.0, startup_timeout: float = 60.0,
+                 env: dict | None = None, cwd: str | None = None):
+        self.argv = list(argv)
+        self.timeout = float(timeout)
+        self.startup_timeout = float(startup_timeout)
+        self._answered = 0
+        self._stderr = tempfile.TemporaryFile()
+        try:
+            self.proc = subprocess.Popen(
+                self.argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
+                bufsize=1 << 16, env=env, cwd=cwd, start_new_session=True)
+        except (FileNotFoundError, PermissionError, OSError) as exc:
+            self._stderr.close()
+            raise ModelFailure("start", f"cannot start {shlex.join(self.argv)!r}: {exc}") from None
+        self._lines: queue.Queue = queue.Queue()
+        self._reader = threading.Thread(target=self._read_loop, daemon=True)
+        self._reader.start()
+        self._writer: threading.Thread | None = None
+        self._write_error: BaseException | None = None
+
+    # -- plumbing
+    def _read_loop(self):
+        out = self.proc.stdout
+        try:
+            for line in iter(out.readline, b""):
+                self._lines.put(line)
+        except (OSError, ValueError):
+            pass
+        self._lines.put(_EOF)
+
+    def _write_all(self, lines: list[bytes]):
+        try:
+            stdin = self.proc.stdin
+            # join in chunks: far fewer syscalls than one write per line
+            chunk = 4096
+            for i in range(0, len(lines), chunk):
+                stdin.write(b"".join(lines[i:i + chunk]))
+            stdin.flush()
+        except (BrokenPipeError, OSError, ValueError) as exc:
+            self._write_error = exc
+
+    def stderr_tail(self, limit: int = 400) -> str:
+        try:
+            self._stderr.seek(0, os.SEEK_END)
+            size = self._stderr.tell()
+            self._stderr.seek(max(0, size - limit))
+            text = self._stderr.read().decode("utf-8", "replace").strip()
+        except (OSError, ValueError):
+            return ""
+        return " ".join(text.split())[-limit:]
+
+    def _crash_message(self) -> str:
+        try:
+            rc = self.proc.wait(timeout=0.5)
+        except subprocess.TimeoutExpired:
+            rc = None
+        tail = self.stderr_tail()
+        what = f"exited with status {rc}" if rc is not None else "closed its output"
+        return what + (f"; stderr: ...{tail}" if tail else "")
+
+    # -- API
+    def solve(self, requests: list[dict]) -> list[dict]:
+        """Send ``requests`` (dicts with an ``id``) and return the responses, in order."""
+        if self.proc.poll() is not None:
+            raise ModelFailure("crash", self._crash_message())
+        try:
+            lines = [(_finite_json(r) + "\n").encode() for r in requests]
+        except ValueError as exc:  # a bug in the suite, not the model
+            raise RuntimeError(f"suite built a non-finite request: {exc}") from None
+        self._write_error = None
+        self._writer = threading.Thread(target=self._write_all, args=(lines,), daemon=True)
+        self._writer.start()
+        responses = []
+        loads = json.loads
+        for i, req in enumerate(requests):
+            wait = self.timeout + (self.startup_timeout if self._answered == 0 else 0.0)
+            try:
+                line = self._lines.get(timeout=wait)
+            except queue.Empty:
+                raise ModelFailure(
+                    "timeout", f"no answer to request {req['id']!r} within {wait:g} s "
+                    f"({i} of {len(requests)} answered in this batch)", i) from None
+            if line is _EOF:
+                raise ModelFailure(
+                    "crash", f"{self._crash_message()} before answering request {req['id']!r} "
+                    f"({i} of {len(requests)} answered in this batch)", i)
+            self._answered += 1
+            try:
+                resp = loads(line)
+            except (ValueError, UnicodeDecodeError):
+                text = line[:80].decode("utf-8", "replace").strip()
+                raise ModelFailure("garbage", f"answer to request {req['id']!r} is not JSON: "
+                                              f"{text!r}", i) from None
+            if not isinstance(resp, dict):
+                raise ModelFailure("garbage", f"answer to request {req['id']!r} is not a JSON "
+                                              f"object: {line[:80]!r}", i)
+            if resp.get("id") != req["id"]:
+                raise ModelFailure("wrong_id", f"expected the answer to request {req['id']!r}, "
+                                               f"got id {resp.get('id')!r}", i)
+            responses.append(resp)
+        self._writer.join(timeout=self.timeout)
+        return responses
+
+    def close(self, grace: float = 2.0):
+        """End the process: close its input, wait ``grace`` s, then kill its process group."""
+        proc = self.proc
+        try:
+            if proc.stdin and not proc.stdin.closed:
+                proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            self.kill()
+        self._stderr.close()
+
+    def kill(self):
+        proc = self.proc
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, 9)
+            except (ProcessLookupError, PermissionError):
+                proc.kill()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:  # pragma: no cover - unkillable
+            pass
+        for f in (proc.stdin, proc.stdout):
+            try:
+                if f:
+                    f.close()
+            except OSError:
+                pass
+
+
+class ModelSession:
+    """A model command that is (re)started on demand: one failure costs one batch."""
+
+    def __init__(self, command, *, timeout: float = 10.0, startup_timeout: float = 60.0,
+                 batch_size: int = 20000):
+        self.argv = split_command(command)
+        self.timeout = timeout
+        self.startup_timeout = startup_timeout
+        self.batch_size = max(1, int(batch_size))
+        self._proc: ModelProcess | None = None
+        self.starts = 0
+        self.failures: list[str] = []
+        self.timing = Timing()
+
+    @property
+    def command(self) -> str:
+        return shlex.join(self.argv)
+
+    def _process(self) -> ModelProcess:
+        if self._proc is None:
+            self._proc = ModelProcess(self.argv, timeout=self.timeout,
+                                      startup_timeout=self.startup_timeout)
+            self.starts += 1
+        return self._proc
+
+    def solve(self, requests: list[dict]) -> list[dict]:
+        """Answer ``requests`` (in batches of ``batch_size``); on failure restart next time."""
+        out: list[dict] = []
+        t0 = time.perf_counter()
+        try:
+            for i in range(0, len(requests), self.batch_size):
+                out.extend(self._process().solve(requests[i:i + self.batch_size]))
+        except ModelFailure as exc:
+            if exc.index is not None:
+                exc.index += len(out)
+            self.failures.append(str(exc))
+            self.restart()
+            raise
+        finally:
+            self.timing.seconds += time.perf_counter() - t0
+        self.timing.requests += len(requests)
+        return out
+
+    def restart(self):
+        if self._proc is not None:
+            self._proc.kill()
+            try:
+                self._proc._stderr.close()
+            except OSError:
+                pass
+            self._proc = None
+
+    def close(self):
+        if self._proc is not None:
+            self._proc.close()
+            self._proc = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def is_finite_tree(obj) -> bool:
+    """True when every number in a parsed JSON value is finite (JSON may carry NaN/Infinity)."""
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    if isinstance(obj, dict):
+        return all(is_finite_tree(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(is_finite_tree(v) for v in obj)
+    return True
