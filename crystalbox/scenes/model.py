@@ -59,7 +59,8 @@ class Wall:
     Geometry: the wall is the rectangle ``origin + s u_axis + t v_axis`` for ``s`` in
     ``[0, size_mm[0]]``, ``t`` in ``[0, size_mm[1]]``; ``inward_normal`` points into the
     box. For ``"image"``, image column ``j`` grows with ``s`` and image row ``i`` with
-    ``t`` (pixel ``(0, 0)`` at ``origin``).
+    ``t`` (pixel ``(0, 0)`` at ``origin``): seen from inside the box the image reads as
+    printed (``cross(u_axis, v_axis)`` is the outward normal).
     """
 
     name: str
@@ -80,7 +81,7 @@ class Wall:
 
     @property
     def corners(self) -> np.ndarray:
-        """(4, 3) corners: origin, +u, +u+v, +v (counter-clockwise about the inward normal)."""
+        """(4, 3) corners: origin, +u, +u+v, +v (counter-clockwise about the outward normal)."""
         a, b = self.size_mm
         o, u, v = self.origin, self.u_axis, self.v_axis
         return np.array([o, o + a * u, o + a * u + b * v, o + b * v])
@@ -102,9 +103,11 @@ class Box:
 def box_walls(size_mm) -> dict[str, dict[str, Any]]:
     """Geometry of the six walls of a ``W x D x H`` box (see :class:`Wall`).
 
-    The frames are chosen so that ``cross(u_axis, v_axis) == inward_normal``. For the
-    bottom wall: ``u = +x``, ``v = -y``, origin at ``(-W/2, +D/2, 0)``, so that an image
-    on it reads as printed when seen from above with +y away from the viewer.
+    Each wall's ``(u_axis, v_axis)`` is the (column, row) direction of an image on it as
+    seen **from inside the box**, so an image reads as printed from inside; hence
+    ``cross(u_axis, v_axis)`` is the *outward* normal. The bottom wall: ``u = +x``,
+    ``v = -y``, origin at ``(-W/2, +D/2, 0)`` (seen from above with +y away from the
+    viewer, the image is upright).
     """
     W, D, H = size_mm
     X, Y, Z = np.eye(3)
@@ -113,13 +116,13 @@ def box_walls(size_mm) -> dict[str, dict[str, Any]]:
                        size_mm=(W, D), inward_normal=Z),
         "top": dict(origin=np.array([-W / 2, -D / 2, H]), u_axis=X, v_axis=Y,
                     size_mm=(W, D), inward_normal=-Z),
-        "front": dict(origin=np.array([-W / 2, -D / 2, H]), u_axis=X, v_axis=-Z,
+        "front": dict(origin=np.array([W / 2, -D / 2, H]), u_axis=-X, v_axis=-Z,
                       size_mm=(W, H), inward_normal=Y),
-        "back": dict(origin=np.array([W / 2, D / 2, H]), u_axis=-X, v_axis=-Z,
+        "back": dict(origin=np.array([-W / 2, D / 2, H]), u_axis=X, v_axis=-Z,
                      size_mm=(W, H), inward_normal=-Y),
-        "left": dict(origin=np.array([-W / 2, D / 2, H]), u_axis=-Y, v_axis=-Z,
+        "left": dict(origin=np.array([-W / 2, -D / 2, H]), u_axis=Y, v_axis=-Z,
                      size_mm=(D, H), inward_normal=X),
-        "right": dict(origin=np.array([W / 2, -D / 2, H]), u_axis=Y, v_axis=-Z,
+        "right": dict(origin=np.array([W / 2, D / 2, H]), u_axis=-Y, v_axis=-Z,
                       size_mm=(D, H), inward_normal=-X),
     }
 
