@@ -838,3 +838,57 @@ def iso_mueller(sol: Solution, side: str):
 def mode_stokes_out(sol: Solution, side: str):
     """Anisotropic incidence into an isotropic wave: outgoing Stokes for unit incident power."""
     return iso_stokes(sol, side, None)
+
+
+def degenerate_rebasis(sol: Solution, wf: Wave, ws: Wave, stokes, entries: list, scale: float = 1.0):
+    """Protocol post-step for an exactly degenerate wave normal (lane 0, float64, NumPy).
+
+    Along an optic axis or a binormal the two waves of one side share ``k`` and any
+    basis of their polarization plane is a valid pair of eigenwaves. The protocol
+    asks for the pair that diagonalises the side's coherency: with ``Q`` the
+    Hermitian form of the normal energy flux on the pair's amplitudes and ``C``
+    their coherency, take ``V`` with ``V† Q V = I`` and ``V⁻¹ C V⁻†`` diagonal
+    (``Q = L L†``, ``V = L^-† W``, ``W`` the eigenvectors of ``L† C L``); the
+    eigenvalues are the two waves' powers (linearly polarized light then puts all
+    power in one of them). Each wave's ray follows from its own polarization: in a
+    biaxial medium they lie on the cone of internal conical refraction.
+    """
+    import numpy as np
+
+    def cvec(v):
+        return np.array([complex(float(c.re[0]), float(c.im[0])) for c in v])
+
+    Ef, Es = cvec(wf.E), cvec(ws.E)
+    Hf, Hs = cvec(wf.H), cvec(ws.H)
+    n = np.array([float(x[0]) for x in sol.normal]) * (1.0 if wf.side == "reflected" else -1.0)
+    Es_list, Hs_list = [Ef, Es], [Hf, Hs]
+    g = np.array([[np.dot(np.cross(Es_list[i], Hs_list[j].conj()), n) for j in range(2)] for i in range(2)])
+    Q = 0.5 * (g.T + g.T.conj().T)
+    amps = np.array([[complex(float(a.re[0]), float(a.im[0])) for a in w.amplitudes] for w in (wf, ws)])
+    if stokes is None:
+        J = np.array([[1.0]], dtype=complex) * scale
+    else:
+        S0, S1, S2, S3 = (float(x[0]) if hasattr(x, "__getitem__") else float(x) for x in stokes)
+        J = 0.5 * np.array([[S0 + S1, S2 - 1j * S3], [S2 + 1j * S3, S0 - S1]])
+    Cm = amps @ J @ amps.conj().T
+    L = np.linalg.cholesky(Q)
+    M = L.conj().T @ Cm @ L
+    vals, W = np.linalg.eigh(0.5 * (M + M.conj().T))
+    V = np.linalg.solve(L.conj().T, W)
+    F_in = float(sol.incident_flux[0])
+    k = cvec(wf.k)
+    out = []
+    for i in (1, 0):  # larger power first
+        E = V[0, i] * Ef + V[1, i] * Es
+        H = np.cross(k, E)
+        S = np.real(np.cross(E, H.conj()))
+        e = dict(entries[0])
+        e["mode"] = entries[0]["mode"] if i == 1 else entries[1]["mode"]
+        e["ray"] = (S / np.linalg.norm(S)).tolist()
+        e["power"] = float(max(vals[i], 0.0) / F_in)
+        C3 = np.outer(E, E.conj())
+        tr = np.trace(C3).real
+        e["coherency"] = [[[float((C3[a, b] / tr).real), float((C3[a, b] / tr).imag)] for b in range(3)]
+                          for a in range(3)]
+        out.append(e)
+    return out
