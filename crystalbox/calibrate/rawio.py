@@ -176,6 +176,12 @@ def read_linear(path, *, decode: str = "superpixel", what: str = "photo") -> Lin
         raise UserError(f"the {what} is not a RAW file LibRaw can read (nor a linear TIFF)",
                         file=str(path)) from None
     except (rawpy.LibRawIOError, rawpy.LibRawDataError, rawpy.LibRawError) as exc:
+        with open(path, "rb") as f:
+            head = f.read(16)
+        raw_magic = (b"II*\0", b"MM\0*", b"IIRO", b"IIRS", b"IIU\0", b"FUJIFILM")
+        if not (head.startswith(raw_magic) or head[4:8] == b"ftyp"):
+            raise UserError(f"the {what} is not a RAW file LibRaw can read (nor a linear "
+                            "TIFF): it does not start like one", file=str(path)) from None
         raise UserError(f"the {what} RAW file is damaged or truncated ({exc})",
                         file=str(path)) from None
     tags = _dng_tags(path)
