@@ -50,12 +50,19 @@ def read_exr(path):
     import OpenEXR
 
     f = OpenEXR.File(str(path))
-    ch = f.channels()
+    ch = {}
+    for name, c in f.channels().items():
+        px = np.asarray(c.pixels)
+        if px.ndim == 3:  # OpenEXR groups R, G, B (and A) into one entry
+            for i, sub in enumerate(name if len(name) == px.shape[2] else range(px.shape[2])):
+                ch[str(sub)] = px[..., i]
+        else:
+            ch[name] = px
     names = list(ch.keys())
     from .tracer import CHANNELS
 
     order = [c for c in CHANNELS if c in names] + [c for c in names if c not in CHANNELS]
-    img = np.stack([np.asarray(ch[c].pixels, np.float32) for c in order], axis=-1)
+    img = np.stack([np.asarray(ch[c], np.float32) for c in order], axis=-1)
     meta = json.loads(f.header().get("crystalbox", "{}"))
     return img, order, meta
 
