@@ -182,7 +182,18 @@ def polyhedron_from_planes(normals, offsets, names=None) -> ConvexPolyhedron:
     if res.status != 0 or res.x[3] <= 1e-9:
         raise GeometryError("the half-spaces have no common interior (empty or flat solid)")
     interior = res.x[:3]
-    hs = HalfspaceIntersection(np.hstack([N, -d[:, None]]), interior)
+    # bounded iff no direction escapes: maximise +-x, +-y, +-z over the solid
+    for axis in np.vstack([np.eye(3), -np.eye(3)]):
+        r = linprog(c=-axis, A_ub=N, b_ub=d, bounds=[(None, None)] * 3, method="highs")
+        if r.status == 3:
+            raise GeometryError("the planes do not enclose a bounded solid (it is open "
+                                f"towards {axis.astype(int).tolist()})")
+    from scipy.spatial import QhullError
+
+    try:
+        hs = HalfspaceIntersection(np.hstack([N, -d[:, None]]), interior)
+    except QhullError:
+        raise GeometryError("the planes do not form a proper solid") from None
     pts = hs.intersections
     if not np.all(np.isfinite(pts)):
         raise GeometryError("the planes do not enclose a bounded solid")

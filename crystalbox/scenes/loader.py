@@ -261,9 +261,10 @@ def _validate(ctx: _Ctx, instance, schema, prefix=()) -> None:
     if not errors:
         return
     # report the first error in document order (by line), deepest first on ties
+    # (an unknown field first: a misspelt name also makes the right one "missing")
     def key(e):
         line = ctx.lines.find(list(prefix) + list(e.absolute_path)) or 0
-        return (line, -len(e.absolute_path))
+        return (e.validator != "additionalProperties", line, -len(e.absolute_path))
     raise _schema_error(ctx, sorted(errors, key=key)[0], prefix)
 
 
