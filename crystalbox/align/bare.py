@@ -79,7 +79,7 @@ def render_bare(model: AlignModel, cam: Camera, *, cell_rgb: np.ndarray | None =
                                      background_rgb=background_rgb, supersample=supersample)
         return out
     C, d = pixel_rays(cam, supersample, shape)
-    X, Y, Z = model.box_size
+    lo, hi = np.asarray(model.box_min), np.asarray(model.box_max)
     t_best = np.full(d.shape[:-1], np.inf)
     rgb = np.empty(d.shape)
     rgb[...] = background_rgb
@@ -87,22 +87,24 @@ def render_bare(model: AlignModel, cam: Camera, *, cell_rgb: np.ndarray | None =
         # floor
         t = -C[2] / d[..., 2]
         P = C + t[..., None] * d
-        hit = (t > 0) & (P[..., 0] >= 0) & (P[..., 0] <= X) & (P[..., 1] >= 0) & (P[..., 1] <= Y)
+        hit = ((t > 0) & (P[..., 0] >= lo[0]) & (P[..., 0] <= hi[0]) & (P[..., 1] >= lo[1])
+               & (P[..., 1] <= hi[1]))
         st = model.world_to_texture(P)
         col = texture_radiance(model, st, floor_rgb=np.asarray(floor_rgb, float),
                                border_rgb=np.asarray(border_rgb, float), cell_rgb=cell_rgb)
         rgb[hit] = col[hit]
         t_best[hit] = t[hit]
-        planes = {"x0": (0, 0.0), "x1": (0, X), "y0": (1, 0.0), "y1": (1, Y)}
+        planes = {"x0": (0, lo[0], 1), "x1": (0, hi[0], -1), "y0": (1, lo[1], 1),
+                  "y1": (1, hi[1], -1)}
         for w in model.walls:
-            axis, val = planes[w]
+            axis, val, inward = planes[w]
             t = (val - C[axis]) / d[..., axis]
             P = C + t[..., None] * d
-            o = [a for a in range(3) if a != axis]
-            lim = (X, Y, Z)
-            hit = (t > 0) & (t < t_best)
-            for a in o:
-                hit &= (P[..., a] >= 0) & (P[..., a] <= lim[a])
+            # one-sided walls: seen from inside the box only (section 4.3.1)
+            hit = (t > 0) & (t < t_best) & (d[..., axis] * inward < 0)
+            for a in range(3):
+                if a != axis:
+                    hit &= (P[..., a] >= lo[a]) & (P[..., a] <= hi[a])
             rgb[hit] = np.asarray(wall_rgb.get(w, (0.01, 0.01, 0.01)), float)
             t_best[hit] = t[hit]
     s = supersample

@@ -57,7 +57,7 @@ def _grid_arrays(model: AlignModel):
     Xw = model.texture_to_world(G)
     for j in range(G.shape[0]):
         for i in range(G.shape[1]):
-            names.append(f"grid.{i}.{j}")
+            names.append(f"grid.{j}.{i}")
             world.append(Xw[j, i])
             st.append(G[j, i])
     return names, np.array(world), np.array(st)
@@ -179,17 +179,18 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     sol = S.refine(cam, Xw, px, free=free, priors=pri)
     cam = sol.camera
 
-    # edges: wide reach first, then close
-    for rnd, reach in enumerate((None, 3.0)):
-        if reach is None:
-            Hs = det.homography if det.homography is not None else None
-            cell_px = 20.0
-            if Hs is not None:
-                _, _, size = F.grid_corner_half_window(model, Hs)
-                cell_px = float(np.percentile(size, 10))
-            reach = float(np.clip(0.35 * cell_px, 2.5, 8.0))
+    # edges: wide reach first, then closer as the camera improves.  The box edges are
+    # searched widely at first: the floor-only start can put them pixels away.
+    Hs = det.homography
+    cell_px = 20.0
+    if Hs is not None:
+        _, _, size = F.grid_corner_half_window(model, Hs)
+        cell_px = float(np.percentile(size, 10))
+    r0 = float(np.clip(0.35 * cell_px, 2.5, 8.0))
+    rounds = ((r0, 25.0), (3.0, 8.0), (3.0, 3.0))
+    for rnd, (reach, box_reach) in enumerate(rounds):
         edges = F.detect_edges(lin, model, cam, reach_px=reach, noise=noise,
-                               include_box=opts.use_box_edges, box_reach_px=max(reach, 10.0 if rnd == 0 else 4.0))
+                               include_box=opts.use_box_edges, box_reach_px=box_reach)
         # corners again, predicted through the camera (gradient-orthogonality corners,
         # kept for the record and the first round) ...
         if det.homography is not None:

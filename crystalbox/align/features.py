@@ -280,7 +280,8 @@ def refine_corners(grad: np.ndarray, pts: np.ndarray, half: np.ndarray, iters: i
 
 # -- edge samples -------------------------------------------------------------------------
 def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reach: np.ndarray,
-                 *, half_width: float = 4.0, step: float = 0.5, noise: float | None = None):
+                 *, half_width: float = 4.0, step: float = 0.5, noise: float | None = None,
+                 ramp: bool = False):
     """Sub-pixel edge positions along profiles ``centre + d normal``.
 
     Two steps.  Search: the largest ``sum_c (dI_c/dd)^2`` for ``|d| <= reach`` (pixel
@@ -292,9 +293,12 @@ def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reac
     same moment-preservation idea), so ``d_edge = w - integral p``; linear in the image,
     hence free of the ripple that peak-fitting an interpolated derivative has.  Channels
     are combined weighted by contrast squared; the locate step runs twice, recentred.
+    With ``ramp`` each plateau is a fitted line (a shading ramp, as on a wall lit at a
+    grazing angle), removed on its own side of the edge before the area is taken.
 
     Returns (positions (N, 2), ok (N,)); ``ok`` needs the contrast
-    ``sqrt(sum_c (I_hi - I_lo)^2)`` above 8 x ``noise`` (per-channel std).
+    ``sqrt(sum_c (I_hi - I_lo)^2)`` above 6 x the plateaus' own spread (local noise, and
+    any texture there) and above 3 x ``noise`` (the global per-channel std).
     """
     centres = np.asarray(centres, float)
     normals = np.asarray(normals, float)
@@ -319,11 +323,25 @@ def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reac
     trap = np.full(len(dd), step)
     trap[0] = trap[-1] = step / 2
     contrast = np.zeros(N)
+    spread = np.zeros(N)
     for _ in range(2):
         P = (centres + off[:, None] * normals)[:, None, :] + dd[None, :, None] * normals[:, None, :]
         v = _sample_stack(img, P, linear=True)  # (N, D, C)
         lo = v[:, :q].mean(1)
         hi = v[:, -q:].mean(1)
+        if ramp:
+            # plateaus as lines I ~ m + s d (a wall lit at a grazing angle is a ramp): the
+            # step is measured against the lines extended to the edge
+            dl, dh = dd[:q], dd[-q:]
+            s_lo = ((v[:, :q] - lo[:, None]) * (dl - dl.mean())[None, :, None]).sum(1) / (
+                ((dl - dl.mean()) ** 2).sum())
+            s_hi = ((v[:, -q:] - hi[:, None]) * (dh - dh.mean())[None, :, None]).sum(1) / (
+                ((dh - dh.mean()) ** 2).sum())
+            lo_line = lo[:, None] + s_lo[:, None] * (dd - dl.mean())[None, :, None]
+            hi_line = hi[:, None] + s_hi[:, None] * (dd - dh.mean())[None, :, None]
+            base = np.where(dd[None, :, None] < 0, lo_line, hi_line) - np.where(
+                dd[None, :, None] < 0, lo[:, None], hi[:, None])
+            v = v - base  # the ramps removed, plateaus flat at lo and hi
         c = hi - lo  # (N, C)
         wc = c ** 2
         num = ((v - lo[:, None, :]) * trap[None, :, None]).sum(1)  # integral of I - lo
@@ -333,9 +351,14 @@ def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reac
         de = np.where(np.isfinite(de), de, 0.0)
         off = off + np.clip(de, -w / 2, w / 2)
         contrast = np.sqrt(wc.sum(1))
+        # local noise: the plateaus' spread about their means
+        spread = np.sqrt(0.5 * (((v[:, :q] - lo[:, None]) ** 2).mean((1, 2))
+                                + ((v[:, -q:] - hi[:, None]) ** 2).mean((1, 2))) * v.shape[2])
     ok &= np.abs(off) < reach
+    # an edge must stand out of the local noise, and of the global noise where that is lower
+    ok &= contrast > 6 * spread
     if noise is not None:
-        ok &= contrast > 8 * noise
+        ok &= contrast > 3 * noise
     return centres + off[:, None] * normals, ok
 
 
@@ -353,17 +376,17 @@ def model_segments(model: AlignModel, include_box: bool = True):
     fr_cell = np.array([0.3, 0.5, 0.7])
     for i in range(nxp):
         f = ((np.arange(nyp - 1)[:, None] + fr_cell[None, :]) / (nyp - 1)).ravel()
-        segs.append((f"gridline.i{i}", g[0, i], g[-1, i], f, "grid"))
+        segs.append((f"gridline.c{i}", g[0, i], g[-1, i], f, "grid"))
     for j in range(nyp):
         f = ((np.arange(nxp - 1)[:, None] + fr_cell[None, :]) / (nxp - 1)).ravel()
-        segs.append((f"gridline.j{j}", g[j, 0], g[j, -1], f, "grid"))
+        segs.append((f"gridline.r{j}", g[j, 0], g[j, -1], f, "grid"))
     n_b = 6 * (max(model.cells) + 2 * model.border_cells)
     fb = np.linspace(0.04, 0.96, n_b)
     for name, a, b in model.texture_edges():
         segs.append((name, a, b, fb, "border"))
     if include_box:
         for name, a, b in model.box_edges():
-            segs.append((name, a, b, np.linspace(0.03, 0.97, 60), "box"))
+            segs.append((name, a, b, np.linspace(0.02, 0.98, 150), "box"))
     return segs
 
 
@@ -389,7 +412,7 @@ def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: f
         if inside.sum() < 3:
             continue
         q, n, fr = q[inside], n[inside], fr[inside]
-        pos, ok = sample_edges(img, q, n, reach, noise=noise)
+        pos, ok = sample_edges(img, q, n, reach, noise=noise, ramp=(kind == "box"))
         if ok.sum() >= 3:
             edges.append(EdgeObservation(name=name, a=a, b=b, pixels=pos[ok], params=fr[ok]))
     return edges
@@ -412,11 +435,11 @@ def corners_from_edges(model: AlignModel, edges: list, max_rms: float = 0.5) -> 
     by_name = {e.name: e for e in edges if e.params is not None}
     out = {}
     for i in range(nx + 1):
-        ei = by_name.get(f"gridline.i{i}")
+        ei = by_name.get(f"gridline.c{i}")
         if ei is None:
             continue
         for j in range(ny + 1):
-            ej = by_name.get(f"gridline.j{j}")
+            ej = by_name.get(f"gridline.r{j}")
             if ej is None:
                 continue
             si = np.abs(ei.params * ny - j) <= 1.0
@@ -431,7 +454,7 @@ def corners_from_edges(model: AlignModel, edges: list, max_rms: float = 0.5) -> 
             if abs(np.linalg.det(A)) < 0.2:  # lines nearly parallel in the image
                 continue
             t = np.linalg.solve(A, c2 - c1)
-            out[f"grid.{i}.{j}"] = c1 + t[0] * d1
+            out[f"grid.{j}.{i}"] = c1 + t[0] * d1
     return out
 
 

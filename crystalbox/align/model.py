@@ -1,26 +1,29 @@
 """The known geometry the aligner looks for: the box and the texture on its floor.
 
-World frame (millimetres, right-handed): the box floor is the plane ``z = 0`` with the
-box interior at ``z > 0``; the box spans ``x in [0, box_size[0]]``, ``y in [0, box_size[1]]``,
-``z in [0, box_size[2]]``.  Which walls exist is given by name (``"x0"``: the wall at
-``x = 0``, ``"x1"``: at ``x = box_size[0]``, ``"y0"``, ``"y1"``); the camera looks in
-through the missing ones (paper, section 4.3.2: three faces of the box -- the floor and
-two walls -- are present).
+World frame (millimetres, right-handed, z up): the frame of the scene the model was built
+from -- the box floor is the plane ``z = 0`` and the box is the axis-aligned cuboid
+``box_min .. box_max`` (the scene format puts it at ``[-W/2, W/2] x [-D/2, D/2] x [0, H]``,
+the photo simulator at ``[0, W] x [0, D] x [0, H]``).  Which walls physically exist in the
+photo is given by name: ``"x0"`` (also ``"left"``, the wall at ``x = box_min[0]``),
+``"x1"``/``"right"``, ``"y0"``/``"front"``, ``"y1"``/``"back"``; the camera looks in
+through the missing ones (paper, section 4.3.2: the real scene has the floor and some
+walls).
 
-The texture (paper, Fig. 10) is a grid of ``cells[0] x cells[1]`` coloured square cells of
-side ``cell_mm`` surrounded by a grey border ``border_cells`` (three) cells wide.  Its
-outer rectangle has its first corner at ``texture_origin`` (on the floor) and runs along
-``texture_u`` (unit vector, the direction of the grid's columns, i.e. cell index ``i``)
-and ``texture_v = z x texture_u`` (rows, index ``j``).
+The texture (paper, Fig. 10; :mod:`crystalbox.scenes.texture`) is a grid of
+``cells = (cols, rows)`` coloured square cells of side ``cell_mm`` surrounded by a grey
+border ``border_cells`` (three) cells wide.  Its plane coordinates ``(u, v)`` (mm; ``u``
+along the columns, ``v`` along the rows, origin at the outer corner of the border) map to
+the world by ``texture_origin + u texture_u + v texture_v``.
 
 Named features (the keys of :meth:`AlignModel.points`):
 
-``grid.i.j``
-    cell-grid corner ``i in 0..cells[0]``, ``j in 0..cells[1]``; ``grid.0.0`` is the inner
-    corner of the border next to the texture origin.
+``grid.r.c``
+    cell-grid corner of row line ``r in 0..rows`` and column line ``c in 0..cols``
+    (the layout's ``cell_corners_mm()[r, c]``); ``grid.0.0`` is the inner corner of the
+    border next to the texture origin.
 ``texture.k``
-    outer corner ``k`` of the grey border, counter-clockwise from the origin
-    (``texture.0`` = origin, ``texture.1`` = origin + width u, ...).
+    outer corner ``k`` of the grey border in the layout's order (``outer_corners_mm``):
+    ``(0, 0)``, ``(w, 0)``, ``(w, h)``, ``(0, h)`` in ``(u, v)``.
 ``box.XYZ``
     box corner, ``X, Y, Z`` each ``0`` or ``1`` for the low/high end of that axis.
 """
@@ -34,34 +37,90 @@ from dataclasses import dataclass, field
 import numpy as np
 
 WALL_NAMES = ("x0", "x1", "y0", "y1")
+WALL_ALIASES = {"left": "x0", "right": "x1", "front": "y0", "back": "y1"}
 
 
-@dataclass(frozen=True)
+def wall_name(name: str) -> str:
+    n = WALL_ALIASES.get(name, name)
+    if n not in WALL_NAMES:
+        raise ValueError(f"unknown wall {name!r}; expected some of "
+                         f"{list(WALL_NAMES) + list(WALL_ALIASES)}")
+    return n
+
+
+@dataclass(frozen=True, eq=False)
 class AlignModel:
     """Box and texture geometry in world millimetres (see the module docstring)."""
 
-    box_size: tuple[float, float, float]
-    cells: tuple[int, int]
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    cells: tuple[int, int]  # (cols, rows)
     cell_mm: float
-    texture_origin: tuple[float, float] = (0.0, 0.0)
-    texture_u: tuple[float, float] = (1.0, 0.0)
+    texture_origin: tuple[float, float, float]
+    texture_u: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    texture_v: tuple[float, float, float] = (0.0, 1.0, 0.0)
     border_cells: int = 3
-    walls: tuple[str, ...] = ("x0", "y1")
-    #: linear RGB of each cell, shape (cells[1], cells[0], 3), row j, column i; and the border
-    cell_rgb: np.ndarray | None = field(default=None, compare=False, repr=False)
+    walls: tuple[str, ...] = ("x0", "x1", "y1")
+    #: linear RGB of each cell, shape (rows, cols, 3); and of the border
+    cell_rgb: np.ndarray | None = field(default=None, repr=False)
     border_rgb: tuple[float, float, float] | None = None
     #: where it came from (scene file path), for the record
     source: str | None = None
 
     def __post_init__(self):
         u = np.asarray(self.texture_u, float)
-        n = np.linalg.norm(u)
-        if not np.isfinite(n) or n == 0:
-            raise ValueError("texture_u must be a non-zero 2-vector")
-        object.__setattr__(self, "texture_u", tuple(float(c) for c in u / n))
-        for w in self.walls:
-            if w not in WALL_NAMES:
-                raise ValueError(f"unknown wall {w!r}; expected some of {WALL_NAMES}")
+        v = np.asarray(self.texture_v, float)
+        if abs(np.linalg.norm(u) - 1) > 1e-6 or abs(np.linalg.norm(v) - 1) > 1e-6 \
+                or abs(u @ v) > 1e-6 or abs(u[2]) > 1e-9 or abs(v[2]) > 1e-9:
+            raise ValueError("texture_u and texture_v must be orthonormal and in the floor")
+        if abs(self.texture_origin[2]) > 1e-9:
+            raise ValueError("the texture must lie on the floor z = 0")
+        object.__setattr__(self, "walls", tuple(wall_name(w) for w in self.walls))
+        object.__setattr__(self, "box_min", tuple(float(x) for x in self.box_min))
+        object.__setattr__(self, "box_max", tuple(float(x) for x in self.box_max))
+
+    @property
+    def box_size(self) -> tuple[float, float, float]:
+        return tuple(b - a for a, b in zip(self.box_min, self.box_max))
+
+    # -- constructors ---------------------------------------------------------------------
+    @classmethod
+    def from_layout(cls, layout, *, box_min, box_max, texture_origin, texture_u, texture_v,
+                    walls=("x0", "x1", "y1"), source=None) -> "AlignModel":
+        """From a :class:`crystalbox.scenes.texture.TextureLayout` and its placement."""
+        return cls(box_min=tuple(box_min), box_max=tuple(box_max),
+                   cells=(layout.cols, layout.rows), cell_mm=layout.cell_mm,
+                   texture_origin=tuple(float(x) for x in texture_origin),
+                   texture_u=tuple(float(x) for x in texture_u),
+                   texture_v=tuple(float(x) for x in texture_v),
+                   border_cells=layout.border_cells, walls=tuple(walls),
+                   cell_rgb=np.asarray(layout.colors, float),
+                   border_rgb=tuple(layout.border_rgb), source=source)
+
+    @classmethod
+    def from_photo_scene(cls, ps, walls=None) -> "AlignModel":
+        """From the photo simulator's :class:`crystalbox.calibrate.simulate.PhotoScene`
+        (its frame: box ``[0, W] x [0, D] x [0, H]``)."""
+        return cls.from_layout(ps.layout, box_min=(0.0, 0.0, 0.0), box_max=tuple(ps.box_mm),
+                               texture_origin=ps.texture_origin, texture_u=ps.texture_u,
+                               texture_v=ps.texture_v,
+                               walls=tuple(walls if walls is not None else ps.walls),
+                               source=getattr(ps, "source", None))
+
+    @classmethod
+    def from_scene(cls, scene, walls=("left", "right", "back")) -> "AlignModel":
+        """From a loaded scene (:func:`crystalbox.scenes.load_scene`): its box and texture
+        placement, in the scene's world frame.  ``walls``: the walls the photographed box
+        has (the scene's virtual box has all six, one-sided)."""
+        tex = scene.texture
+        if tex is None or scene.box is None:
+            raise ValueError("the scene has no box with a texture")
+        W, D, H = scene.box.size_mm
+        L = tex.layout
+        origin = tex.to_world(0.0, 0.0)
+        return cls.from_layout(L, box_min=(-W / 2, -D / 2, 0.0), box_max=(W / 2, D / 2, H),
+                               texture_origin=origin, texture_u=tex.e_u, texture_v=tex.e_v,
+                               walls=walls, source=str(scene.path) if scene.path else None)
 
     # -- texture plane <-> world ----------------------------------------------------------
     @property
@@ -70,34 +129,26 @@ class AlignModel:
         return ((self.cells[0] + b) * self.cell_mm, (self.cells[1] + b) * self.cell_mm)
 
     def texture_to_world(self, st: np.ndarray) -> np.ndarray:
-        """Map texture-plane coordinates ``(s, t)`` in mm (from the outer origin corner along
-        u and v) to world points ``(x, y, 0)``."""
+        """World points (..., 3) of texture-plane points ``(u, v)`` (..., 2) in mm."""
         st = np.asarray(st, float)
-        u = np.array(self.texture_u)
-        v = np.array([-u[1], u[0]])
-        xy = np.asarray(self.texture_origin) + st[..., :1] * u + st[..., 1:2] * v
-        return np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
+        return (np.asarray(self.texture_origin) + st[..., :1] * np.asarray(self.texture_u)
+                + st[..., 1:2] * np.asarray(self.texture_v))
 
     def world_to_texture(self, xyz: np.ndarray) -> np.ndarray:
-        xyz = np.asarray(xyz, float)
-        u = np.array(self.texture_u)
-        v = np.array([-u[1], u[0]])
-        d = xyz[..., :2] - np.asarray(self.texture_origin)
-        return np.stack([d @ u, d @ v], axis=-1)
+        d = np.asarray(xyz, float) - np.asarray(self.texture_origin)
+        return np.stack([d @ np.asarray(self.texture_u), d @ np.asarray(self.texture_v)], axis=-1)
 
     def texture_plane_homography(self) -> np.ndarray:
-        """3x3 ``A`` with ``[x, y, 1]^T ~ A [s, t, 1]^T`` (texture mm -> floor world mm)."""
-        u = np.array(self.texture_u)
-        v = np.array([-u[1], u[0]])
+        """3x3 ``A`` with ``[x, y, 1]^T = A [u, v, 1]^T`` (texture mm -> floor world mm)."""
         A = np.eye(3)
-        A[:2, 0] = u
-        A[:2, 1] = v
-        A[:2, 2] = self.texture_origin
+        A[:2, 0] = self.texture_u[:2]
+        A[:2, 1] = self.texture_v[:2]
+        A[:2, 2] = self.texture_origin[:2]
         return A
 
     # -- features -------------------------------------------------------------------------
     def grid_st(self) -> np.ndarray:
-        """Cell-corner texture coordinates, shape ((cells[1]+1), (cells[0]+1), 2), [j, i]."""
+        """Cell-corner texture coordinates, shape (rows+1, cols+1, 2), entry [r, c]."""
         b = self.border_cells * self.cell_mm
         i = np.arange(self.cells[0] + 1) * self.cell_mm + b
         j = np.arange(self.cells[1] + 1) * self.cell_mm + b
@@ -108,13 +159,16 @@ class AlignModel:
         W, H = self.texture_size_mm
         return np.array([[0, 0], [W, 0], [W, H], [0, H]], float)
 
+    def grid_names(self) -> list[str]:
+        return [f"grid.{r}.{c}" for r in range(self.cells[1] + 1) for c in range(self.cells[0] + 1)]
+
     def points(self, include_box: bool = True) -> dict[str, np.ndarray]:
         """All named feature points in world mm (see the module docstring)."""
         out: dict[str, np.ndarray] = {}
         g = self.texture_to_world(self.grid_st())
-        for j in range(g.shape[0]):
-            for i in range(g.shape[1]):
-                out[f"grid.{i}.{j}"] = g[j, i]
+        for r in range(g.shape[0]):
+            for c in range(g.shape[1]):
+                out[f"grid.{r}.{c}"] = g[r, c]
         for k, p in enumerate(self.texture_to_world(self.outer_st())):
             out[f"texture.{k}"] = p
         if include_box:
@@ -123,52 +177,69 @@ class AlignModel:
         return out
 
     def box_corners(self) -> dict[str, np.ndarray]:
-        X, Y, Z = self.box_size
-        return {f"box.{a}{b}{c}": np.array([a * X, b * Y, c * Z], float)
+        lo, hi = np.asarray(self.box_min), np.asarray(self.box_max)
+        return {f"box.{a}{b}{c}": np.where([a, b, c], hi, lo).astype(float)
                 for a in (0, 1) for b in (0, 1) for c in (0, 1)}
 
     def wall_quads(self) -> dict[str, np.ndarray]:
-        """Each present wall as 4 world corners (counter-clockwise seen from inside)."""
-        X, Y, Z = self.box_size
+        """Each present wall as 4 world corners (floor edge first)."""
+        (x0, y0, z0), (x1, y1, z1) = self.box_min, self.box_max
         quads = {
-            "x0": [[0, 0, 0], [0, Y, 0], [0, Y, Z], [0, 0, Z]],
-            "x1": [[X, 0, 0], [X, 0, Z], [X, Y, Z], [X, Y, 0]],
-            "y0": [[0, 0, 0], [0, 0, Z], [X, 0, Z], [X, 0, 0]],
-            "y1": [[0, Y, 0], [X, Y, 0], [X, Y, Z], [0, Y, Z]],
+            "x0": [[x0, y0, z0], [x0, y1, z0], [x0, y1, z1], [x0, y0, z1]],
+            "x1": [[x1, y0, z0], [x1, y1, z0], [x1, y1, z1], [x1, y0, z1]],
+            "y0": [[x0, y0, z0], [x1, y0, z0], [x1, y0, z1], [x0, y0, z1]],
+            "y1": [[x0, y1, z0], [x1, y1, z0], [x1, y1, z1], [x0, y1, z1]],
         }
         return {w: np.array(quads[w], float) for w in self.walls}
 
-    def box_edges(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    def box_edges(self, kinds=("top", "free")) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """The box's physical edges that bound a present wall: (name, P0, P1) in world mm.
 
-        Floor-wall junctions, wall-wall vertical corners and the walls' top and side edges.
+        Kinds: ``"top"`` (a wall's top edge, seen against what is beyond the box),
+        ``"free"`` (a vertical edge of one wall only, likewise a silhouette), ``"floor"``
+        (a wall meets the floor) and ``"crease"`` (two walls meet).  The last two are
+        boundaries of shading only -- both sides are black, lit differently, with
+        irradiance ramps on either side that shift an edge locator by a few tenths of a
+        pixel (measured on the photo simulator) -- so by default only silhouettes are
+        used.  Names: ``wall.<wall>.<kind>[.<k>]``.
         """
-        edges: dict[frozenset, tuple[str, np.ndarray, np.ndarray]] = {}
-        for w, q in self.wall_quads().items():
+        quads = self.wall_quads()
+        count: dict[frozenset, int] = {}
+        for q in quads.values():
+            for k in range(4):
+                key = frozenset((tuple(q[k]), tuple(q[(k + 1) % 4])))
+                count[key] = count.get(key, 0) + 1
+        z0, z1 = self.box_min[2], self.box_max[2]
+        out, seen = [], set()
+        for w, q in quads.items():
             for k in range(4):
                 a, b = q[k], q[(k + 1) % 4]
                 key = frozenset((tuple(a), tuple(b)))
-                if key not in edges:
-                    edges[key] = (f"wall.{w}.{k}", a, b)
-        return list(edges.values())
+                if key in seen:
+                    continue
+                seen.add(key)
+                if a[2] == z0 and b[2] == z0:
+                    kind = "floor"
+                elif a[2] == z1 and b[2] == z1:
+                    kind = "top"
+                else:
+                    kind = "crease" if count[key] > 1 else "free"
+                if kind in kinds:
+                    out.append((f"wall.{w}.{kind}.{k}", a, b))
+        return out
 
     def texture_edges(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         o = self.texture_to_world(self.outer_st())
         return [(f"texture.edge.{k}", o[k], o[(k + 1) % 4]) for k in range(4)]
 
-    def is_inside_box(self, xyz: np.ndarray) -> bool:
-        X, Y, Z = self.box_size
-        x, y, z = np.asarray(xyz, float)
-        return 0 < x < X and 0 < y < Y and 0 < z < Z
-
     def camera_side_ok(self, centre: np.ndarray) -> bool:
         """True when a camera at ``centre`` sees the floor through the box's open sides:
         above the floor and not behind any present wall."""
-        X, Y, _ = self.box_size
+        (x0, y0, _), (x1, y1, _) = self.box_min, self.box_max
         x, y, z = np.asarray(centre, float)
         if z <= 0:
             return False
-        behind = {"x0": x < 0, "x1": x > X, "y0": y < 0, "y1": y > Y}
+        behind = {"x0": x < x0, "x1": x > x1, "y0": y < y0, "y1": y > y1}
         return not any(behind[w] for w in self.walls)
 
     # -- record ---------------------------------------------------------------------------

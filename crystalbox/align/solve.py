@@ -14,6 +14,8 @@
    the image by about one pixel-norm per unit).  ``r`` holds the point reprojection
    residuals (pixels) and, for edge features (3D segments seen as image edges), the
    distance of each detected edge sample to the projected segment along its normal.
+   Each edge is weighed by ``sigma / sigma_edge`` (its own robust scatter; never above
+   1), so dark, noisy edges count as much as their precision deserves.
    Weak Gaussian priors keep unobservable parameters put (the principal point when all
    points are coplanar).  Gross outliers are rejected (residual above
    ``max(4 x 1.4826 MAD, 0.5 px)``) and the problem is solved again.
@@ -165,6 +167,7 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
     ed_in = [np.ones(len(e.pixels), bool) for e in edges]
     cam = cam0
     sigma = 1.0
+    edge_w = np.ones(len(edges))  # per-edge weight sigma / sigma_edge
     result = 0
     n_iter = 0
     for it in range(outer):
@@ -175,6 +178,8 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
         Xe = [a[0][m] for a, m in zip(assoc, ed_in)]
         ne = [a[1][m] for a, m in zip(assoc, ed_in)]
         pe = [e.pixels[m] for e, m in zip(edges, ed_in)]
+        we = [np.full(int(m.sum()), w) for m, w in zip(ed_in, edge_w)]
+        we_all = np.concatenate(we) if we else np.zeros(0)
         Xe_all = np.concatenate(Xe) if Xe else np.zeros((0, 3))
         ne_all = np.concatenate(ne) if ne else np.zeros((0, 2))
         pe_all = np.concatenate(pe) if pe else np.zeros((0, 2))
@@ -191,8 +196,8 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
             if len(Xe_all):
                 q, J = c.project(Xe_all, jacobian=True)
                 J = J.reshape(-1, 2, J.shape[1])
-                parts.append(((q - pe_all) * ne_all).sum(1))
-                jacs.append((J * ne_all[:, :, None]).sum(1))
+                parts.append(((q - pe_all) * ne_all).sum(1) * we_all)
+                jacs.append((J * ne_all[:, :, None]).sum(1) * we_all[:, None])
             for k, m, s in prior_idx:
                 w = sigma / s
                 parts.append(np.array([(p[k] - m) * w]))
@@ -245,10 +250,21 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
         if len(all_r):
             mad = 1.4826 * np.median(np.abs(all_r))
             sigma = max(mad, 1e-3)
+        # each edge weighed by its own robust scatter (dark, noisy edges count less), never
+        # above the common weight
+        for k, (r, m) in enumerate(zip(re, ed_in)):
+            if m.sum() >= 5:
+                se = 1.4826 * np.median(np.abs(r[m] - np.median(r[m])))
+                edge_w[k] = min(1.0, sigma / max(se, 1e-6))
         if reject and it < outer - 1:
             thr = max(4 * sigma, 0.5)
             new_pt = np.linalg.norm(rp, axis=1) / np.sqrt(2) <= thr
             new_ed = [np.abs(r) <= thr for r in re]
+            # an edge whose samples sit off the model consistently (a shading gradient,
+            # a wrong association) is dropped whole
+            for k, r in enumerate(re):
+                if len(r) and np.median(np.abs(r)) > max(3 * sigma, 0.3):
+                    new_ed[k] = np.zeros(len(r), bool)
             changed = (new_pt != pt_in).any() or any((a != b).any() for a, b in zip(new_ed, ed_in))
             pt_in, ed_in = new_pt, new_ed
             if not changed and it >= 1:
