@@ -208,8 +208,8 @@ def _schema_error(ctx: _Ctx, err, prefix=()) -> UserError:
             if key + suffix in props:
                 hint = f" (units are part of the name: write {key + suffix}, in {unit})"
         for p in props:
-            if p.endswith(("_mm", "_deg", "_nm")) and key.rsplit("_", 1)[0] == p.rsplit("_", 1)[0] \
-                    and key != p:
+            if not hint and "_" in key and p.endswith(("_mm", "_deg", "_nm")) \
+                    and key.rsplit("_", 1)[0] == p.rsplit("_", 1)[0] and key != p:
                 hint = f" (this field is {p}; convert the value to {p.rsplit('_', 1)[1]})"
         return ctx.error(path + [key], f"unknown field '{key}'{hint}; expected one of: "
                                        f"{', '.join(props)}")

@@ -256,3 +256,11 @@ def test_mesh_crystal_and_data_prefix(tmp_path):
     s = loads_scene(text, tmp_path / "mesh.toml")
     assert not s.crystals[0].convex and s.crystals[0].planes() is None
     assert s.crystals[0].shape.volume == pytest.approx(poly.volume, rel=1e-6)
+
+
+def test_the_documented_example_loads(tmp_path):
+    doc = (data_path("..") / "docs" / "scene-format.md").resolve().read_text()
+    example = doc.split("## Example", 1)[1].split("```toml", 1)[1].split("```", 1)[0]
+    s = loads_scene(example, tmp_path / "example.toml")
+    assert s.name == "small_rhomb" and s.box.walls["top"].kind == "rgb"
+    assert s.texture.layout.border_cells == 3
