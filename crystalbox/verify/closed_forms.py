@@ -369,16 +369,17 @@ def eigenwave_residual(epsilon, n, wave_normal, C):
     """Relative residual of the wave equation for a reported wave.
 
     With ``M = epsilon - n^2 (I - k k^T)``, a field E of the eigenwave satisfies M E = 0
-    (Born & Wolf §15.2, eq. (9)); for the coherency C = <E E^H> that is
-    ``tr(M C M) = 0``. Returned: ``sqrt(tr(M C M) / tr(epsilon C epsilon))``. For an
-    isotropic medium it measures the longitudinal part of E (D must be transverse).
+    (Born & Wolf §15.2, eq. (9)); for the coherency C = <E E^H> (a sum of such terms for
+    partially polarized light) that is ``M C = 0``. Returned: ``||M C||_F / ||epsilon C||_F``,
+    linear in the field error (a quadratic form such as tr(M C M) would only resolve
+    sqrt(eps)). For an isotropic medium it measures the longitudinal part of E.
     """
     k = unit(wave_normal)
     n = np.asarray(n, float)
     M = epsilon - (n**2)[..., None, None] * (np.eye(3) - k[..., :, None] * k[..., None, :])
-    num = np.trace(M @ C @ M, axis1=-2, axis2=-1).real
-    den = np.trace(epsilon @ C @ epsilon, axis1=-2, axis2=-1).real
-    return np.sqrt(np.abs(num) / den)
+    num = np.linalg.norm(M @ C, axis=(-2, -1))
+    den = np.linalg.norm(epsilon @ C, axis=(-2, -1))
+    return num / den
 
 
 def poynting_direction(wave_normal, C):
@@ -387,3 +388,14 @@ def poynting_direction(wave_normal, C):
     k = unit(wave_normal)
     tr = np.trace(C, axis1=-2, axis2=-1).real
     return unit(k * tr[..., None] - np.einsum("...ij,...j->...i", C.real, k))
+
+
+def eigenwave_ray(epsilon, wave_normal, n):
+    """Ray direction of the eigenwave with phase index ``n`` along ``wave_normal``: the null
+    vector E of ``M = epsilon - n^2 (I - k k^T)`` and its Poynting direction. Used only to
+    keep generated requests physical (an incident wave's energy must flow towards the interface)."""
+    k = unit(wave_normal)
+    M = epsilon - n**2 * (np.eye(3) - np.outer(k, k))
+    w, v = np.linalg.eigh(M)
+    E = v[:, np.argmin(np.abs(w))]
+    return poynting_direction(k, np.outer(E, E).astype(complex))

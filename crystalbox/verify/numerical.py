@@ -321,18 +321,18 @@ def m_fresnel_published(c):
     return np.abs(_safe(b.power, r) - want) + _idx_err(b, r), b.ids[start:start + 2]
 
 
-def _coherency_error(b, idx, C_exp, p_exp, floor=1e-8):
-    """Frobenius distance of unit-trace coherencies; waves with expected power < floor skipped
-    (their normalised polarization is undefined to working precision)."""
-    err = cf.norm((_safe(b.C, idx) - C_exp).reshape(len(idx), 9))
-    err = np.where(p_exp < floor, 0.0, err)
-    return err + _idx_err(b, idx)
+def _coherency_error(b, idx, C_exp, p_exp):
+    """Frobenius distance of the power-weighted coherencies P C (the field's coherency relative to
+    the incident one): well conditioned even for nearly vanishing waves, whose unit-trace
+    polarization is undefined to working precision."""
+    Cm = _safe(b.C, idx) * _safe(b.power, idx)[:, None, None]
+    Ce = np.nan_to_num(C_exp) * p_exp[:, None, None]
+    return cf.norm((Cm - Ce).reshape(len(idx), 9)) + _idx_err(b, idx)
 
 
-def _stokes_error(b, idx, S_exp, p_exp, floor=1e-8):
+def _stokes_error(b, idx, S_exp, p_exp):
     S = _safe(b.stokes, idx)
-    err = np.max(np.abs(S - S_exp), axis=1)
-    return np.where(p_exp < floor, 0.0, err) + _idx_err(b, idx)
+    return np.max(np.abs(S - np.nan_to_num(S_exp)), axis=1) + _idx_err(b, idx)
 
 
 def m_iso_polarization(c):
@@ -855,7 +855,28 @@ def random_case(rng, rid):
         e1 = cf.unit(np.cross(k, cf.random_unit(rng, 1)[0]))
         return request(rid, N, m_in, m_out, k, stokes=random_stokes(rng, 1)[0], e1=e1)
     modes = ["slow", "fast"] + (["o", "e"] if kin == "uniaxial" else [])
-    return request(rid, N, m_in, m_out, k, mode=str(rng.choice(modes)))
+    mode = str(rng.choice(modes))
+    for _ in range(100):  # the incident energy must flow towards the interface
+        if physical_incidence(m_in, N, k, mode):
+            break
+        N = cf.random_unit(rng, 1)[0]
+    return request(rid, N, m_in, m_out, k, mode=mode)
+
+
+def incident_ray(medium, k, mode):
+    """Ray of the incident eigenwave (closed forms), to keep generated requests physical."""
+    from .batch import incident_phase_index
+
+    eps = cf.epsilon_of(medium)
+    n = incident_phase_index(medium, eps, k, {"mode": mode})
+    return cf.eigenwave_ray(eps, k, n)
+
+
+def physical_incidence(medium, N, k, mode, margin=1e-6):
+    """True when both the wave normal and the energy of the incident wave go towards the interface."""
+    if medium["type"] == "isotropic":
+        return float(np.dot(k, N)) < 0
+    return float(np.dot(k, N)) < 0 and float(np.dot(incident_ray(medium, k, mode), N)) < -margin
 
 
 def energy_chunks(cfg):
@@ -970,8 +991,13 @@ def build_grazing(rng, cfg):
             e1 = cf.unit(np.cross(k, cf.random_unit(rng, 1)[0]))
             reqs.append(request(f"grazing-{len(reqs):03d}", N[0], iso(1.0), med, k, stokes=random_stokes(rng, 1)[0], e1=e1))
             for mode in ("slow", "fast"):
-                reqs.append(request(f"grazing-{len(reqs):03d}", N[0], med, iso(1.0), k, mode=mode))
-                reqs.append(request(f"grazing-{len(reqs):03d}", N[0], med, random_medium(rng, kind), k, mode=mode))
+                # grazing inside a crystal: the wave normal (and, when the ray would leave the
+                # interface, the mirrored wave normal) 1e-9..1e-3 rad from the face
+                kk = k if physical_incidence(med, N[0], k, mode) else cf.unit(k - 2 * np.dot(k, u[0]) * u[0])
+                if not physical_incidence(med, N[0], kk, mode):
+                    continue
+                reqs.append(request(f"grazing-{len(reqs):03d}", N[0], med, iso(1.0), kk, mode=mode))
+                reqs.append(request(f"grazing-{len(reqs):03d}", N[0], med, random_medium(rng, kind), kk, mode=mode))
     n1, n2, N, k, S, e1 = (np.array([r[j] for r in iso_rows]) for j in range(6))
     return reqs, dict(n_iso=n_iso, exp=cf.isotropic_interface(n1, n2, N, k, S, e1))
 
@@ -1025,6 +1051,27 @@ def build_critical(rng, cfg):
     th = np.array([r[7] for r in rows])
     dd = np.array([r[8] for r in rows])
     exp = cf.isotropic_interface(n1, n2, N, k, S, e1)
+    # the reference itself must be far more accurate than the tolerance here: the exact Fresnel
+    # powers of the float64 inputs as sent, in 40-digit arithmetic
+    import mpmath as mp
+
+    with mp.workdps(40):
+        for i in range(len(rows)):
+            Ni = [mp.mpf(float(x)) for x in N[i]]
+            ki = [mp.mpf(float(x)) for x in k[i]]
+            ci = -mp.fsum(a * c for a, c in zip(Ni, ki)) / mp.sqrt(mp.fsum(a * a for a in Ni)) / mp.sqrt(
+                mp.fsum(a * a for a in ki))
+            a1, a2 = mp.mpf(float(n1[i])), mp.mpf(float(n2[i]))
+            c2 = ((a2 - a1) * (a2 + a1) + (a1 * ci) ** 2) / a2**2
+            ct = mp.sqrt(c2) if c2 >= 0 else mp.mpc(0, mp.sqrt(-c2))
+            Rs = abs((a1 * ci - a2 * ct) / (a1 * ci + a2 * ct)) ** 2
+            Rp = abs((a2 * ci - a1 * ct) / (a2 * ci + a1 * ct)) ** 2
+            s_dir = exp["s"][i]
+            C_in = cf.to_world(cf.stokes_to_coherency2(S[i]), e1[i], np.cross(k[i], e1[i]))
+            f_s = float(np.real(s_dir @ C_in @ s_dir))
+            R = f_s * Rs + (1 - f_s) * Rp
+            exp["power_r"][i] = float(R)
+            exp["power_t"][i] = float(1 - R) if c2 >= 0 else 0.0
     # condition: input rounding moves the angle by ~eps; a backward-stable model may be off by
     # that much times |dR/dtheta|. Numerical derivative on the same side of the critical angle.
     h = dd / 10
@@ -1128,10 +1175,16 @@ def u_stokes(b):
     v = np.cross(N, k)
     nv = cf.norm(v)
     inc_e1 = np.array([b.requests[i]["incident"].get("e1", [np.nan] * 3) for i in case], float)
-    e1_exp = np.where((nv > 1e-8)[:, None], v / np.where(nv > 0, nv, 1)[:, None], inc_e1)
     e1 = b.e1[sel]
-    # at exactly normal incidence the sign convention of e1 is fixed by the incident e1
-    err_e1 = np.where(nv > 1e-8, cf.norm(e1 - e1_exp), np.minimum(cf.norm(e1 - e1_exp), cf.norm(e1 + e1_exp)))
+    strict = nv >= 1e-3  # e1 = normalize(N x k), known to eps/|N x k|
+    e1_s = v / np.where(nv > 0, nv, 1)[:, None]
+    err_e1 = np.where(strict, cf.norm(e1 - e1_s), 0.0)
+    # at normal incidence: the incident e1 (either sign, as the reflected basis flips)
+    normal = (nv == 0) & ~np.isnan(inc_e1[:, 0])
+    err_e1 = np.where(normal, np.minimum(cf.norm(e1 - inc_e1), cf.norm(e1 + inc_e1)), err_e1)
+    # in between, or without an incident e1: any unit e1 across the wave (Stokes must match it)
+    free = ~strict & ~normal
+    err_e1 = np.where(free, np.maximum(np.abs(cf.norm(e1) - 1), np.abs(cf.dot(e1, k))), err_e1)
     S = b.stokes[sel]
     K = cf.on_basis(b.C[sel], e1, np.cross(k, e1))
     S_exp = cf.coherency2_to_stokes(K) * b.power[sel, None]
@@ -1228,9 +1281,10 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
     select = select or (lambda _id: True)
     results: dict[str, Result] = {}
     universal = {ch.id: Outcome() for ch in UNIVERSAL}
+    any_universal = any(select(ch.id) for ch in UNIVERSAL)
     for n_set, cs in enumerate(CASE_SETS):
         wanted = [ch for ch in cs.checks if select(ch.id)]
-        if not wanted:
+        if not wanted and not any_universal:
             continue
         outcomes = {ch.id: None for ch in wanted}
         n_chunks = cs.chunks(cfg) if cs.chunks else 1

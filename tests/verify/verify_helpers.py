@@ -2,7 +2,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import pytest
+import pytest  # noqa: F401
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
