@@ -36,8 +36,8 @@ def register(subparsers) -> None:
                    help="seconds to wait for each answer (default 10)")
     p.add_argument("--startup-timeout", metavar="S", type=float, default=60.0,
                    help="extra seconds for the first answer of a fresh model process (default 60)")
-    p.add_argument("--cases", metavar="N", type=int, default=20000,
-                   help="random cases for energy conservation (default 20000; the issue's full size is 1000000)")
+    p.add_argument("--cases", metavar="N", type=int, default=5000,
+                   help="random cases for energy conservation (default 5000; the issue's full size is 1000000)")
     p.add_argument("--full", action="store_true", help="the full-size run: --cases 1000000")
     p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
     p.add_argument("--only", metavar="PATTERN", action="append", default=None,

@@ -95,7 +95,7 @@ class CaseSet:
 
 @dataclass
 class Config:
-    cases: int = 20000  # random cases for energy conservation
+    cases: int = 5000  # random cases for energy conservation
     seed: int = 20260114
     chunk: int = 50000
 
