@@ -225,6 +225,12 @@ class Tracer:
                 break
             self._interfaces(st, si, crystal, hit_crystal)
             self._eval(st)
+            # compact: later bounces work on the live paths only
+            live = dr.compress(st["active"])
+            if dr.width(live) == 0:
+                break
+            if dr.width(live) < dr.width(st["active"]):
+                st = self._compact(st, live)
             depth += 1
         dr.eval(film)
         dr.sync_thread()
@@ -232,6 +238,25 @@ class Tracer:
         out = np.stack([np.asarray(f, np.float64).reshape(H, W) for f in film], axis=-1)
         colour = sp.to_output_colour(self.settings.spectral, out[..., :3])
         out[..., :3] = colour
+        return out
+
+    def _compact(self, st, ids):
+        """The state restricted to lanes ``ids`` (every per-lane array gathered)."""
+        import drjit as dr
+
+        mi = self.mi
+        out = {}
+        for k, v in st.items():
+            if k == "rng":
+                r = mi.PCG32(v)
+                r.state = dr.gather(type(v.state), v.state, ids)
+                r.inc = dr.gather(type(v.inc), v.inc, ids)
+                out[k] = r
+            elif k == "M":
+                out[k] = [[dr.gather(mi.Float, x, ids) for x in row] for row in v]
+            else:
+                out[k] = _gather(type(v), v, ids)
+        dr.eval(*[out[k] for k in out if k != "rng"], out["rng"].state, out["rng"].inc)
         return out
 
     def _eval(self, st):

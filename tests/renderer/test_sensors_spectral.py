@@ -1,0 +1,80 @@
+"""Sensors and the spectral pipeline against closed forms."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import crystalbox  # noqa: F401
+
+
+def test_generated_rays_reproject_to_their_pixels(mi):
+    import drjit as dr
+
+    from crystalbox.renderer import sensors
+
+    cam = sensors.opencv_camera([[500.0, 0, 170.0], [0, 500.0, 95.0], [0, 0, 1]],
+                                cv_rot := np.array([0.1, -0.2, 0.05]), [5.0, -3.0, 200.0], 320, 200)
+    del cv_rot
+    px = np.array([0.5, 10.25, 300.75, 160.0])
+    py = np.array([0.5, 190.5, 20.25, 100.0])
+    o, d, valid, e1 = cam.generate(mi, mi.Float(px), mi.Float(py), None, mi.Point2f(0.5, 0.5))
+    P = np.stack([np.asarray(o[i]) + 37.0 * np.asarray(d[i]) for i in range(3)], 1)
+    np.testing.assert_allclose(cam.project(P), np.stack([px, py], 1), atol=2e-3)
+    # the Stokes basis vector is transverse and along image right at the centre
+    D = np.stack([np.asarray(d[i]) for i in range(3)], 1)
+    E = np.stack([np.asarray(e1[i]) for i in range(3)], 1)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", D, E), 0, atol=1e-6)
+    dr.sync_thread()
+
+
+def test_paper_pinhole_intrinsics():
+    from crystalbox.renderer import sensors
+
+    cam = sensors.paper_pinhole(36.0, 32.625, 26.0, 480, 435, (0, -72, 100), (0, 5, 8))
+    assert math.isclose(cam.fx, 26.0 * 480 / 36.0) and math.isclose(cam.fy, 26.0 * 435 / 32.625)
+    fov = 2 * math.degrees(math.atan(cam.width / (2 * cam.fx)))
+    assert math.isclose(fov, 2 * math.degrees(math.atan(18.0 / 26.0)))
+
+
+def test_conoscope_radius_maps_to_sine_of_angle(mi):
+    from crystalbox.renderer import sensors
+
+    con = sensors.conoscope(101, 101, 0.85, focus=(0, 0, 0), axis=(0, 0, -1))
+    r = np.array([0.0, 10.0, 25.0, 50.0])
+    px = 50.5 + r
+    py = np.full_like(r, 50.5)
+    o, d, valid, _ = con.generate(mi, mi.Float(px), mi.Float(py), None, mi.Point2f(0.5, 0.5))
+    D = np.stack([np.asarray(d[i]) for i in range(3)], 1)
+    sin_theta = np.linalg.norm(np.cross(D, [0, 0, -1.0]), axis=1)
+    np.testing.assert_allclose(sin_theta, 0.85 * np.hypot(px - 50.5, py - 50.5) / 50.5, atol=1e-6)
+    assert np.all(np.asarray(valid))
+
+
+def test_fixed_set_is_the_trapezoid_rule():
+    from crystalbox.renderer import spectral as sp
+
+    s = sp.SpectralSettings(mode="fixed", count=21)
+    wl = s.fixed_wavelengths()
+    assert len(wl) == 21 and wl[0] == 380 and wl[-1] == 780 and np.allclose(np.diff(wl), 20)
+    f = np.exp(-((wl - 550) / 60) ** 2)
+    assert math.isclose(np.sum(s.fixed_weights() * f), np.trapezoid(f, wl))
+
+
+def test_white_emitter_gives_white(mi):
+    """RGB (1, 1, 1) on a wall, seen directly, renders as linear sRGB (1, 1, 1) (D65 white)
+    within the spectral quadrature error of the paper's 21 wavelengths."""
+    from crystalbox.renderer import sensors
+    from crystalbox.renderer import spectral as sp
+    from crystalbox.renderer.render import render
+    from crystalbox.renderer.tracer import TraceSettings
+    from crystalbox.renderer.world import RenderScene, Surface
+
+    wall = Surface("w", np.array([-50.0, -50.0, 0.0]), np.array([100.0, 0, 0]),
+                   np.array([0, 100.0, 0]), rgb=(1.0, 1.0, 1.0))
+    cam = sensors.thin_lens(8, 8, 20.0, (0, 0, 50.0), (0, 0, 0), up=(0, 1, 0))
+    for mode in ("fixed", "continuous"):
+        st = TraceSettings(spectral=sp.SpectralSettings(mode=mode))
+        img, _ = render(RenderScene([], [wall], cam), st, spp=256, seed=0)
+        np.testing.assert_allclose(img[..., :3].mean((0, 1)), 1.0, atol=0.03)
+        np.testing.assert_allclose(img[..., 3].mean(), 1.0, atol=0.01)  # S0 = Y
