@@ -84,7 +84,7 @@ SIDES = ("reflected", "transmitted")
 class Settings:
     """Iteration counts of the root finders (fixed, so kernels have no data-dependent loops)."""
 
-    newton_iterations: int = 10
+    newton_iterations: int = 16
     split_iterations: int = 4
     complex_newton_iterations: int = 8
 
@@ -326,6 +326,39 @@ def cselect_c(mask, a, b):
     return cm.cselect(mask, a, b)
 
 
+def _sheet_quotient(med, kt, N, q, q0, sigma):
+    """G(q) = (F_σ(q) − F_σ(q0)) / (q − q0), in closed form without cancellation.
+
+    With F_σ = a q² + b q + c + ½σ(η_α−η_γ) g₁g₂ − 1 on the line (g_i = |k × b_i|, whose
+    squares are quadratics in q), every difference quotient factors exactly:
+    (g_i²(q) − g_i²(q0)) / (q − q0) = (q + q0)|N × b_i|² + 2 (k_t × b_i)·(N × b_i), and
+    g₁g₂(q) − g₁g₂(q0) = (g₁²g₂²(q) − g₁²g₂²(q0)) / (g₁g₂(q) + g₁g₂(q0)). So G is accurate to
+    rounding even in float32 and even as q → q0, which makes the reflected partner of the
+    incident wave as precise as the incident wave itself.
+    """
+    eN = med.apply_eta(N)
+    a = 0.5 * (med.trace - cm.dot(N, eN))
+    b = -cm.dot(N, med.apply_eta(kt))
+    G = a * (q + q0) + b
+    if med.isotropic is True:
+        return G
+    terms = []
+    for bn in (med.b1, med.b2):
+        nb = cm.cross(N, bn)
+        tb = cm.cross(kt, bn)
+        A2 = cm.norm2(nb)
+        A1 = 2 * cm.dot(tb, nb)
+        A0 = cm.norm2(tb)
+        gq2 = dr.maximum(A0 + q * (A1 + q * A2), 0)
+        g02 = dr.maximum(A0 + q0 * (A1 + q0 * A2), 0)
+        terms.append((gq2, g02, (q + q0) * A2 + A1))
+    (g1q, g10, d1), (g2q, g20, d2) = terms
+    num = g1q * d2 + g20 * d1
+    den = dr.sqrt(g1q * g2q) + dr.sqrt(g10 * g20)
+    split = dr.select(den > 0, num / dr.select(den > 0, den, 1), 0)
+    return G + 0.5 * sigma * med.split * split
+
+
 def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known_mask=None):
     """Real root q of sheet σ on one side (+1: flux along +N, reflected; −1: along −N, transmitted).
 
@@ -355,19 +388,25 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         deflate = (mask, known)
     if med.isotropic is True:
         return q, propagating
+    if deflate is not None:
+        mask, q_known = deflate
+        G_prev = _sheet_quotient(med, kt, N, q_known, q_known, sigma)  # = F'(q_in) < 0
+        q_prev = q_known
     for _ in range(settings.newton_iterations):
         F, dF = _sheet(med, kt, N, q, sigma, kt2)
         if deflate is not None:
-            mask, q0 = deflate
-            d = q - q0
-            dok = d > 0
-            dd = dr.select(dok, d, 1)
-            G = F / dd
-            dG = (dF - G) / dd
-            # at q == q_in (exactly grazing or the first step) use G = F'(q_in)
-            G = dr.select(dok, G, dF)
+            # the incident sheet: secant steps on the quotient G (root above q_in)
+            G = _sheet_quotient(med, kt, N, q, q_known, sigma)
+            dq = q - q_prev
+            # secant slope where the step is large enough to measure one; else the curvature
+            # estimate (G is linear with slope a_σ for quadratic sheets)
+            sec_ok = dr.abs(dq) > 1e-3 * (dr.abs(q) + 1e-3)
+            dG = dr.select(sec_ok, (G - G_prev) / dr.select(sec_ok, dq, 1), curv)
+            dG = dr.select(dG > 0.1 * curv, dG, curv)
+            G_prev = dr.select(sec_ok, G, G_prev)
+            q_prev = dr.select(sec_ok, q, q_prev)
             F = dr.select(mask, G, F)
-            dF = dr.select(mask, dr.select(dok, dG, 1), dF)
+            dF = dr.select(mask, dG, dF)
         below = F < 0  # inside the sheet
         if side > 0:   # F increases with q on this side
             lo = dr.select(below, q, lo)
@@ -497,14 +536,13 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None):
     if med.isotropic is True:
         D = u if sigma > 0 else v
     else:
+        # D: the eigenvectors of eta restricted to the plane normal to k, on the basis (u, v)
         eu = med.apply_eta(u)
         ev = med.apply_eta(v)
         Auu = cm.dot(u, eu)
         Avv = cm.dot(v, ev)
         Auv = cm.dot(u, ev)
         phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
-        if med.isotropic is not False:
-            phi = dr.select(med.isotropic, 0, phi)
         sn, cs = dr.sincos(phi)
         D_fast = cm.add(cm.scale(u, cs), cm.scale(v, sn))
         D_slow = cm.sub(cm.scale(v, cs), cm.scale(u, sn))
