@@ -34,7 +34,7 @@ from . import solve as S
 class AlignOptions:
     use_box_edges: bool = True
     pp_prior_frac: float = 0.02
-    k2_prior: float = 0.5
+    k2_prior: float = 0.25
     f_prior_frac: float | None = None  # relative sigma of an EXIF focal length prior
     fov_guess_deg: float = 50.0
 
@@ -212,7 +212,9 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             use_edges = [e for e in edges if not e.name.startswith("gridline.")]
             if len(keep) < 8:  # too few line corners: fall back on every edge
                 use_edges = edges
-        free, pri = _free_and_priors(cam, opts, f_exif, "all")
+        # the wide first search may catch a wrong edge: the principal point and k2 stay
+        # put until the edges have been found again from a better camera
+        free, pri = _free_and_priors(cam, opts, f_exif, "corners" if rnd == 0 else "all")
         sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
         cam = sol.camera
     edges = use_edges

@@ -281,7 +281,7 @@ def refine_corners(grad: np.ndarray, pts: np.ndarray, half: np.ndarray, iters: i
 # -- edge samples -------------------------------------------------------------------------
 def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reach: np.ndarray,
                  *, half_width: float = 4.0, step: float = 0.5, noise: float | None = None,
-                 ramp: bool = False):
+                 ramp: bool = False, strip: int = 0):
     """Sub-pixel edge positions along profiles ``centre + d normal``.
 
     Two steps.  Search: the largest ``sum_c (dI_c/dd)^2`` for ``|d| <= reach`` (pixel
@@ -294,7 +294,9 @@ def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reac
     hence free of the ripple that peak-fitting an interpolated derivative has.  Channels
     are combined weighted by contrast squared; the locate step runs twice, recentred.
     With ``ramp`` each plateau is a fitted line (a shading ramp, as on a wall lit at a
-    grazing angle), removed on its own side of the edge before the area is taken.
+    grazing angle), removed on its own side of the edge before the area is taken.  With
+    ``strip = k`` every profile is the mean of ``2k + 1`` parallel profiles one pixel apart
+    along the edge (dark, noisy edges).
 
     Returns (positions (N, 2), ok (N,)); ``ok`` needs the contrast
     ``sqrt(sum_c (I_hi - I_lo)^2)`` above 6 x the plateaus' own spread (local noise, and
@@ -324,9 +326,13 @@ def sample_edges(img: np.ndarray, centres: np.ndarray, normals: np.ndarray, reac
     trap[0] = trap[-1] = step / 2
     contrast = np.zeros(N)
     spread = np.zeros(N)
+    tangents = np.stack([normals[:, 1], -normals[:, 0]], axis=1)
+    along = np.arange(-strip, strip + 1, dtype=float)
     for _ in range(2):
-        P = (centres + off[:, None] * normals)[:, None, :] + dd[None, :, None] * normals[:, None, :]
-        v = _sample_stack(img, P, linear=True)  # (N, D, C)
+        P = ((centres + off[:, None] * normals)[:, None, None, :]
+             + dd[None, :, None, None] * normals[:, None, None, :]
+             + along[None, None, :, None] * tangents[:, None, None, :])
+        v = _sample_stack(img, P, linear=True).mean(axis=2)  # (N, D, C)
         lo = v[:, :q].mean(1)
         hi = v[:, -q:].mean(1)
         if ramp:
@@ -412,7 +418,8 @@ def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: f
         if inside.sum() < 3:
             continue
         q, n, fr = q[inside], n[inside], fr[inside]
-        pos, ok = sample_edges(img, q, n, reach, noise=noise, ramp=(kind == "box"))
+        box = kind == "box"
+        pos, ok = sample_edges(img, q, n, reach, noise=noise, ramp=box, strip=3 if box else 0)
         if ok.sum() >= 3:
             edges.append(EdgeObservation(name=name, a=a, b=b, pixels=pos[ok], params=fr[ok]))
     return edges

@@ -233,14 +233,14 @@ class AlignModel:
         return [(f"texture.edge.{k}", o[k], o[(k + 1) % 4]) for k in range(4)]
 
     def camera_side_ok(self, centre: np.ndarray) -> bool:
-        """True when a camera at ``centre`` sees the floor through the box's open sides:
-        above the floor and not behind any present wall."""
-        (x0, y0, _), (x1, y1, _) = self.box_min, self.box_max
+        """True when a camera at ``centre`` can see the floor: above the floor, and either
+        on the open side of every present wall or above the walls' tops (looking over)."""
+        (x0, y0, _), (x1, y1, z1) = self.box_min, self.box_max
         x, y, z = np.asarray(centre, float)
         if z <= 0:
             return False
         behind = {"x0": x < x0, "x1": x > x1, "y0": y < y0, "y1": y > y1}
-        return not any(behind[w] for w in self.walls)
+        return z > z1 or not any(behind[w] for w in self.walls)
 
     # -- record ---------------------------------------------------------------------------
     def to_record(self) -> dict:

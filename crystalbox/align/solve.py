@@ -259,7 +259,8 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
         if reject and it < outer - 1:
             thr = max(4 * sigma, 0.5)
             new_pt = np.linalg.norm(rp, axis=1) / np.sqrt(2) <= thr
-            new_ed = [np.abs(r) <= thr for r in re]
+            # samples against their own edge's scatter (sigma / weight)
+            new_ed = [np.abs(r) <= max(4 * sigma / w, 0.5) for r, w in zip(re, edge_w)]
             # an edge whose samples sit off the model consistently (a shading gradient,
             # a wrong association) is dropped whole
             for k, r in enumerate(re):
