@@ -453,7 +453,7 @@ def _quadratic_complex_root(d2, d1, d0, side):
     return C(re, im)
 
 
-def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None):
+def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None, line=None):
     """The two sheets' q on one side: {σ: (q as C, propagating)}.
 
     Evanescent q come from the Booker quartic deflated by the other sheet's two
@@ -468,10 +468,22 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         real[sg] = _real_root(med, kt, N, sg, side, kt2, settings, vert[sg], kn, km)
     out = {}
     if med.isotropic is True:
+        if line is not None:
+            # q² = n² − |k_t|² = (n − n_in)(n + n_in) + q_in²: no cancellation near the critical angle
+            n_in, q_in = line
+            n_m = dr.rsqrt(med.eta[0])
+            q2 = (n_m - n_in) * (n_m + n_in) + q_in * q_in
+            prop_l = q2 > 0
+            root = dr.sqrt(dr.abs(q2))
         for sg in (+1, -1):
             q_v, F_v, curv = vert[sg]
             q_ev = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
             q, prop = real[sg]
+            if line is not None:
+                if known is None or sg not in known:
+                    prop = prop_l
+                    q = side * root
+                q_ev = C(0 * root, side * root)
             out[sg] = (C(dr.select(prop, q, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, None)
         return out
     coef = _quartic(med, kt, N)
@@ -490,7 +502,13 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         guess = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
         q_r, prop = real[sg]
         o_prop = real[-sg][1]
-        d2, d1, d0 = _deflate2(coef, real[-sg][0], other_side[-sg])
+        r_other = other_side[-sg]
+        if known and (-sg) in known:
+            # the other sheet is the incident wave's: deflate by the incident root itself (on a
+            # line that crosses that sheet four times the bracket search may find another one)
+            kq, km = known[-sg]
+            r_other = kq if km is None else dr.select(km, kq, r_other)
+        d2, d1, d0 = _deflate2(coef, real[-sg][0], r_other)
         defl = _quadratic_complex_root(d2, d1, d0, side)
         q_ev = cm.cselect(o_prop, defl, z if sg > 0 else w)
         if med.isotropic is not False:
@@ -512,6 +530,11 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
             slope = dr.select(own, dFs, dFo)
             cand.append((r, own, slope * side > 0))
         (r1, own1, up1), (r2, own2, up2) = cand
+        if known:
+            q_known = next(iter(known.values()))[0]
+            tol = 1e-6 * (dr.abs(q_known) + 1)
+            up1 = up1 & (dr.abs(r1 - q_known) > tol)
+            up2 = up2 & (dr.abs(r2 - q_known) > tol)
         r = dr.select(up1, r1, r2)
         own = dr.select(up1, own1, own2)
         for _ in range(3):  # polish on the sheet it belongs to
@@ -608,7 +631,14 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
     E = cm.cv_select(prop, E_prop, E_ev)
     H = cm.cv_cross(k, E)
     S = cm.poynting(E, H)
-    flux = dr.select(prop, dr.abs(cm.dot(S, N)), 0)
+    flux_n = dr.abs(cm.dot(S, N))
+    # isotropic media: E ⊥ k exactly, so Re(E × H*)·N = q |E|² = q; evaluating the cross products
+    # instead loses precision as q -> 0 (grazing waves)
+    if med.isotropic is True:
+        flux_n = dr.abs(q.re)
+    elif med.isotropic is not False:
+        flux_n = dr.select(med.isotropic, dr.abs(q.re), flux_n)
+    flux = dr.select(prop, flux_n, 0)
     return Wave(
         side="reflected" if side > 0 else "transmitted",
         slot="fast" if sigma > 0 else "slow",
@@ -706,6 +736,8 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     S_inc = cm.poynting(E_inc[0], H_inc[0])
     inc_normal_flux = cm.dot(S_inc, N)
     inc_flux = dr.abs(inc_normal_flux)
+    if iso_in:
+        inc_flux = dr.abs(cm.dot(k_in, N))  # exact for isotropic media (see _make_wave)
     inc_flux = dr.maximum(inc_flux, 1e-300 if P.name == "float64" else 1e-37)
 
     # outgoing waves
@@ -718,7 +750,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         elif not isinstance(mode, int):
             known[sigma] = (q_in, (mode > 0) if sigma > 0 else (mode < 0))
     for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
-        qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn)
+        qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
         for sigma in (+1, -1):
             waves.append(_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]))
 
