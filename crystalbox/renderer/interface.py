@@ -86,12 +86,12 @@ class Settings:
 
     newton_iterations: int = 16
     split_iterations: int = 4
-    complex_newton_iterations: int = 8
+    complex_newton_iterations: int = 14
 
     @staticmethod
     def for_precision(P) -> "Settings":
         if P.name == "float32":
-            return Settings(newton_iterations=5, split_iterations=2, complex_newton_iterations=6)
+            return Settings(newton_iterations=6, split_iterations=2, complex_newton_iterations=10)
         return Settings()
 
 
@@ -177,6 +177,8 @@ class Wave:
     ray: tuple           # unit Poynting direction
     n: object            # phase index |Re k| (propagating)
     sheet: object = None  # +1 fast / -1 slow: the index-surface sheet the wave lies on (per lane)
+    D: tuple = None       # unit D direction (propagating)
+    resolved: object = True  # Bool: the pair's splitting resolves this wave's polarization
     amplitudes: list = field(default_factory=list)  # one C per incident basis state
     power_cross: object = None  # the pair's cross flux coefficient (shared half-half)
     incident_cross: list = field(default_factory=list)  # reflected waves: cross flux with each incident state
@@ -421,6 +423,10 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     return q, propagating
 
 
+def _is_f64(x) -> bool:
+    return "64" in type(x).__name__
+
+
 def _deflate2(coef, r1, r2):
     """Quartic c4..c0 divided by (q − r1)(q − r2), real r1, r2: quadratic (d2, d1, d0)."""
     c4, c3, c2, c1, _ = coef
@@ -493,10 +499,15 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         other_side[sg] = q_o
     # both evanescent: one complex Newton solve, then deflation
     q_v, F_v, curv = vert[+1]
-    guess_f = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
+    im_f = side * dr.sqrt(dr.maximum(F_v / curv, 0))
+    # start off the real-axis-symmetric line Re q = q_v: when the quartic is even about it
+    # (e.g. the normal along a principal axis), Newton from there could never leave it
+    guess_f = C(q_v + 0.25 * dr.abs(im_f) + 1e-3, im_f)
     z = _complex_newton_quartic(coef, guess_f, settings.complex_newton_iterations)
     z = C(z.re, dr.select(z.im * side > 0, z.im, -z.im))
     w = _quadratic_complex_root(*_deflate_pair(coef, z), side)
+    w = _complex_newton_quartic(coef, w, 3)  # polish the deflated root on the full quartic
+    w = C(w.re, dr.select(w.im * side > 0, w.im, -w.im))
     for sg in (+1, -1):
         q_v, F_v, curv = vert[sg]
         guess = C(q_v, side * dr.sqrt(dr.maximum(F_v / curv, 0)))
@@ -537,6 +548,11 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
             up2 = up2 & (dr.abs(r2 - q_known) > tol)
         r = dr.select(up1, r1, r2)
         own = dr.select(up1, own1, own2)
+        # a root shared with the other sheet's wave on this side is a (near-)degenerate pair, not
+        # a second crossing of the other sheet: it belongs to sheet σ too (keeps the pair distinct)
+        q_o = real[-sg][0]
+        shared = dr.abs(r - q_o) <= 1e-3 * (dr.abs(q_o) + 1) * (1e-4 if _is_f64(q_o) else 1.0)
+        own = own | shared
         for _ in range(3):  # polish on the sheet it belongs to
             Fs, dFs = _sheet(med, kt, N, r, sg, kt2)
             Fo, dFo = _sheet(med, kt, N, r, -sg, kt2)
@@ -551,7 +567,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
     return out
 
 
-def _mode_field_real(med, k, sigma, u_ref, flipped=None):
+def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
     """Unit E (real) for a propagating wave of sheet σ (−σ where ``flipped``) with real k."""
     khat = cm.normalize(k)
     u = cm.normalize(cm.madd(u_ref, khat, -cm.dot(khat, u_ref)))
@@ -566,6 +582,9 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None):
         Avv = cm.dot(v, ev)
         Auv = cm.dot(u, ev)
         phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
+        # how well the splitting resolves the pair, in units of the rounding of A's entries
+        split = dr.sqrt(dr.square(Auu - Avv) + 4 * dr.square(Auv))
+        resolved = split > (1e5 if _is_f64(split) else 3e2) * _eps(split) * med.trace
         sn, cs = dr.sincos(phi)
         D_fast = cm.add(cm.scale(u, cs), cm.scale(v, sn))
         D_slow = cm.sub(cm.scale(v, cs), cm.scale(u, sn))
@@ -575,7 +594,13 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None):
         if med.isotropic is not False:
             D = cm.vselect(med.isotropic, u if sigma > 0 else v, D)
     E = D if med.isotropic is True else cm.normalize(med.apply_eta(D))
+    if with_info:
+        return E, D, (True if med.isotropic is True else resolved)
     return E
+
+
+def _eps(x) -> float:
+    return 2.0**-52 if _is_f64(x) else 2.0**-23
 
 
 def _mode_field_complex(med, k, sigma, u_ref):
@@ -626,7 +651,8 @@ def _tangential(E, H, t1, t2):
 def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
     k_re = cm.madd(kt, N, q.re)
     k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
-    E_prop = cm.cv(_mode_field_real(med, k_re, sigma, u_ref, flipped))
+    E_r, D_r, resolved = _mode_field_real(med, k_re, sigma, u_ref, flipped, with_info=True)
+    E_prop = cm.cv(E_r)
     E_ev = _mode_field_complex(med, k, sigma, u_ref)
     E = cm.cv_select(prop, E_prop, E_ev)
     H = cm.cv_cross(k, E)
@@ -652,7 +678,32 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
         ray=cm.normalize(S),
         n=cm.norm(k_re),
         sheet=(sigma if flipped is None else dr.select(flipped, -sigma, sigma)),
+        D=D_r,
+        resolved=resolved,
     )
+
+
+def _join_unresolved_pair(med, N, wf: Wave, ws: Wave):
+    """Near a degeneracy the eigenvector angle of each wave is rounding noise, and two waves
+    computed independently may come out with the same polarization (a singular boundary
+    system). Where the splitting does not resolve them, build the slow wave's D as the
+    complement of the fast one's, D_s = k̂_s × D_f: any orthogonal pair is then a valid choice
+    to within the unresolved splitting."""
+    both = wf.propagating & ws.propagating & ~(_as_bool(wf.resolved, wf.propagating)
+                                                & _as_bool(ws.resolved, ws.propagating))
+    k_s = cm.cv_re(ws.k)
+    khat = cm.normalize(k_s)
+    D = cm.normalize(cm.cross(khat, wf.D))
+    E = cm.normalize(med.apply_eta(D))
+    if med.isotropic is not False:
+        both = both & ~med.isotropic
+    Ec = cm.cv_select(both, cm.cv(E), ws.E)
+    H = cm.cv_cross(ws.k, Ec)
+    S = cm.poynting(Ec, H)
+    ws.E, ws.H = Ec, H
+    ws.D = cm.vselect(both, D, ws.D)
+    ws.flux = dr.select(both, dr.abs(cm.dot(S, N)), ws.flux)
+    ws.ray = cm.vselect(both, cm.normalize(S), ws.ray)
 
 
 def _frame_tangent(N):
@@ -751,8 +802,10 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             known[sigma] = (q_in, (mode > 0) if sigma > 0 else (mode < 0))
     for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
         qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
-        for sigma in (+1, -1):
-            waves.append(_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]))
+        pair = [_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
+        if med.isotropic is not True:
+            _join_unresolved_pair(med, N, *pair)
+        waves.extend(pair)
 
     # boundary conditions: [psi_rf, psi_rs, -psi_tf, -psi_ts] x = -psi_inc
     cols = []
