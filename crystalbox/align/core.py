@@ -49,6 +49,8 @@ class AlignResult:
     pixels: np.ndarray
     notes: list = field(default_factory=list)
     coplanar: bool = True
+    manual_names: set = field(default_factory=set)
+    focal_source: str = "none"
 
 
 def _grid_arrays(model: AlignModel):
@@ -77,14 +79,88 @@ def _free_and_priors(cam: Camera, opts: AlignOptions, f_exif: float | None, stag
     return free, pri
 
 
+def _inside(pts, margin, W, H):
+    m = np.asarray(margin, float)
+    return (pts[:, 0] > m) & (pts[:, 1] > m) & (pts[:, 0] < W - 1 - m) & (pts[:, 1] < H - 1 - m)
+
+
+def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det):
+    """Stages 1-3: the outline, the grid corners, a homography, a focal length, a pose.
+    Returns (camera, corners (N, 2), good (N,)) or None."""
+    import cv2
+    names, Xg, STg = _grid_arrays(model)
+    Hh, Ww = img.shape[:2]
+    cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
+    quad, qscore, alternatives = F.find_texture_quad(img, model, grad)
+    det.score = qscore
+    if quad is None or qscore <= 1.5:
+        det.notes.append("texture outline not found" if quad is None else
+                         f"texture outline unclear (score {qscore:.2f} <= 1.5)")
+        if quad is not None:
+            det.quad = quad
+        return None
+    det.quad = quad
+    trials = []
+    for q in alternatives:
+        H0 = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32), q.astype(np.float32))
+        pred, half, size = F.grid_corner_half_window(model, H0)
+        ref, strength = F.refine_corners(grad, pred, half)
+        good = (np.linalg.norm(ref - pred, axis=1) < 0.35 * size) & (strength > 25 * noise ** 2)
+        good &= _inside(pred, half, Ww, Hh)
+        if good.sum() < 8:
+            continue
+        Hr, _ = cv2.findHomography(STg[good], ref[good], cv2.RANSAC, 1.0)
+        if Hr is None:
+            continue
+        # once more, predicted through the refined homography
+        pred2, half2, size2 = F.grid_corner_half_window(model, Hr)
+        ref2, strength2 = F.refine_corners(grad, pred2, half2)
+        good2 = (np.linalg.norm(ref2 - pred2, axis=1) < 0.25 * size2) & (
+            strength2 > 25 * noise ** 2) & _inside(pred2, half2, Ww, Hh)
+        if good2.sum() < 8:
+            continue
+        Hr2, _ = cv2.findHomography(STg[good2], ref2[good2], cv2.RANSAC, 1.0)
+        Hr2 = Hr2 if Hr2 is not None else Hr
+        f0, src = f_guess, "given"
+        if not f_is_exif:
+            fz = S.focal_from_homography(Hr2 @ np.linalg.inv(model.texture_plane_homography()),
+                                         cx0, cy0)
+            if fz is not None and 0.2 * Ww < fz < 20 * Ww:
+                f0, src = fz, "plane homography (Zhang 2000)"
+        cam0 = Camera(f0, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
+        try:
+            c = S.initial_pose(Xg[good2], ref2[good2], cam0, model.camera_side_ok)
+        except UserError:
+            continue
+        err = np.median(np.linalg.norm(c.project(Xg[good2]) - ref2[good2], axis=1))
+        trials.append((err, c, ref2, good2, Hr2, q, src))
+        if err < 0.5:  # candidates come best first (grid score, then cell colours)
+            break
+    if not trials:
+        det.notes.append("texture outline found but its cell grid was not (or no pose puts "
+                         "the camera above the floor on the box's open side)")
+        return None
+    # the first (preferred) candidate that fits about as well as the best: a grid and its
+    # 180-degree turn fit equally; only the cell colours (the candidates' order) tell them
+    best = min(t[0] for t in trials)
+    err, cam, ref, good, Hbest, q, src = next(t for t in trials if t[0] <= 1.5 * best + 0.05)
+    det.quad, det.homography = q, Hbest
+    det.notes.append(f"texture found: outline score {qscore:.2f}, {int(good.sum())} of "
+                     f"{len(good)} grid corners; start f = {cam.f:.1f} px from {src}")
+    return cam, ref, good
+
+
 def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | None = None,
-                     f_is_exif: bool = False, manual: list | None = None,
-                     opts: AlignOptions | None = None) -> AlignResult:
+                     f_is_exif: bool = False, f_source: str = "none", manual: list | None = None,
+                     detect: bool = True, opts: AlignOptions | None = None) -> AlignResult:
     """Find the features in ``image`` (linear RGB or grey, any scale) and solve the camera.
 
-    ``manual``: list of ``(name or None, world (3,), pixel (2,))`` given by hand; a named
-    point replaces the detected one of that name.  Raises :class:`UserError` (with the
-    partial :class:`F.Detection` attached as ``.detection``) when features are not found.
+    ``f_guess``: starting focal length (px), with ``f_is_exif`` when it came from EXIF (else
+    the plane homography gives the start when it can).  ``manual``: list of
+    ``(name or None, world (3,), pixel (2,))`` given by hand; a named point replaces the
+    detected one of that name.  ``detect=False`` uses the hand-given points only.
+    Raises :class:`UserError` (the partial :class:`F.Detection` attached as
+    ``.detection``) when too little is found.
     """
     opts = opts or AlignOptions()
     img = F.perceptual(image)  # for finding things
@@ -95,135 +171,105 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     det.notes.append(f"noise (fraction of the 99.5th percentile, per channel): {noise:.4g}")
     manual = list(manual or [])
     man_names = {m[0] for m in manual if m[0]}
-
-    names, Xg, STg = _grid_arrays(model)
-    quad, qscore, alternatives = F.find_texture_quad(img, model)
-    det.score = qscore
-    cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
-    if f_guess is None:
-        f_guess = (Ww / 2) / np.tan(np.radians(opts.fov_guess_deg) / 2)
-    grad = F.gradients(lin)
-    cam = None
-    if quad is not None and qscore > 1.5:
-        trials = []
-        for q in alternatives:
-            import cv2
-            H0 = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32), q.astype(np.float32))
-            pred, half, size = F.grid_corner_half_window(model, H0)
-            ref, strength = F.refine_corners(grad, pred, half)
-            moved = np.linalg.norm(ref - pred, axis=1)
-            good = (moved < 0.35 * size) & (strength > 25 * noise ** 2)
-            if good.sum() < 8:
-                continue
-            Hr, inl = cv2.findHomography(STg[good], ref[good], cv2.RANSAC, 1.0)
-            if Hr is None:
-                continue
-            # one more prediction through the refined homography
-            pred2, half2, size2 = F.grid_corner_half_window(model, Hr)
-            ref2, strength2 = F.refine_corners(grad, pred2, half2)
-            good2 = (np.linalg.norm(ref2 - pred2, axis=1) < 0.25 * size2) & (strength2 > 25 * noise ** 2)
-            if good2.sum() < 8:
-                continue
-            Hr2, _ = cv2.findHomography(STg[good2], ref2[good2], cv2.RANSAC, 1.0)
-            Hr2 = Hr2 if Hr2 is not None else Hr
-            f0 = f_guess
-            if not f_is_exif:
-                fz = S.focal_from_homography(Hr2 @ np.linalg.inv(model.texture_plane_homography()), cx0, cy0)
-                if fz is not None and 0.2 * Ww < fz < 20 * Ww:
-                    f0 = fz
-            cam0 = Camera(f0, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
-            try:
-                c = S.initial_pose(Xg[good2], ref2[good2], cam0, model.camera_side_ok)
-            except UserError:
-                continue
-            err = np.median(np.linalg.norm(c.project(Xg[good2]) - ref2[good2], axis=1))
-            trials.append((err, c, ref2, good2, Hr2, q))
-        if trials:
-            trials.sort(key=lambda t: t[0])
-            err, cam, ref, good, Hbest, q = trials[0]
-            det.quad, det.homography = q, Hbest
-            det.notes.append(f"texture found: quad score {qscore:.2f}, {int(good.sum())} of "
-                             f"{len(good)} grid corners, start f = {cam.f:.1f} px")
-        else:
-            det.notes.append("texture outline found but its cell grid was not")
-    else:
-        det.notes.append("texture outline not found" if quad is None else
-                         f"texture outline unclear (score {qscore:.2f} <= 1.5)")
-
-    # hand-given points
     man_world = np.array([m[1] for m in manual], float).reshape(-1, 3)
     man_px = np.array([m[2] for m in manual], float).reshape(-1, 2)
     man_label = [m[0] or f"manual.{k}" for k, m in enumerate(manual)]
+    names, Xg, STg = _grid_arrays(model)
+    cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
+    if f_guess is None:
+        f_guess = (Ww / 2) / np.tan(np.radians(opts.fov_guess_deg) / 2)
+        f_source = f"guess ({opts.fov_guess_deg:g} deg horizontal field)"
+    grad = F.gradients(lin) if detect else None
 
-    if cam is None:
+    def fail(msg):
+        err = UserError(msg)
+        err.detection = det
+        raise err
+
+    start = _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det) if detect \
+        else None
+    if start is not None:
+        cam, ref, good = start
+        if "plane homography" in det.notes[-1]:
+            f_source = "plane homography (Zhang 2000)"
+    else:
         if len(manual) < 4:
-            err = UserError("the texture and its cell grid were not found in the photo ("
-                            + "; ".join(det.notes) + "); give at least 4 points with --points")
-            err.detection = det
-            raise err
+            fail("the texture and its cell grid were not found in the photo ("
+                 + "; ".join(det.notes[1:]) + "); give at least 4 points with --points"
+                 if detect else f"too few points: {len(manual)} given, at least 4 needed")
         cam0 = Camera(f_guess, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
         cam = S.initial_pose(man_world, man_px, cam0, model.camera_side_ok)
         ref = np.zeros((len(names), 2))
         good = np.zeros(len(names), bool)
+        det.notes.append(f"pose started from {len(manual)} hand-given points")
 
     def points_now(ref, good):
         keep = [k for k in range(len(names)) if good[k] and names[k] not in man_names]
         nm = [names[k] for k in keep] + man_label
-        Xw = np.concatenate([Xg[keep], man_world]) if len(keep) else man_world
-        px = np.concatenate([ref[keep], man_px]) if len(keep) else man_px
+        Xw = np.concatenate([Xg[keep], man_world])
+        px = np.concatenate([ref[keep].reshape(-1, 2), man_px])
         return nm, Xw, px
 
     f_exif = f_guess if f_is_exif else None
     nm, Xw, px = points_now(ref, good)
     free, pri = _free_and_priors(cam, opts, f_exif, "corners")
+    if not detect and len(Xw) < 12:
+        free = free[:7]  # pose and f only: too few points for distortion
     sol = S.refine(cam, Xw, px, free=free, priors=pri)
     cam = sol.camera
-
-    # edges: wide reach first, then closer as the camera improves.  The box edges are
-    # searched widely at first: the floor-only start can put them pixels away.
-    Hs = det.homography
-    cell_px = 20.0
-    if Hs is not None:
-        _, _, size = F.grid_corner_half_window(model, Hs)
-        cell_px = float(np.percentile(size, 10))
-    r0 = float(np.clip(0.35 * cell_px, 2.5, 8.0))
-    rounds = ((r0, 25.0), (3.0, 8.0), (3.0, 3.0))
-    for rnd, (reach, box_reach) in enumerate(rounds):
-        edges = F.detect_edges(lin, model, cam, reach_px=reach, noise=noise,
-                               include_box=opts.use_box_edges, box_reach_px=box_reach)
-        # corners again, predicted through the camera (gradient-orthogonality corners,
-        # kept for the record and the first round) ...
+    edges: list = []
+    use_edges: list = []
+    if detect:
+        # edges: wide reach first, then closer as the camera improves.  The box edges are
+        # searched widely at first: the floor-only start can put them pixels away.
+        cell_px = 20.0
         if det.homography is not None:
-            pred = cam.project(Xg)
-            _, half, size = F.grid_corner_half_window(model, det.homography)
-            ref, strength = F.refine_corners(grad, pred, half)
-            good = (np.linalg.norm(ref - pred, axis=1) < 0.25 * size) & (strength > 25 * noise ** 2)
-            good &= (pred[:, 0] > 0) & (pred[:, 0] < Ww - 1) & (pred[:, 1] > 0) & (pred[:, 1] < Hh - 1)
-        if rnd == 0:
-            nm, Xw, px = points_now(ref, good)
-            use_edges = edges
-        else:
-            # ... and in the final round the corners as grid-line intersections
-            lc = F.corners_from_edges(model, edges)
-            keep = [k for k, n in enumerate(names) if n in lc and n not in man_names]
-            nm = [names[k] for k in keep] + man_label
-            Xw = np.concatenate([Xg[keep], man_world])
-            px = np.concatenate([np.array([lc[names[k]] for k in keep]).reshape(-1, 2), man_px])
-            use_edges = [e for e in edges if not e.name.startswith("gridline.")]
-            if len(keep) < 8:  # too few line corners: fall back on every edge
+            _, _, size = F.grid_corner_half_window(model, det.homography)
+            cell_px = float(np.percentile(size, 10))
+        r0 = float(np.clip(0.35 * cell_px, 2.5, 8.0))
+        rounds = ((r0, 25.0), (3.0, 8.0), (3.0, 3.0))
+        for rnd, (reach, box_reach) in enumerate(rounds):
+            edges = F.detect_edges(lin, model, cam, reach_px=reach, noise=noise,
+                                   include_box=opts.use_box_edges, box_reach_px=box_reach)
+            if det.homography is not None:
+                # gradient-orthogonality corners, predicted through the camera (the first
+                # round's points; kept for the record)
+                pred = cam.project(Xg)
+                _, half, size = F.grid_corner_half_window(model, det.homography)
+                ref, strength = F.refine_corners(grad, pred, half)
+                good = (np.linalg.norm(ref - pred, axis=1) < 0.25 * size) & (
+                    strength > 25 * noise ** 2)
+                good &= (pred[:, 0] > 0) & (pred[:, 0] < Ww - 1) & (pred[:, 1] > 0) & (
+                    pred[:, 1] < Hh - 1)
+            if rnd == 0:
+                nm, Xw, px = points_now(ref, good)
                 use_edges = edges
-        # the wide first search may catch a wrong edge: the principal point and k2 stay
-        # put until the edges have been found again from a better camera
-        free, pri = _free_and_priors(cam, opts, f_exif, "corners" if rnd == 0 else "all")
-        sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
-        cam = sol.camera
-    edges = use_edges
-    det.edges = edges
+            else:
+                # later rounds: the corners as grid-line intersections (unbiased by blur)
+                lc = F.corners_from_edges(model, edges)
+                keep = [k for k, n in enumerate(names) if n in lc and n not in man_names]
+                nm = [names[k] for k in keep] + man_label
+                Xw = np.concatenate([Xg[keep], man_world])
+                px = np.concatenate([np.array([lc[names[k]] for k in keep]).reshape(-1, 2),
+                                     man_px])
+                use_edges = [e for e in edges if not e.name.startswith("gridline.")]
+                if len(keep) < 8:  # too few line corners: every edge sample instead
+                    use_edges = edges
+            if len(Xw) + sum(len(e.pixels) for e in use_edges) < 12:
+                fail(f"too few features found: {len(Xw)} points and "
+                     f"{sum(len(e.pixels) for e in use_edges)} edge samples")
+            # the wide first search may catch a wrong edge: the principal point and k2 stay
+            # put until the edges have been found again from a better camera
+            free, pri = _free_and_priors(cam, opts, f_exif, "corners" if rnd == 0 else "all")
+            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+            cam = sol.camera
+    det.edges = use_edges
     det.points = {n: p for n, p in zip(nm, px)}
-    allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in edges]) if edges else Xw
+    allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in use_edges]) if use_edges else Xw
     coplanar = S.is_coplanar(allX, 1e-3)
     res = AlignResult(camera=cam, solution=sol, detection=det, point_names=nm, world=Xw,
-                      pixels=px, notes=det.notes, coplanar=coplanar)
+                      pixels=px, notes=det.notes, coplanar=coplanar,
+                      manual_names=set(man_label), focal_source=f_source)
     if coplanar:
         res.notes.append("all features used lie on the floor plane: the principal point is held "
                          "by its prior at the image centre (not observable from one planar view)")

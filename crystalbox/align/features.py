@@ -148,6 +148,7 @@ def score_quad(img: np.ndarray, model: AlignModel, quad_px: np.ndarray, ppc: int
     Hh = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32),
                                      quad_px.astype(np.float32))
     r = _rectify(img, model, Hh, ppc)
+    valid = _rectify(np.ones(img.shape[:2], np.float32), model, Hh, ppc) > 0.999
     b, (nx, ny) = model.border_cells, model.cells
     lum = r.mean(axis=2) if r.ndim == 3 else r
     # grey ring, away from its edges
@@ -157,13 +158,16 @@ def score_quad(img: np.ndarray, model: AlignModel, quad_px: np.ndarray, ppc: int
     ring[-b * ppc + m:-m, m:-m] = True
     ring[m:-m, m:b * ppc - m] = True
     ring[m:-m, -b * ppc + m:-m] = True
-    vals = lum[ring]
-    spread = float(np.std(vals) / max(np.mean(vals), 1e-6)) if vals.size else 1.0
+    vals = lum[ring & valid]
+    spread = float(np.std(vals) / max(np.mean(vals), 1e-6)) if vals.size > 20 else 1.0
     # cell region gradient energy on boundaries vs centres
     cells = r[b * ppc:(b + ny) * ppc, b * ppc:(b + nx) * ppc]
     cl = cells.reshape(cells.shape[0], cells.shape[1], -1)
-    gx = np.abs(np.diff(cl, axis=1)).sum(2)
-    gy = np.abs(np.diff(cl, axis=0)).sum(2)
+    vc = valid[b * ppc:(b + ny) * ppc, b * ppc:(b + nx) * ppc]
+    if vc.mean() < 0.5:  # most of the grid would be outside the photo
+        return 0.0, np.zeros((ny, nx, cl.shape[2]))
+    gx = np.abs(np.diff(cl, axis=1)).sum(2) * (vc[:, 1:] & vc[:, :-1])
+    gy = np.abs(np.diff(cl, axis=0)).sum(2) * (vc[1:] & vc[:-1])
     col = np.arange(gx.shape[1]) + 1
     on_x = (col % ppc == 0)
     row = np.arange(gy.shape[0]) + 1
@@ -175,14 +179,33 @@ def score_quad(img: np.ndarray, model: AlignModel, quad_px: np.ndarray, ppc: int
     return grid / (1 + 10 * spread), means
 
 
-def find_texture_quad(img: np.ndarray, model: AlignModel):
+def find_texture_quad(img: np.ndarray, model: AlignModel, grad: np.ndarray | None = None):
     """The outer quad (texture.0..3 in pixels, sub-pixel not yet) and its score; the
     orientation among the 8 corner orderings is chosen by grid score, then by the cell
     colours when the model has them (normalised correlation), else left for the pose check
     (returned as the list of equally good orderings)."""
+    import cv2
     gray = luminance(img)
     cands = quad_candidates(gray)
+    # the cell grid's own outline (the border may be cut off by the frame), mapped to the
+    # outer corners through its homography
+    outer = model.outer_st().astype(np.float32)
+    b = model.border_cells * model.cell_mm
+    Wt, Ht = model.texture_size_mm
+    inner = np.array([[b, b], [Wt - b, b], [Wt - b, Ht - b], [b, Ht - b]], np.float32)
+    for q in grid_region_candidates(img):
+        for flip in (False, True):
+            qq = q[::-1] if flip else q
+            for k in range(4):
+                o = np.roll(qq, -k, axis=0).astype(np.float32)
+                Hq = cv2.getPerspectiveTransform(inner, o)
+                cands.append(cv2.perspectiveTransform(outer[None], Hq)[0].astype(float))
     scored = []
+    if grad is not None:
+        # the lattice of cell corners: its candidates come already ordered
+        for o in lattice_quads(img, grad, model):
+            sc, means = score_quad(img, model, o)
+            scored.append((sc, o, means))
     for q in cands:
         for flip in (False, True):
             qq = q[::-1] if flip else q
@@ -204,8 +227,44 @@ def find_texture_quad(img: np.ndarray, model: AlignModel):
             mm = (means - means.mean()) / (means.std() + 1e-12)
             return float((mm * ref).mean()) if mm.shape == ref.shape else -1.0
         good.sort(key=lambda x: -corr(x[2]))
-        return good[0][1], good[0][0], [good[0][1]]
-    return good[0][1], best, [x[1] for x in good]
+    return good[0][1], good[0][0], [x[1] for x in good[:8]]
+
+
+def grid_region_candidates(img: np.ndarray) -> list[np.ndarray]:
+    """Quadrilaterals around the region dense in edges (the coloured cells), for a texture
+    whose grey border runs out of the frame: the gradient energy, smoothed over about a
+    cell, thresholded (Otsu), its largest blob's hull reduced to four corners and pulled in
+    by the smoothing radius."""
+    import cv2
+    lum = luminance(img).astype(np.float32)
+    g = np.hypot(cv2.Sobel(lum, cv2.CV_32F, 1, 0), cv2.Sobel(lum, cv2.CV_32F, 0, 1))
+    H, W = lum.shape
+    out = []
+    for frac in (0.015, 0.03):
+        sig = frac * max(H, W)
+        e = cv2.GaussianBlur(g, (0, 0), sig)
+        e8 = np.clip(255 * e / max(float(e.max()), 1e-12), 0, 255).astype(np.uint8)
+        _, bw = cv2.threshold(e8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(bw)
+        if n < 2:
+            continue
+        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[k, cv2.CC_STAT_AREA] < 0.01 * H * W:
+            continue
+        cnts, _ = cv2.findContours((lab == k).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
+        hull = cv2.convexHull(max(cnts, key=cv2.contourArea))
+        peri = cv2.arcLength(hull, True)
+        for eps in (0.02, 0.04, 0.06):
+            ap = cv2.approxPolyDP(hull, eps * peri, True)
+            if len(ap) == 4:
+                q = _order_ccw(ap.reshape(4, 2).astype(float))
+                c = q.mean(0)
+                d = q - c
+                q = c + d * (1 - 1.0 * sig / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1))
+                out.append(q)
+                break
+    return out
 
 
 # -- sub-pixel corners --------------------------------------------------------------------
@@ -475,3 +534,138 @@ def grid_corner_half_window(model: AlignModel, Hst2px: np.ndarray) -> np.ndarray
     dv = cv2.perspectiveTransform((st + [0, c])[None].astype(np.float64), Hst2px)[0] - base
     size = np.minimum(np.linalg.norm(du, axis=1), np.linalg.norm(dv, axis=1))
     return base, np.clip(0.3 * size, 2.0, 20.0), size
+
+
+# -- the cell lattice, for a texture whose outline is not all in the frame ----------------
+def corner_candidates(grad: np.ndarray, max_n: int = 3000, rel: float = 0.005) -> np.ndarray:
+    """Local maxima of the smallest eigenvalue of the multi-channel structure tensor
+    (Shi & Tomasi 1994), smoothed over 1.5 px: (N, 2) pixels, strongest first."""
+    import cv2
+    C = grad.shape[2] // 2
+    gx, gy = grad[:, :, 0::2], grad[:, :, 1::2]
+    a = cv2.GaussianBlur((gx * gx).sum(2), (0, 0), 1.5)
+    b = cv2.GaussianBlur((gx * gy).sum(2), (0, 0), 1.5)
+    c = cv2.GaussianBlur((gy * gy).sum(2), (0, 0), 1.5)
+    lam = 0.5 * (a + c - np.sqrt((a - c) ** 2 + 4 * b * b))
+    peak = (lam == cv2.dilate(lam, np.ones((7, 7), np.uint8))) & (lam > rel * lam.max())
+    ys, xs = np.nonzero(peak)
+    order = np.argsort(-lam[ys, xs])[:max_n]
+    return np.stack([xs[order], ys[order]], axis=1).astype(float)
+
+
+def grow_lattice(cands: np.ndarray, seed: int, grad: np.ndarray, shape) -> dict:
+    """Grow a projective lattice of corners from candidate ``seed``: its nearest
+    neighbour gives the first basis vector, the nearest one at more than 45 deg from it the
+    second; every further node is predicted by a local homography through the nodes
+    already found (within three steps) and taken from the candidates within a quarter of
+    the local spacing.  Returns {(i, j): (u, v)}."""
+    import cv2
+    from scipy.spatial import cKDTree
+    tree = cKDTree(cands)
+    p0 = cands[seed]
+    d, idx = tree.query(p0, k=9)
+    vecs = cands[idx[1:]] - p0
+    a = vecs[0]
+    ang = np.abs(np.arctan2(vecs[:, 1], vecs[:, 0]) - np.arctan2(a[1], a[0]))
+    ang = np.minimum(ang % np.pi, np.pi - ang % np.pi)
+    sec = np.nonzero(ang > np.radians(45))[0]
+    if not len(sec):
+        return {}
+    b = vecs[sec[0]]
+    if min(np.linalg.norm(a), np.linalg.norm(b)) < 4:
+        return {}
+    nodes = {(0, 0): p0, (1, 0): p0 + a, (0, 1): p0 + b}
+    _, st0 = refine_corners(grad, np.array([p0, p0 + a, p0 + b]),
+                            np.full(3, 0.3 * min(np.linalg.norm(a), np.linalg.norm(b))))
+    min_strength = 0.1 * float(np.median(st0))
+    H, W = shape
+    frontier = [(-1, 0), (0, -1), (1, 1), (2, 0), (0, 2), (1, -1), (-1, 1)]
+    tried = set(frontier) | set(nodes)
+    while frontier:
+        nxt = []
+        for (i, j) in frontier:
+            near = [(k, v) for k, v in nodes.items() if abs(k[0] - i) <= 3 and abs(k[1] - j) <= 3]
+            src = np.array([k for k, _ in near], np.float64)
+            dst = np.array([v for _, v in near], np.float64)
+            if len(near) < 3 or np.linalg.matrix_rank(src - src.mean(0), tol=1e-6) < 2:
+                continue  # not yet predictable: wait for more neighbours
+            if len(near) >= 8:
+                Hm, _ = cv2.findHomography(src, dst, 0)
+            else:
+                A, _, _, _ = np.linalg.lstsq(np.c_[src, np.ones(len(src))], dst, rcond=None)
+                Hm = np.vstack([A.T, [0, 0, 1]])
+            if Hm is None:
+                continue
+            q3 = cv2.perspectiveTransform(np.array([[[i, j], [i + 1, j], [i, j + 1]]],
+                                                   np.float64), Hm)[0]
+            pr = q3[0]
+            spacing = min(np.linalg.norm(q3[1] - pr), np.linalg.norm(q3[2] - pr))
+            if not (0 <= pr[0] < W and 0 <= pr[1] < H):
+                continue
+            dd, k = tree.query(pr)
+            found = None
+            if dd < 0.25 * spacing:
+                found = cands[k]
+            else:  # no candidate there: refine a corner at the prediction itself
+                q, strength = refine_corners(grad, pr[None], np.array([0.3 * spacing]))
+                if np.linalg.norm(q[0] - pr) < 0.2 * spacing and strength[0] > min_strength:
+                    found = q[0]
+            if found is not None:
+                nodes[(i, j)] = found
+                for nb in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                    if nb not in tried:
+                        tried.add(nb)
+                        nxt.append(nb)
+        frontier = nxt
+    return nodes
+
+
+def lattice_quads(img: np.ndarray, grad: np.ndarray, model: AlignModel) -> list[np.ndarray]:
+    """Candidate outer quads (texture.0..3 in pixels) from the corner lattice: the lattice's
+    extent is matched to the grid's (cols+1) x (rows+1) corners in every orientation and,
+    where the lattice is cut by the frame, at every offset that fits."""
+    import cv2
+    H, W = img.shape[:2]
+    cands = corner_candidates(grad)
+    if len(cands) < 12:
+        return []
+    # seed: the candidate nearest the centroid of the strongest half
+    cen = cands[: max(12, len(cands) // 2)].mean(0)
+    seeds = np.argsort(np.linalg.norm(cands - cen, axis=1))[:5]
+    best_nodes: dict = {}
+    for sd in seeds:
+        nodes = grow_lattice(cands, int(sd), grad, (H, W))
+        if len(nodes) > len(best_nodes):
+            best_nodes = nodes
+    if len(best_nodes) < 12:
+        return []
+    ij = np.array(list(best_nodes.keys()), float)
+    px = np.array(list(best_nodes.values()), float)
+    Hl, _ = cv2.findHomography(ij, px, cv2.RANSAC, 2.0)
+    if Hl is None:
+        return []
+    i0, j0 = ij.min(0)
+    ei, ej = ij.max(0) - ij.min(0)  # extent in steps
+    nx, ny = model.cells
+    c, bmm = model.cell_mm, model.border_cells * model.cell_mm
+    out = []
+    outer_st = model.outer_st()
+    # texture (u, v) -> grid step indices (s, t) = ((u - b)/c, (v - b)/c); lattice (i, j) is
+    # one of the 8 symmetries of (s, t), offset
+    for swap in (False, True):
+        gi, gj = (ny, nx) if swap else (nx, ny)
+        if ei > gi or ej > gj:
+            continue
+        for si in (1, -1):
+            for sj in (1, -1):
+                for oi in range(int(gi - ei) + 1):
+                    for oj in range(int(gj - ej) + 1):
+                        st = (outer_st - bmm) / c  # grid-step coordinates of the outer corners
+                        s_, t_ = (st[:, 1], st[:, 0]) if swap else (st[:, 0], st[:, 1])
+                        # visible s in [oi, oi + ei] -> i in [i0, i0 + ei], either way round
+                        li = i0 + (s_ - oi) if si > 0 else i0 + ei - (s_ - oi)
+                        lj = j0 + (t_ - oj) if sj > 0 else j0 + ej - (t_ - oj)
+                        q = cv2.perspectiveTransform(np.stack([li, lj], 1)[None].astype(np.float64),
+                                                     Hl)[0]
+                        out.append(q)
+    return out

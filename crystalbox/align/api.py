@@ -1,0 +1,114 @@
+"""``align_photo``: the whole of ``crystalbox align`` as one call (the CLI wraps it)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+from .model import AlignModel
+
+
+def load_model(scene, walls=("left", "right", "back")) -> tuple[AlignModel, str, str]:
+    """The aligner's geometry from a scene file (or bundled scene name), in the scene's
+    world frame; returns (model, path, sha256).  ``walls``: the walls the photographed box
+    physically has (the photo simulator's default: left, right, back)."""
+    from .model import wall_name
+    try:
+        walls = tuple(wall_name(w) for w in walls)
+    except ValueError as exc:
+        raise UserError(str(exc), field="--walls") from None
+    try:
+        from ..scenes import load_scene  # type: ignore[attr-defined]
+    except ImportError:
+        load_scene = None
+    if load_scene is not None:
+        sc = load_scene(scene)
+        if sc.texture is None or sc.box is None:
+            raise UserError("the scene has no [box] with a [texture]: the aligner looks for "
+                            "the texture on the box floor", file=str(sc.path or scene),
+                            field="texture")
+        if sc.texture.wall != "bottom":
+            raise UserError(f"the texture lies on the {sc.texture.wall} wall; the aligner "
+                            "expects it on the bottom wall", file=str(sc.path or scene),
+                            field="texture.placement.wall")
+        return AlignModel.from_scene(sc, walls=walls), str(sc.path or scene), sc.sha256
+    from ..calibrate.simulate import photo_scene_from
+    from .photo import sha256_file
+    ps = photo_scene_from(scene)
+    return AlignModel.from_photo_scene(ps, walls=walls), str(scene), sha256_file(scene)
+
+
+def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = "",
+                scene_sha256: str = "", points_file=None, photometric: bool = False,
+                max_reprojection_px: float = 1.0, focal_px: float | None = None,
+                overlay_path=None, toml_path=None, opts=None) -> dict:
+    """Align one photo; write pose.json, the camera TOML and the overlay PNG.
+
+    On failure (features not found, too few points, reprojection error over
+    ``max_reprojection_px``) the overlay of what was found is written and a
+    :class:`UserError` says why; pose.json is then not written.
+    """
+    from .. import __version__
+    from . import output as O
+    from .core import AlignOptions, detect_and_solve
+    from .photo import load_photo
+    from .points import load_points
+
+    out_json = Path(out_json)
+    overlay_path = Path(overlay_path) if overlay_path else out_json.with_suffix(".overlay.png")
+    toml_path = Path(toml_path) if toml_path else out_json.with_suffix(".camera.toml")
+    photo = load_photo(photo_path)
+    manual, replace = ([], False)
+    if points_file is not None:
+        manual, replace = load_points(points_file, model)
+    opts = opts or AlignOptions()
+    if focal_px is not None:
+        f0, is_exif, src = float(focal_px), True, "--focal-px"
+    elif photo.focal_px is not None:
+        f0, is_exif, src = photo.focal_px, True, photo.focal_source
+    else:
+        f0, is_exif, src = None, False, "none"
+    if is_exif and opts.f_prior_frac is None:
+        opts.f_prior_frac = 0.05  # EXIF focal lengths are rounded; a weak prior
+    try:
+        result = detect_and_solve(photo.rgb, model, f_guess=f0, f_is_exif=is_exif, f_source=src,
+                                  manual=manual, detect=not replace, opts=opts)
+    except UserError as exc:
+        det = getattr(exc, "detection", None)
+        O.write_png(overlay_path, O.draw_overlay(photo.rgb, model, None, det,
+                                                 message=f"FAILED: {exc.detail}"))
+        raise UserError(f"{exc.detail} (overlay of what was found: {overlay_path})",
+                        file=photo.path) from None
+    photometric_record = None
+    if photometric:
+        from .photometric import refine_photometric
+        result, photometric_record = refine_photometric(photo.rgb, model, result)
+    stats = O.reprojection_stats(result)
+    settings = {"max_reprojection_px": max_reprojection_px, "photometric": photometric,
+                "focal_px_given": focal_px, "options": dict(vars(opts)),
+                "walls": list(model.walls)}
+    rec = O.pose_record(result, photo=photo, model=model, scene_path=scene_path,
+                        scene_sha256=scene_sha256, points_file=points_file, settings=settings,
+                        version=__version__)
+    rec["photometric"] = photometric_record
+    worst = stats["all"]["rms"]
+    if worst is None or not np.isfinite(worst) or worst > max_reprojection_px:
+        msg = (f"RMS reprojection error {worst:.3f} px (inliers) exceeds the bound "
+               f"{max_reprojection_px:g} px" if worst is not None else "no residuals")
+        O.write_png(overlay_path, O.draw_overlay(photo.rgb, model, result.camera,
+                                                 result.detection, result,
+                                                 message=f"FAILED: {msg}"))
+        raise UserError(f"{msg} (overlay: {overlay_path}); check the scene geometry, or give "
+                        "points with --points", file=photo.path)
+    cam = result.camera
+    O.write_png(overlay_path, O.draw_overlay(
+        photo.rgb, model, cam, result.detection, result,
+        message=(f"f = {cam.f:.1f} px  c = ({cam.cx:.1f}, {cam.cy:.1f})  k = ({cam.k1:.4f}, "
+                 f"{cam.k2:.4f})  median reprojection {stats['all']['median']:.3f} px")))
+    rec["outputs"] = {"overlay_png": str(overlay_path), "camera_toml": str(toml_path)}
+    O.write_atomic(toml_path, "# camera solved by crystalbox align from "
+                   f"{Path(photo.path).name} (sha256 {photo.sha256[:12]}...)\n"
+                   + rec["scene_camera_toml"])
+    O.write_json(out_json, rec)
+    return rec
