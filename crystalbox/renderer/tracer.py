@@ -171,7 +171,13 @@ class Tracer:
 
     # ------------------------------------------------------------------ one pass
     def render_pass(self, pass_index: int, spp: int, seed: int = 0):
-        """Trace ``spp`` samples per pixel; returns a (H, W, 7) float64 array of sums."""
+        """Trace ``spp`` samples per pixel; returns a (H, W, 7) float64 array of sums.
+
+        Each bounce: intersect the live paths, add the light of those that reached an
+        emitter, keep (compact) those that hit a crystal, and let the local model
+        handle their interface event. Paths are independent of the pass size: the random
+        numbers depend on (seed, pass index, lane) only.
+        """
         import drjit as dr
 
         mi = self.mi
@@ -193,45 +199,64 @@ class Tracer:
         valid = valid & dr.full(mi.Bool, True, n)
         wl, wlw = self.spectral.sample(rng.next_float32())
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
-
-        film = [dr.zeros(mi.Float, W * H) for _ in CHANNELS]
-        st = {
-            "o": o, "d": d, "e1": e1, "wn": mi.Vector3f(d),
-            "M": [[mi.Float(1.0 if i == j else 0.0) + 0 * px for j in range(4)] for i in range(4)],
-            "med": dr.zeros(mi.UInt32, n), "mode": dr.zeros(mi.Int32, n) + 1,
-            "active": mi.Bool(valid), "pix": pix, "rng": rng, "wl": wl, "wlw": wlw,
-            "tp": mi.UnpolarizedSpectrum(1.0) + 0 * px,
-            "hero": dr.full(mi.Bool, False, n),  # True once a dispersive interface fixed lane 0
-        }
-        self._eval(st)
+        # one slot per path: a path adds its light once (when it reaches an emitter), so a
+        # plain scatter into its own slot needs no atomics; pixels are summed at the end
+        # (the spp paths of a pixel are consecutive lanes)
+        film = [dr.zeros(mi.Float, n) for _ in CHANNELS]
+        # camera rays carry a minimal state; the rest is created for the paths that hit a
+        # crystal (the Mueller matrix starts as the identity on the camera's basis)
+        st = {"o": o, "d": d, "e1": e1, "lane": idx, "rng": rng, "wl": wl, "wlw": wlw}
+        dr.eval(o, d, e1, wl, wlw, rng.state, rng.inc, valid)
         t0 = time.perf_counter()
         depth = 0
+        active = valid
         while True:
-            si = self.scene.ray_intersect(mi.Ray3f(st["o"], st["d"], 0.0, st["wl"]), st["active"])
+            ray = mi.Ray3f(st["o"], st["d"], 0.0, st["wl"])
+            # trace once (materialised), derive the surface interaction lazily from it: the
+            # fields are used by several kernels, which would otherwise each re-trace
+            pi = self.scene.ray_intersect_preliminary(ray, True, active)
+            dr.eval(pi)
+            si = pi.compute_surface_interaction(ray, mi.RayFlags.All, active)
+            ok = active & si.is_valid()
             sid = dr.reinterpret_array(mi.UInt32, si.shape)
-            crystal = dr.gather(mi.UInt32, self._crystal_table, sid, si.is_valid() & st["active"])
-            hit_crystal = st["active"] & si.is_valid() & (crystal > 0)
-            # emission (only reachable from the ambient medium)
-            em_mask = st["active"] & si.is_valid() & (crystal == 0) & (st["med"] == 0)
+            crystal = dr.gather(mi.UInt32, self._crystal_table, sid, ok)
+            hit = ok & (crystal > 0)
+            in_air = (st["med"] == 0) if "med" in st else True
+            em_mask = ok & (crystal == 0) & in_air
             Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
             self._splat(film, st, Le, em_mask)
-            lost = st["active"] & si.is_valid() & (crystal == 0) & (st["med"] != 0)
+            if "med" in st:
+                self.stats["lost_paths"] += int(dr.count(ok & (crystal == 0) & ~in_air)[0])
             if depth >= self.settings.max_depth:
-                self.stats["truncated_paths"] += int(dr.count(hit_crystal)[0])
+                self.stats["truncated_paths"] += int(dr.count(hit)[0])
                 break
-            st["active"] = hit_crystal
-            self.stats["lost_paths"] += int(dr.count(lost)[0])
-            if not dr.any(hit_crystal):
-                break
-            self._interfaces(st, si, crystal, hit_crystal)
-            self._eval(st)
-            # compact: later bounces work on the live paths only
-            live = dr.compress(st["active"])
+            live = dr.compress(hit)
             if dr.width(live) == 0:
                 break
-            if dr.width(live) < dr.width(st["active"]):
-                st = self._compact(st, live)
+            st["_crystal"] = crystal
+            st = self._compact(st, live)
+            # the surface interaction of the compacted paths only, from their preliminary hit
+            pic = dr.gather(mi.PreliminaryIntersection3f, pi, live)
+            sic = pic.compute_surface_interaction(mi.Ray3f(st["o"], st["d"], 0.0, st["wl"]),
+                                                  mi.RayFlags.All)
+            st["_p"], st["_n"] = sic.p, sic.n
+            if "M" not in st:
+                m = dr.width(live)
+                st["M"] = [[dr.full(mi.Float, 1.0 if i == j else 0.0, m) for j in range(4)]
+                           for i in range(4)]
+                st["med"] = dr.zeros(mi.UInt32, m)
+                st["mode"] = dr.full(mi.Int32, 1, m)
+                st["wn"] = mi.Vector3f(st["d"])
+                st["tp"] = dr.full(mi.UnpolarizedSpectrum, 1.0, m)
+                st["hero"] = dr.full(mi.Bool, False, m)
+            st["active"] = dr.full(mi.Bool, True, dr.width(live))
+            self._interfaces(st)
+            for k in ("_p", "_n", "_crystal"):
+                del st[k]
+            self._eval(st)
+            active = st["active"]
             depth += 1
+        film = [dr.block_sum(f, spp) for f in film]
         dr.eval(film)
         dr.sync_thread()
         self.last_trace_s = time.perf_counter() - t0
@@ -263,48 +288,55 @@ class Tracer:
         import drjit as dr
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
-                st["active"], st["rng"], st["tp"], st["wlw"], st["hero"])
+                st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wlw"], st["hero"])
 
     def _splat(self, film, st, Le, mask):
         import drjit as dr
 
         mi = self.mi
-        lam, wlw, tp = st["wl"], st["wlw"], st["tp"]
+        lam, wlw = st["wl"], st["wlw"]
+        tp = st.get("tp")
         col = [mi.Float(0.0)] * 3
         yb = mi.Float(0.0)
         for k in range(sp.LANES):
-            f = Le[k] * tp[k] * wlw[k] / sp.LANES
+            f = Le[k] * wlw[k] * (1.0 / sp.LANES)
+            if tp is not None:
+                f = f * tp[k]
             r = self.spectral.response(lam[k])
             col = [col[c] + r[c] * f for c in range(3)]
             yb = yb + self.spectral.ybar(lam[k]) * f
-        M = st["M"]
-        vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
+        if "M" in st:
+            M = st["M"]
+            vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
+        else:  # straight from the camera: unpolarized
+            vals = col + [yb, None, None, None]
         for ch, v in enumerate(vals):
-            dr.scatter_reduce(dr.ReduceOp.Add, film[ch], v, st["pix"], mask)
+            if v is not None:
+                dr.scatter(film[ch], v, st["lane"], mask)
 
     # ------------------------------------------------------------------ interfaces
-    def _interfaces(self, st, si, crystal, hit):
-        """Handle every lane that hit a crystal face, grouped by the media pair."""
+    def _interfaces(self, st):
+        """Handle every (compacted) lane: each hit a crystal face; grouped by the media pair."""
         import drjit as dr
 
         mi = self.mi
-        n_geo = si.n  # outward (triangles are counter-clockwise about the outward normal)
+        n_geo, crystal = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
         entering = dr.dot(st["d"], n_geo) < 0
         K = len(self.rs.crystals)
         # exterior of every crystal: the ambient medium (0)
         inc_med = dr.select(entering, mi.UInt32(0), crystal)
         out_med = dr.select(entering, crystal, mi.UInt32(0))
-        mismatch = hit & (inc_med != st["med"])
+        mismatch = inc_med != st["med"]
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
-        self.stats["lost_paths"] += int(dr.count(mismatch)[0])
-        hit = hit & ~mismatch
-        st["active"] = st["active"] & ~mismatch
+        if K > 0:
+            self.stats["lost_paths"] += int(dr.count(mismatch)[0])
+        st["active"] = ~mismatch
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
-        p = si.p
+        p = st["_p"]
         pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
         for (a, b) in pairs:
-            mask = hit & (inc_med == a) & (out_med == b)
+            mask = ~mismatch & (inc_med == a) & (out_med == b)
             ids = dr.compress(mask)
             if dr.width(ids) == 0:
                 continue
