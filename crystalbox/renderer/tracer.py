@@ -197,7 +197,10 @@ class Tracer:
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
-        wl, wlw = self.spectral.sample(rng.next_float32())
+        # wavelengths stratified over the spp samples of a pixel in this pass (unbiased,
+        # far less colour noise than independent picks)
+        u_wl = (mi.Float(idx % spp) + rng.next_float32()) * (1.0 / spp)
+        wl, wlw = self.spectral.sample(u_wl)
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
         # one slot per path: a path adds its light once (when it reaches an emitter), so a
         # plain scatter into its own slot needs no atomics; pixels are summed at the end
