@@ -33,6 +33,8 @@ from . import solve as S
 @dataclass
 class AlignOptions:
     use_box_edges: bool = True
+    #: which box edges to look for (see AlignModel.box_edges): silhouettes by default
+    box_edge_kinds: tuple = ("top", "free")
     pp_prior_frac: float = 0.02
     k2_prior: float = 0.25
     f_prior_frac: float | None = None  # relative sigma of an EXIF focal length prior
@@ -230,7 +232,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
         rounds = ((r0, 25.0), (3.0, 8.0), (3.0, 3.0))
         for rnd, (reach, box_reach) in enumerate(rounds):
             edges = F.detect_edges(lin, model, cam, reach_px=reach, noise=noise,
-                                   include_box=opts.use_box_edges, box_reach_px=box_reach)
+                                   include_box=opts.use_box_edges, box_reach_px=box_reach,
+                                   box_kinds=opts.box_edge_kinds)
             if det.homography is not None:
                 # gradient-orthogonality corners, predicted through the camera (the first
                 # round's points; kept for the record)

@@ -180,10 +180,16 @@ def score_quad(img: np.ndarray, model: AlignModel, quad_px: np.ndarray, ppc: int
 
 
 def find_texture_quad(img: np.ndarray, model: AlignModel, grad: np.ndarray | None = None):
-    """The outer quad (texture.0..3 in pixels, sub-pixel not yet) and its score; the
-    orientation among the 8 corner orderings is chosen by grid score, then by the cell
-    colours when the model has them (normalised correlation), else left for the pose check
-    (returned as the list of equally good orderings)."""
+    """The outer quad (texture.0..3 in pixels, not yet sub-pixel), its score and the
+    candidates worth trying, best first.
+
+    Candidates: convex quadrilaterals among the thresholded photo's contours (the grey
+    border's outline), the outline of the edge-dense cell region, and -- when neither
+    scores well (the border runs out of the frame) -- the lattice of cell corners grown
+    from the middle.  Each is tried in the 8 corner orderings and scored (:func:`score_quad`);
+    among those within 10 % of the best, the cell colours decide when the model has them
+    (normalised correlation of the rectified cell means with the scene's colours): a grid
+    and its half-turn fit the corners equally well, only the colours tell them apart."""
     import cv2
     gray = luminance(img)
     cands = quad_candidates(gray)
@@ -201,18 +207,18 @@ def find_texture_quad(img: np.ndarray, model: AlignModel, grad: np.ndarray | Non
                 Hq = cv2.getPerspectiveTransform(inner, o)
                 cands.append(cv2.perspectiveTransform(outer[None], Hq)[0].astype(float))
     scored = []
-    if grad is not None:
-        # the lattice of cell corners: its candidates come already ordered
-        for o in lattice_quads(img, grad, model):
-            sc, means = score_quad(img, model, o)
-            scored.append((sc, o, means))
     for q in cands:
         for flip in (False, True):
             qq = q[::-1] if flip else q
             for k in range(4):
                 o = np.roll(qq, -k, axis=0)
-                s, means = score_quad(img, model, o)
-                scored.append((s, o, means))
+                sc, means = score_quad(img, model, o)
+                scored.append((sc, o, means))
+    if grad is not None and max((x[0] for x in scored), default=0.0) < 3.0:
+        # no clear outline: the lattice of cell corners (the border may be out of frame)
+        for o in lattice_quads(img, grad, model):
+            sc, means = score_quad(img, model, o)
+            scored.append((sc, o, means))
     if not scored:
         return None, 0.0, []
     scored.sort(key=lambda x: -x[0])
@@ -268,6 +274,26 @@ def grid_region_candidates(img: np.ndarray) -> list[np.ndarray]:
 
 
 # -- sub-pixel corners --------------------------------------------------------------------
+_PLANES: dict = {}
+
+
+def _planes(images: np.ndarray) -> list:
+    """The channels of an (H, W, K) array as contiguous planes, split once per array (the
+    samplers run many times over the same image)."""
+    import weakref
+    key = id(images)
+    hit = _PLANES.get(key)
+    if hit is not None and hit[0]() is images:
+        return hit[1]
+    planes = [np.ascontiguousarray(images[:, :, k]) for k in range(images.shape[2])]
+    try:
+        ref = weakref.ref(images, lambda _r, k=key: _PLANES.pop(k, None))
+    except TypeError:
+        return planes
+    _PLANES[key] = (ref, planes)
+    return planes
+
+
 def _sample_stack(images: np.ndarray, xy: np.ndarray, linear: bool = False) -> np.ndarray:
     """Sample a (H, W, K) float32 stack at points xy (..., 2) (bicubic, or bilinear)."""
     import cv2
@@ -281,8 +307,8 @@ def _sample_stack(images: np.ndarray, xy: np.ndarray, linear: bool = False) -> n
     mx = pad[:, 0].reshape(rows, cols)
     my = pad[:, 1].reshape(rows, cols)
     chans = []
-    for k in range(images.shape[2]):
-        chans.append(cv2.remap(np.ascontiguousarray(images[:, :, k]), mx, my, cv2.INTER_LINEAR if linear else cv2.INTER_CUBIC,
+    for plane in _planes(images):
+        chans.append(cv2.remap(plane, mx, my, cv2.INTER_LINEAR if linear else cv2.INTER_CUBIC,
                                borderMode=cv2.BORDER_REPLICATE).reshape(-1)[:n])
     return np.stack(chans, axis=-1).reshape(shp + (images.shape[2],))
 
@@ -433,7 +459,7 @@ def estimate_noise(img: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(r)) / np.sqrt(1.25))
 
 
-def model_segments(model: AlignModel, include_box: bool = True):
+def model_segments(model: AlignModel, include_box: bool = True, box_kinds=("top", "free")):
     """World segments to look for as edges: (name, a, b, sample fractions, kind)."""
     segs = []
     g = model.texture_to_world(model.grid_st())  # (ny+1, nx+1, 3)
@@ -450,17 +476,18 @@ def model_segments(model: AlignModel, include_box: bool = True):
     for name, a, b in model.texture_edges():
         segs.append((name, a, b, fb, "border"))
     if include_box:
-        for name, a, b in model.box_edges():
+        for name, a, b in model.box_edges(kinds=box_kinds):
             segs.append((name, a, b, np.linspace(0.02, 0.98, 150), "box"))
     return segs
 
 
 def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: float,
-                 noise: float, include_box: bool = True, box_reach_px: float | None = None):
+                 noise: float, include_box: bool = True, box_reach_px: float | None = None,
+                 box_kinds=("top", "free")):
     """Edge samples of every model segment, predicted through ``cam``."""
     edges = []
     W, H = cam.width, cam.height
-    for name, a, b, fr, kind in model_segments(model, include_box):
+    for name, a, b, fr, kind in model_segments(model, include_box, box_kinds):
         P = a[None, :] + fr[:, None] * (b - a)[None, :]
         front = cam.in_front(P)
         if front.sum() < 3:

@@ -105,7 +105,7 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
     opt.set_maxeval(max_eval)
     try:
         x = opt.optimize(np.zeros(7))
-    except (nlopt.RoundoffLimited, RuntimeError):
+    except Exception:  # noqa: BLE001 -- nlopt's SWIG errors: keep the start
         x = np.zeros(7)
     c_end = objective(x, np.zeros(0))
     elapsed = time.perf_counter() - t0

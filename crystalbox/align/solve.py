@@ -226,22 +226,29 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
                 best["f"], best["x"] = val, np.array(x, float)
             return val
 
-        opt = nlopt.opt(nlopt.LD_LBFGS, len(free_idx))
-        opt.set_min_objective(objective)
-        opt.set_ftol_rel(1e-15)
-        opt.set_xtol_abs(1e-9)
-        opt.set_maxeval(max_eval)
-        try:
-            x = opt.optimize(np.zeros(len(free_idx)))
-            result = opt.last_optimize_result()
-        except (nlopt.RoundoffLimited, RuntimeError):
-            # L-BFGS's line search gives up at the noise floor of the cost; the best point
-            # it evaluated is the answer (tracked by the objective)
-            x = best["x"]
-            result = nlopt.ROUNDOFF_LIMITED
+        x = np.zeros(len(free_idx))
+        for attempt in range(3):
+            f_before = best["f"]
+            opt = nlopt.opt(nlopt.LD_LBFGS, len(free_idx))
+            opt.set_min_objective(objective)
+            opt.set_ftol_rel(1e-15)
+            opt.set_xtol_abs(1e-9)
+            opt.set_maxeval(max_eval)
+            try:
+                x = opt.optimize(np.asarray(x, float))
+                result = opt.last_optimize_result()
+                n_iter += opt.get_numevals()
+                break
+            except Exception:  # noqa: BLE001 -- nlopt's SWIG errors (runtime_error, roundoff)
+                # L-BFGS's line search can give up (at the noise floor of the cost, or on a
+                # poor curvature estimate): restart from the best point evaluated so far
+                n_iter += opt.get_numevals()
+                x = best["x"]
+                result = nlopt.ROUNDOFF_LIMITED
+                if best["f"] >= f_before * (1 - 1e-9):  # no progress since the last try
+                    break
         if best["f"] < float("inf") and objective(np.asarray(x), np.zeros(0)) > best["f"]:
             x = best["x"]
-        n_iter += opt.get_numevals()
         cam = cam.with_params(to_p(np.asarray(x)))
         # robust noise level and outlier rejection
         rp, re = residuals(cam, X, px, edges)
