@@ -45,7 +45,9 @@ physically: positive normal energy flux ``Re(E_x H_y* - E_y H_x*)`` for a
 propagating wave, ``Im q > 0`` (decay into the crystal) for an evanescent one.
 :func:`test_batched_reference_is_pyelli` checks that this is exactly pyElli's
 public API with only that choice replaced, and that unmodified pyElli agrees
-wherever its own sort happens to pick the transmitted waves.
+wherever its own sort happens to pick the transmitted waves;
+:func:`test_reference_against_40_digit_berreman` checks the reference against the
+same formulation in 40-digit arithmetic (mpmath).
 
 Tolerance. Both are float64; the observed difference is 2e-15 .. 8e-15 on
 well-conditioned lanes. Near a critical angle a transmitted wave and its backward
@@ -298,11 +300,13 @@ def test_reflection_matches_pyelli(n_ambient, substrate):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "local model bug: total internal reflection off a biaxial crystal with BOTH transmitted "
-    "waves evanescent. The evanescent q returned by _medium_waves_q (complex Newton on the "
-    "Booker quartic, 8 iterations from the sheet-vertex guess, then deflation) are not roots of "
-    "the quartic, so the reflection is wrong and the reflected power is not 1 (about 10% of these "
-    "lanes; reflected powers such as 0.967, 1.05, 40). Minimal case: test_tir_minimal_case."))
+    "local model bug (at ef2c54f): total internal reflection off a biaxial crystal with BOTH "
+    "transmitted waves evanescent. The evanescent q from _medium_waves_q (complex Newton on the "
+    "Booker quartic, complex_newton_iterations = 8, then deflation) are in some lanes not roots of "
+    "the quartic: 1 of these 1364 lanes is off by 1.5e-4 in r (Euler (44.59, 93.40, 25.48) deg, "
+    "theta 80.06 deg; R_s off by 3e-4), and 98 more are off by 3e-14 .. 1.1e-12, above the "
+    "tolerance, where a 40-digit Berreman solution agrees with the reference to 1e-15 and the "
+    "local model is the one that is off. Minimal case: test_tir_minimal_case."))
 def test_total_internal_reflection_both_evanescent():
     """Ambient n = 1.5 over the (1.3, 1.4, 1.5) crystal, only the lanes where both transmitted waves are evanescent."""
     sub = BIAXIAL
@@ -317,23 +321,90 @@ def test_total_internal_reflection_both_evanescent():
     assert not failures, "\n".join(failures) + f"\nworst differences: {worst}"
 
 
+# Euler (50, 90, 30) deg: crystal axes (columns) n_alpha = 1.3 along (0.556670, 0.663414, 0.5),
+# n_beta = 1.4 along (-0.321394, -0.383022, 0.866025), n_gamma = 1.5 along (0.766044, -0.642788, 0).
+MINIMAL_TIR = dict(euler=(50.0, 90.0, 30.0), theta=85.0)
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "local model bug (minimal case): ambient n = 1.5, biaxial n = (1.3, 1.4, 1.5) with n_alpha "
-    "axis (1, 1, 0)/sqrt2, n_beta axis along the normal (0, 0, 1), n_gamma axis (1, -1, 0)/sqrt2 "
-    "(pyElli Euler (45, 90, 0) deg), incidence 70 deg in the x-z plane: both transmitted waves "
-    "are evanescent, the exact roots are k_z = +-0.0926740 + 0.1745189i, the local model returns "
-    "q = 9e-14 - 0.734i and a real q ~ 0 (complex Newton started on Re q = 0 stays on that "
-    "symmetry line); it reflects R_s = 40.04 (unpolarized: 20.52) instead of 1, and for p "
-    "incidence R_p = 1 but all in p (|r_pp|^2 = 1) where pyElli gives |r_pp|^2 = 0.9134, "
-    "|r_sp|^2 = 0.0866."))
+    "local model bug (minimal case, at ef2c54f): ambient n = 1.5 over the biaxial (1.3, 1.4, 1.5) "
+    "crystal with axes n_alpha (0.556670, 0.663414, 0.5), n_beta (-0.321394, -0.383022, 0.866025), "
+    "n_gamma (0.766044, -0.642788, 0) (pyElli Euler (50, 90, 30) deg), normal z, incidence 85 deg in "
+    "the x-z plane: both transmitted waves are evanescent with exact k_z = 0.1206481 + 0.6631736i "
+    "and -0.0613103 + 0.4676825i (Booker quartic, 40 digits); the local model returns k_z = "
+    "0.1546 + 0.8219i and a real 0.1417, neither a root, and reflects R_s = 0.123, R_p = 0.901 "
+    "(unpolarized 0.512) instead of 1."))
 def test_tir_minimal_case():
-    R = euler_matrices(np.array([[45.0, 90.0, 0.0]]))
-    theta = np.array([70.0])
+    R = euler_matrices(np.array([MINIMAL_TIR["euler"]]))
+    theta = np.array([MINIMAL_TIR["theta"]])
     r_ref, _, n_ev = reference(1.5, substrate_tensor(BIAXIAL, R), theta)
     assert n_ev[0] == 2
     out = local(1.5, BIAXIAL, R, theta)
     assert abs(out["Rs"][0] - 1) < 1e-12 and abs(out["Rp"][0] - 1) < 1e-12
     np.testing.assert_allclose(out["r"][0], r_ref[0], rtol=0, atol=1e-12)
+
+
+def _berreman_mp(eps_sub, kx, n_ambient, digits=40):
+    """Reflection Jones matrix, (p, s) order, from Berreman's Delta matrix in mpmath at ``digits`` digits.
+
+    Same formulation as pyElli (Delta, isotropic ambient, r = T_rt T_it^-1), independent
+    arithmetic: mp.eig, transmitted waves by flux (propagating) or decay (evanescent).
+    """
+    mp = pytest.importorskip("mpmath")
+    with mp.workdps(digits):
+        # symmetrized: the float64 tensor is symmetric only to rounding, which would give
+        # evanescent waves a flux ~1e-18 at 40 digits
+        e = mp.matrix([[(mp.mpf(float(eps_sub[i, j].real)) + mp.mpf(float(eps_sub[j, i].real))) / 2
+                        for j in range(3)] for i in range(3)])
+        k, z, o = mp.mpf(float(kx)), mp.mpf(0), mp.mpf(1)
+        D = mp.matrix([
+            [-k * e[2, 0] / e[2, 2], -k * e[2, 1] / e[2, 2], z, o - k ** 2 / e[2, 2]],
+            [z, z, -o, z],
+            [e[1, 2] * e[2, 0] / e[2, 2] - e[1, 0], k ** 2 - e[1, 1] + e[1, 2] * e[2, 1] / e[2, 2], z,
+             k * e[1, 2] / e[2, 2]],
+            [e[0, 0] - e[0, 2] * e[2, 0] / e[2, 2], e[0, 1] - e[0, 2] * e[2, 1] / e[2, 2], z,
+             -k * e[0, 2] / e[2, 2]]])
+        q, V = mp.eig(D)
+        fwd = []
+        for i in range(4):
+            Sz = mp.re(V[0, i] * mp.conj(V[3, i]) - V[1, i] * mp.conj(V[2, i]))
+            nrm = sum(abs(V[j, i]) ** 2 for j in range(4))
+            if abs(Sz) > mp.mpf(10) ** -10 * nrm:
+                if Sz > 0:
+                    fwd.append(i)
+            elif mp.im(q[i]) > 0:
+                fwd.append(i)
+        assert len(fwd) == 2
+        L = mp.matrix(4, 4)
+        for c, i in zip((0, 2), fwd):
+            for j in range(4):
+                L[j, c] = V[j, i]
+        n = mp.mpf(n_ambient)
+        cos = mp.sqrt(1 - (k / n) ** 2)
+        Li = mp.matrix([[0, 1, -1 / cos / n, 0], [0, 1, 1 / cos / n, 0],
+                        [1 / cos, 0, 0, 1 / n], [-1 / cos, 0, 0, 1 / n]]) * mp.mpf(0.5)
+        m = Li * L
+        t_it = mp.matrix([[m[2, 2], m[2, 0]], [m[0, 2], m[0, 0]]])
+        t_rt = mp.matrix([[m[3, 2], m[3, 0]], [m[1, 2], m[1, 0]]])
+        r = t_rt * mp.inverse(t_it)
+        return np.array([[complex(r[i, j]) for j in range(2)] for i in range(2)])
+
+
+def test_reference_against_40_digit_berreman():
+    """The float64 reference is right to ~1e-15 where it matters: propagating, one and two evanescent
+    transmitted waves (the hard set above, the minimal case), and near a critical angle."""
+    rng = np.random.default_rng(11)
+    ang = np.concatenate([rng.uniform(0, [360, 180, 360], size=(9, 3)), [MINIMAL_TIR["euler"]]])
+    theta = np.concatenate([[10, 40, 70], [75, 80, 85], [62, 66, 82.3], [MINIMAL_TIR["theta"]]])
+    R = euler_matrices(ang)
+    for n_ambient, sub in ((1.5, BIAXIAL), (1.5, CALCITE), (1.0, ARAGONITE)):
+        eps_sub = substrate_tensor(sub, R)
+        r_ref, gap, _ = reference(n_ambient, eps_sub, theta)
+        kx = n_ambient * np.sin(np.deg2rad(theta))
+        for i in range(len(R)):
+            r_mp = _berreman_mp(eps_sub[i], kx[i], n_ambient)
+            tol = 64 * EPS * (1 + gap[i] ** -2)
+            assert np.max(np.abs(r_ref[i] - r_mp)) <= tol, (n_ambient, sub, ang[i], theta[i])
 
 
 def test_degenerate_transmitted_pair():
