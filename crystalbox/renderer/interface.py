@@ -313,6 +313,11 @@ def _quartic(med, kt, N):
     return (A2, A1, A0 + kt2 * A2 - c2 + B2, kt2 * A1 + B1, kt2 * A0 - c2 * kt2 + B0 + det)
 
 
+def _quartic_value(coef, q: C) -> C:
+    c4, c3, c2, c1, c0 = coef
+    return (((q * c4 + c3) * q + c2) * q + c1) * q + c0
+
+
 def _complex_newton_quartic(coef, q: C, iterations: int) -> C:
     c4, c3, c2, c1, c0 = coef
     for _ in range(iterations):
@@ -502,8 +507,15 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
     im_f = side * dr.sqrt(dr.maximum(F_v / curv, 0))
     # start off the real-axis-symmetric line Re q = q_v: when the quartic is even about it
     # (e.g. the normal along a principal axis), Newton from there could never leave it
-    guess_f = C(q_v + 0.25 * dr.abs(im_f) + 1e-3, im_f)
-    z = _complex_newton_quartic(coef, guess_f, settings.complex_newton_iterations)
+    # from the sheet's quadratic model (exact for quadratic sheets); where the quartic is even
+    # about Re q = q_v (e.g. the normal along a principal axis) Newton from there cannot leave that
+    # line, so a second start off it is taken when the first did not converge
+    z1 = _complex_newton_quartic(coef, C(q_v, im_f), settings.complex_newton_iterations)
+    z2 = _complex_newton_quartic(coef, C(q_v + 0.25 * dr.abs(im_f) + 1e-3, im_f),
+                                 settings.complex_newton_iterations)
+    r1 = _quartic_value(coef, z1).abs2()
+    r2 = _quartic_value(coef, z2).abs2()
+    z = cm.cselect(r1 <= r2, z1, z2)
     z = C(z.re, dr.select(z.im * side > 0, z.im, -z.im))
     w = _quadratic_complex_root(*_deflate_pair(coef, z), side)
     w = _complex_newton_quartic(coef, w, 3)  # polish the deflated root on the full quartic
