@@ -36,7 +36,11 @@ def register(subparsers) -> None:
     p.add_argument("--observer", default="cie1931",
                    help="'cie1931' (linear sRGB) or 'camera:<name>' (colour-science camera RGB)")
     p.add_argument("--no-polarization", action="store_true",
-                   help="carry scalar intensities only (an approximation, recorded as such)")
+                   help="carry scalar intensities only (same as --force polarization=off)")
+    p.add_argument("--force", action="append", metavar="EFFECT=on|off",
+                   help="override the scene's effect analysis (crystalbox scene info); "
+                        "the tracer honours polarization and dispersion, an effect forced off "
+                        "is recorded as an approximation")
     p.add_argument("--pass-spp", type=int, help="samples per pixel per pass (memory bound)")
     p.add_argument("--target-error", type=float,
                    help="stop when the estimated relative RMSE of the luminance falls below this")
@@ -64,8 +68,21 @@ def settings_from_scene(scene, args=None):
     else:
         ss = sp.SpectralSettings(mode="continuous", observer=getattr(args, "observer", "cie1931"))
     depth = getattr(args, "depth", None) or r.depth
-    settings = TraceSettings(max_depth=depth, spectral=ss,
-                             polarization=not getattr(args, "no_polarization", False))
+    effects = _effect_set(scene, args)
+    polarization = not getattr(args, "no_polarization", False)
+    dispersion = None
+    if effects is not None:
+        polarization = polarization and effects.is_on("polarization")
+        dispersion = effects.is_on("dispersion")
+        for e in effects.approximations:
+            if e.name not in ("polarization", "dispersion", "total_internal_reflection"):
+                raise UserError(f"the crystal tracer cannot switch {e.name} off (it honours "
+                                "polarization=off and dispersion=off)", field="--force")
+            if e.name == "total_internal_reflection":
+                raise UserError("total internal reflection follows from the indices and "
+                                "cannot be switched off", field="--force")
+    settings = TraceSettings(max_depth=depth, spectral=ss, polarization=polarization,
+                             dispersion=dispersion)
     res = getattr(args, "resolution", None)
     if res:
         rs.camera = rs.camera.resized(*res)
@@ -75,18 +92,24 @@ def settings_from_scene(scene, args=None):
     return rs, settings, spp, seed
 
 
-def _effects(scene, settings):
+def _effect_set(scene, args=None):
+    """The scene's EffectSet with the command line's --force, or None without the analysis."""
     try:
-        from ..scenes.effects import analyze
+        from ..scenes.effects import analyze, parse_force
     except ImportError:
+        return None
+    force = parse_force(getattr(args, "force", None) or [])
+    if getattr(args, "no_polarization", False):
+        force["polarization"] = False
+    return analyze(scene, force)
+
+
+def _effects(scene, settings, args=None):
+    eff = _effect_set(scene, args)
+    if eff is None:
         return {}
-    try:
-        eff = analyze(scene)
-    except Exception as exc:  # the effect analysis is informative here, never fatal
-        return {"error": str(exc)}
-    d = eff.to_dict() if hasattr(eff, "to_dict") else {k: v for k, v in vars(eff).items()}
-    if not settings.polarization:
-        d["approximations"] = list(d.get("approximations", [])) + ["polarization forced off"]
+    d = eff.to_dict()
+    d["approximations"] = [e.name for e in eff.approximations]
     return d
 
 
@@ -101,7 +124,7 @@ def run(args) -> int:
         raise UserError("the output must be an OpenEXR file (.exr)", field="--output")
     if not out.parent.exists():
         raise UserError("the output folder does not exist", file=str(out.parent))
-    effects = _effects(scene, settings)
+    effects = _effects(scene, settings, args)
     try:
         image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
                              resume=not args.no_resume, progress=not args.quiet,

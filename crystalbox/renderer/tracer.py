@@ -163,8 +163,8 @@ class Tracer:
                 n3 = list(vals)
             n = [n3[i] for i in perm]
         else:
-            n3 = [float(x) for x in med.principal_indices(589.3 if self.dispersive is False and
-                                                          mat.dispersive else 589.3)]
+            # constant indices, or dispersion switched off: the indices at 589.3 nm
+            n3 = [float(x) for x in med.principal_indices(589.3)]
             n = [n3[i] for i in perm]
         ax = tuple(tuple(float(x) for x in axes[i]) for i in range(3))
         return itf.medium(self.P, n, ax, isotropic=(mat.kind == "isotropic"))
