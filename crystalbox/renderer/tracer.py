@@ -475,7 +475,9 @@ class Tracer:
             for c in range(4):
                 s(st["M"][r][c], newM[r][c])
         dr.scatter(st["active"], alive, ids)
-        if self.dispersive and (self.media[a].material.dispersive or self.media[b].material.dispersive):
+        forced = self.settings.dispersion is True  # dispersion forced on: hero kernel everywhere
+        if self.dispersive and (forced or self.media[a].material.dispersive
+                                or self.media[b].material.dispersive):
             # a dispersive interface: only the hero wavelength (lane 0) follows this path
             hero = dr.gather(mi.Bool, st["hero"], ids)
             wlw = _gather(mi.UnpolarizedSpectrum, st["wlw"], ids)
