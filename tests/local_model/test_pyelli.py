@@ -300,13 +300,13 @@ def test_reflection_matches_pyelli(n_ambient, substrate):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "local model bug (at ef2c54f): total internal reflection off a biaxial crystal with BOTH "
-    "transmitted waves evanescent. The evanescent q from _medium_waves_q (complex Newton on the "
-    "Booker quartic, complex_newton_iterations = 8, then deflation) are in some lanes not roots of "
-    "the quartic: 1 of these 1364 lanes is off by 1.5e-4 in r (Euler (44.59, 93.40, 25.48) deg, "
-    "theta 80.06 deg; R_s off by 3e-4), and 98 more are off by 3e-14 .. 1.1e-12, above the "
-    "tolerance, where a 40-digit Berreman solution agrees with the reference to 1e-15 and the "
-    "local model is the one that is off. Minimal case: test_tir_minimal_case."))
+    "local model precision shortfall (at 1e8bf29): total internal reflection off a biaxial "
+    "crystal with BOTH transmitted waves evanescent. The evanescent q are accurate to only "
+    "3e-14 .. 5e-14 (about 200 ulp; field residual |M E| ~ 2e-14, against ~1e-16 for the "
+    "propagating roots), so r is off by up to 1.1e-12 (3.1x the tolerance) on 98 of these 1364 "
+    "lanes, e.g. Euler (97.65, 52.21, 233.77) deg, theta 78.35 deg: |r - r_ref| = 1.8e-13 where a "
+    "40-digit Berreman solution agrees with r_ref to 1e-15. (The gross failures of ef2c54f and "
+    "before, wrong roots, are fixed: test_tir_regressions.)"))
 def test_total_internal_reflection_both_evanescent():
     """Ambient n = 1.5 over the (1.3, 1.4, 1.5) crystal, only the lanes where both transmitted waves are evanescent."""
     sub = BIAXIAL
@@ -321,27 +321,37 @@ def test_total_internal_reflection_both_evanescent():
     assert not failures, "\n".join(failures) + f"\nworst differences: {worst}"
 
 
-# Euler (50, 90, 30) deg: crystal axes (columns) n_alpha = 1.3 along (0.556670, 0.663414, 0.5),
-# n_beta = 1.4 along (-0.321394, -0.383022, 0.866025), n_gamma = 1.5 along (0.766044, -0.642788, 0).
-MINIMAL_TIR = dict(euler=(50.0, 90.0, 30.0), theta=85.0)
+# Cases that failed grossly in earlier versions of the local model (both transmitted waves
+# evanescent, the complex Newton solve missing the Booker quartic's roots), ambient n = 1.5 over
+# the (1.3, 1.4, 1.5) crystal, normal z, incidence in the x-z plane:
+TIR_REGRESSIONS = [
+    # before ef2c54f: n_alpha axis (1, 1, 0)/sqrt2, n_beta along the normal, n_gamma (1, -1, 0)/sqrt2;
+    # exact k_z = +-0.0926740 + 0.1745189i; the model returned q = 9e-14 - 0.734i and a real q ~ 0
+    # (Newton started on the symmetry line Re q = 0 stays there) and reflected R_s = 40.04.
+    dict(euler=(45.0, 90.0, 0.0), theta=70.0),
+    # before 1e8bf29: axes n_alpha (0.556670, 0.663414, 0.5), n_beta (-0.321394, -0.383022, 0.866025),
+    # n_gamma (0.766044, -0.642788, 0); exact k_z = 0.1206481 + 0.6631736i and -0.0613103 + 0.4676825i;
+    # the model returned k_z = 0.1546 + 0.8219i and a real 0.1417 and reflected R_s = 0.123, R_p = 0.901.
+    dict(euler=(50.0, 90.0, 30.0), theta=85.0),
+    # before 1e8bf29: off by 1.5e-4 in r (R_s by 3e-4)
+    dict(euler=(44.5883, 93.3978, 25.4772), theta=80.0589),
+    dict(euler=(90.0, 130.0, 80.0), theta=70.0),     # R_s was 1.0095
+    dict(euler=(80.0, 80.0, 0.0), theta=85.0),       # R_p was 1.00018
+]
+MINIMAL_TIR = TIR_REGRESSIONS[1]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "local model bug (minimal case, at ef2c54f): ambient n = 1.5 over the biaxial (1.3, 1.4, 1.5) "
-    "crystal with axes n_alpha (0.556670, 0.663414, 0.5), n_beta (-0.321394, -0.383022, 0.866025), "
-    "n_gamma (0.766044, -0.642788, 0) (pyElli Euler (50, 90, 30) deg), normal z, incidence 85 deg in "
-    "the x-z plane: both transmitted waves are evanescent with exact k_z = 0.1206481 + 0.6631736i "
-    "and -0.0613103 + 0.4676825i (Booker quartic, 40 digits); the local model returns k_z = "
-    "0.1546 + 0.8219i and a real 0.1417, neither a root, and reflects R_s = 0.123, R_p = 0.901 "
-    "(unpolarized 0.512) instead of 1."))
-def test_tir_minimal_case():
-    R = euler_matrices(np.array([MINIMAL_TIR["euler"]]))
-    theta = np.array([MINIMAL_TIR["theta"]])
+def test_tir_regressions():
+    """Total internal reflection: R = 1 for s and p exactly (energy, no transmitted flux), and the
+    Jones matrix of pyElli to 1e-11 (well above the 1e-12 precision shortfall above)."""
+    R = euler_matrices(np.array([c["euler"] for c in TIR_REGRESSIONS]))
+    theta = np.array([c["theta"] for c in TIR_REGRESSIONS])
     r_ref, _, n_ev = reference(1.5, substrate_tensor(BIAXIAL, R), theta)
-    assert n_ev[0] == 2
+    assert np.all(n_ev == 2)
     out = local(1.5, BIAXIAL, R, theta)
-    assert abs(out["Rs"][0] - 1) < 1e-12 and abs(out["Rp"][0] - 1) < 1e-12
-    np.testing.assert_allclose(out["r"][0], r_ref[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["Rs"], 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["Rp"], 1.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["r"], r_ref, rtol=0, atol=1e-11)
 
 
 def _berreman_mp(eps_sub, kx, n_ambient, digits=40):
