@@ -174,8 +174,7 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
         if s.emitting:
             if s.texture is not None:
                 tex = np.ascontiguousarray(np.asarray(s.texture, np.float32) * s.scale)
-                # Mitsuba's bitmap v axis runs from the last row up: flip so row 0 is v = 0
-                tex = np.ascontiguousarray(tex[::-1])
+                # Mitsuba's bitmap: row 0 at v = 0 (checked by tests/renderer, texture orientation)
                 keep.append(tex)  # Bitmap may alias the NumPy buffer
                 rad = {"type": "bitmap", "bitmap": mi.Bitmap(tex), "raw": False,
                        "filter_type": "nearest", "wrap_mode": "clamp"}

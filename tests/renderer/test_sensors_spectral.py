@@ -78,3 +78,31 @@ def test_white_emitter_gives_white(mi):
         img, _ = render(RenderScene([], [wall], cam), st, spp=256, seed=0)
         np.testing.assert_allclose(img[..., :3].mean((0, 1)), 1.0, atol=0.03)
         np.testing.assert_allclose(img[..., 3].mean(), 1.0, atol=0.01)  # S0 = Y
+
+
+def test_texture_row_zero_lies_at_v_zero(mi):
+    """A wall texture's row 0 is at the wall's origin edge (v = 0), column 0 at u = 0
+    (the Surface / scene-format convention), seen through a camera whose projection the
+    first test checks."""
+    from crystalbox.renderer import sensors
+    from crystalbox.renderer.render import render
+    from crystalbox.renderer.tracer import TraceSettings
+    from crystalbox.renderer.world import RenderScene, Surface
+
+    tex = np.zeros((4, 4, 3), np.float32)
+    tex[0] = (1, 0, 0)       # row 0 red
+    tex[-1] = (0, 0, 1)      # last row blue
+    tex[:, 0] += (0, 1, 0)   # column 0 green
+    L = 100.0
+    s = Surface("floor", np.array([-L / 2, -L / 2, 0.0]), np.array([L, 0, 0]), np.array([0, L, 0]),
+                texture=tex)
+    cam = sensors.thin_lens(16, 16, 90.0, (0, 0, 50.0), (0, 0, 0), up=(0, 1, 0))
+    img, _ = render(RenderScene([], [s], cam), TraceSettings(), spp=16, seed=0)
+
+    def at(P):
+        u, v = cam.project(np.array([P]))[0]
+        return img[int(v), int(u), :3]
+
+    assert np.argmax(at((0.0, -40.0, 0.0))) == 0   # v = 0.1: row 0, red
+    assert np.argmax(at((0.0, 40.0, 0.0))) == 2    # v = 0.9: last row, blue
+    assert np.argmax(at((-40.0, 0.0, 0.0))) == 1   # u = 0.1: column 0, green
