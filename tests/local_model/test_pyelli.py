@@ -51,12 +51,15 @@ same formulation in 40-digit arithmetic (mpmath).
 
 Tolerance. Both are float64; the observed difference is 2e-15 .. 8e-15 on
 well-conditioned lanes. Near a critical angle a transmitted wave and its backward
-partner coalesce (q -> 0): the Delta matrix is nearly defective and the
-eigen-decomposition loses accuracy as eps/gap^2 (gap = the smallest distance
-between a transmitted and a backward eigenvalue q); the observed worst there is
-1.4e-12 at gap 0.015. The per-lane tolerance is ``64 eps (1 + gap^-2)``
-(1.8e-14 on a well-conditioned lane), about twice the worst ratio seen over
-240 000 random lanes.
+partner coalesce (q -> 0, a near-double root): an error eps in the dispersion
+relation becomes ~eps/gap in q and ~eps/gap^2 in r (gap = the smallest distance
+between a transmitted and a backward eigenvalue q). The local model shows that
+loss more than the eigen-decomposition does (40-digit check, calcite under
+n = 1.5: at gap 0.08 the local model is off by 3e-13, the reference by 2e-15; at
+gap 0.003, 1.9e-12 and 3.4e-13). The per-lane tolerance is ``64 eps (1 + gap^-2)``
+(1.8e-14 on a well-conditioned lane), about twice the worst ratio to
+``eps (1 + gap^-2)`` seen over 240 000 random lanes (outside the both-evanescent
+set, see the xfail below).
 """
 from __future__ import annotations
 
