@@ -215,7 +215,7 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     f_exif = f_guess if f_is_exif else None
     nm, Xw, px = points_now(ref, good)
     free, pri = _free_and_priors(cam, opts, f_exif, "corners")
-    if not detect and len(Xw) < 12:
+    if not detect and len(Xw) < 8:
         free = free[:7]  # pose and f only: too few points for distortion
     sol = S.refine(cam, Xw, px, free=free, priors=pri)
     cam = sol.camera

@@ -39,7 +39,7 @@ def _highpass(img, sigma=3.0):
 
 
 def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scale: float | None = None,
-                       max_eval: int = 200, supersample: int = 2):
+                       max_eval: int = 400, supersample: int = 2):
     """Returns (result with the refined camera, record dict)."""
     import cv2
     import nlopt
@@ -49,7 +49,7 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
     cam = result.camera
     H0, W0 = photo_rgb.shape[:2]
     if scale is None:
-        scale = min(1.0, 400.0 / max(W0, H0))
+        scale = min(1.0, 320.0 / max(W0, H0))
     W, H = max(16, int(round(W0 * scale))), max(16, int(round(H0 * scale)))
     s = W / W0
     photo = cv2.resize(np.asarray(photo_rgb, np.float32), (W, H), interpolation=cv2.INTER_AREA)
@@ -101,7 +101,7 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
     opt.set_lower_bounds(-50.0 * np.ones(7))
     opt.set_upper_bounds(50.0 * np.ones(7))
     opt.set_initial_step(2.0 * np.ones(7))
-    opt.set_xtol_abs(0.05)
+    opt.set_xtol_abs(0.01)
     opt.set_maxeval(max_eval)
     try:
         x = opt.optimize(np.zeros(7))

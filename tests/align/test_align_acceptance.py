@@ -1,0 +1,64 @@
+"""Acceptance (issue 8) on the photo simulator's RAW files, truth known.
+
+The simulator (crystalbox.calibrate.simulate, written independently of the aligner) makes
+the DNG a user would shoot: camera spectral sensitivities, lamp, printed inks, Bayer
+mosaic, shot and read noise, vignetting, radial distortion, defocus.  These photos carry
+no EXIF focal length, so the focal length starts from the plane homography.
+
+Bounds (issue 8): rotation <= 0.05 deg, camera position <= 0.1 % of the camera distance,
+focal length <= 0.2 %, median reprojection error <= 0.3 px.  They hold when the wall
+silhouettes are in the frame (non-coplanar features fix the principal point); with the
+texture alone the principal point is unobservable and the looser bounds of the planar
+test are what one photo can give (see docs/align.md).
+"""
+import numpy as np
+import pytest
+
+from align_synth import errors, wide_sim_camera
+
+from crystalbox.align.core import detect_and_solve
+from crystalbox.align.model import AlignModel
+from crystalbox.align.output import reprojection_stats
+from crystalbox.align.photo import load_photo
+
+W, H = 1200, 800
+
+
+def _shoot(tmp_path, seed, camera=None, defocus=1.2):
+    from crystalbox.calibrate.simulate import PhotoScene, PhotoSettings, simulate_shots, write_shots
+    ps = PhotoScene.default(W, H)
+    st = PhotoSettings(width=W, height=H, defocus_px=defocus)
+    shots = simulate_shots(ps, seed=seed, settings=st, camera=camera, shots=("bare",))
+    write_shots(shots, tmp_path / f"shot{seed}")
+    return ps, shots["camera"], load_photo(tmp_path / f"shot{seed}" / "bare.dng")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
+    from crystalbox.calibrate.simulate import PhotoScene
+    cam, defocus = wide_sim_camera(seed, W, H, PhotoScene.default(W, H).box_mm)
+    ps, truth, photo = _shoot(tmp_path, seed, camera=cam, defocus=defocus)
+    assert photo.focal_px is None  # no EXIF: the start is the plane homography
+    r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
+    e = errors(r.camera, truth.R, truth.center, truth.fx, ps.texture_center_world)
+    assert not r.coplanar
+    assert e["rot_deg"] <= 0.05, e
+    assert e["pos_rel"] <= 0.001, e
+    assert e["f_rel"] <= 0.002, e
+    st = reprojection_stats(r)
+    assert st["points"]["median"] <= 0.3 and st["all"]["median"] <= 0.3, st
+
+
+@pytest.mark.slow
+def test_simulated_raw_texture_only(tmp_path):
+    """The simulator's own camera frames the texture only: all features on the floor."""
+    ps, truth, photo = _shoot(tmp_path, 0)
+    r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
+    e = errors(r.camera, truth.R, truth.center, truth.fx, ps.texture_center_world)
+    assert r.coplanar
+    # the principal point (true offset ~4 px) is held at the centre: pose absorbs it
+    assert e["rot_deg"] <= 0.2, e
+    assert e["pos_rel"] <= 0.005, e
+    assert e["f_rel"] <= 0.005, e
+    assert reprojection_stats(r)["all"]["median"] <= 0.3
