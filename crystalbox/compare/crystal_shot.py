@@ -83,8 +83,13 @@ def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm
     parts = []
     for sign, med in ((1.0, medium), (-1.0, Medium(medium.material,
                                                    np.asarray(medium.axes) @ Rturn.T))):
-        NN = np.vstack([N, sign * n])
-        dd = np.concatenate([d, [sign * offset_mm - gap_mm / 2]])
+        cut = sign * offset_mm - gap_mm / 2
+        Nu = N / np.linalg.norm(N, axis=1, keepdims=True)
+        du = d / np.linalg.norm(N, axis=1)
+        # a face parallel to the cut on the kept side is made redundant by it
+        keep = ~((Nu @ (sign * n) > 1 - 1e-9) & (du >= cut))
+        NN = np.vstack([Nu[keep], sign * n])
+        dd = np.concatenate([du[keep], [cut]])
         try:
             poly = polyhedron_from_planes(NN, dd)
         except ValueError as exc:

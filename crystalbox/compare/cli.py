@@ -1,0 +1,56 @@
+"""``crystalbox compare`` and ``crystalbox demo``."""
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare", help="compare a photo with the render of its calibrated scene",
+        description="Decode PHOTO (flat field and camera->XYZ from the calibration), undistort "
+                    "it with the pose, render the calibrated scene through the solved camera "
+                    "(unless --render is given), register (ECC), match the exposure on the "
+                    "uncovered texture, and write difference maps (CIEDE2000, SSIM, FLIP, "
+                    "signed), per-region metrics (metrics.json) and report.html into DIR.")
+    p.add_argument("--photo", required=True, help="the crystal shot (RAW/DNG or linear TIFF)")
+    p.add_argument("--scene", required=True, help="the calibrated scene.toml (crystalbox calibrate)")
+    p.add_argument("--render", help="a render (EXR, R G B) at the photo's decoded size")
+    p.add_argument("--pose", help="pose.json from crystalbox align (default: the scene's camera)")
+    p.add_argument("--calibration", help="the calibration directory (default: the scene's)")
+    p.add_argument("--spp", type=int, default=64, help="samples per pixel of the render")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True, metavar="DIR")
+    p.set_defaults(func=run_compare)
+
+    d = subparsers.add_parser(
+        "demo", help="the whole pipeline on bundled data: simulate, calibrate, align, render, "
+                     "compare",
+        description="Simulate RAW photos of the calcite scene (the crystal shot by the crystal "
+                    "tracer, the real crystal with a twin plane), calibrate, align, render and "
+                    "compare; prints where the report is.")
+    d.add_argument("-o", "--output", default="crystalbox-demo", metavar="DIR")
+    d.add_argument("--quick", action="store_true", help="reduced size (tests, CI)")
+    d.add_argument("--no-defect", action="store_true",
+                   help="simulate the crystal exactly as the virtual one")
+    d.add_argument("--seed", type=int, default=3)
+    d.set_defaults(func=run_demo)
+
+
+def run_compare(args) -> int:
+    from ..errors import UserError
+    from .core import compare
+
+    if args.spp < 1:
+        raise UserError("expected spp >= 1", field="--spp")
+    rec = compare(args.photo, args.scene, args.output, render_path=args.render,
+                  pose_path=args.pose, calibration=args.calibration, spp=args.spp,
+                  seed=args.seed)
+    print(rec["summary"])
+    print(f"wrote {args.output}/metrics.json and {args.output}/report.html")
+    return 0
+
+
+def run_demo(args) -> int:
+    from .demo import DEFAULT_DEFECT, run_demo as demo
+
+    demo(args.output, quick=args.quick, defect=None if args.no_defect else DEFAULT_DEFECT,
+         seed=args.seed)
+    return 0

@@ -1,0 +1,338 @@
+"""``compare``: bring a photo and a render into one space and measure where they differ.
+
+Steps (each recorded in metrics.json):
+
+1. **Photo -> linear sRGB.** The RAW is decoded linearly (LibRaw, 2x2 superpixels, as
+   :mod:`crystalbox.calibrate` does), divided by the white sheet's flat field (white
+   balance, vignetting and the lamp's fall-off together; the white sheet = 1) and taken
+   to CIE XYZ (D65) by the calibration's ``camera_to_xyz`` matrix, then to linear sRGB
+   (BT.709): the space of the calibrated texture the renderer draws.
+2. **Undistort** with the pose's ``K``, ``dist`` (``cv2.undistort``, same ``K``), scaled
+   to the decoded resolution.
+3. **Render** the calibrated scene through the solved pinhole camera (unless a render is
+   given), CIE 1931 observer -> linear sRGB.
+4. **Register** the residual misalignment: ECC (Evangelidis & Psarakis 2008,
+   ``cv2.findTransformECC``, affine) between the sRGB-encoded luminances.
+5. **Exposure:** per-channel gains ``g_c = median(render_c / photo_c)`` over the uncovered
+   texture (a robust fit through the origin), applied to the photo.
+6. **Maps and regions** (:mod:`.metrics`, :mod:`.regions`), metrics.json, images, report.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+
+
+def _sha256(path) -> str:
+    from ..calibrate.rawio import sha256_file
+
+    return sha256_file(path)
+
+
+def _read_json(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise UserError(f"the {what} file does not exist", file=str(path))
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise UserError(f"not valid JSON: {exc}", file=str(path)) from None
+
+
+def load_pose(path) -> dict:
+    """K, dist, R, t, width, height from a ``crystalbox align`` pose.json."""
+    rec = _read_json(Path(path), "pose")
+    cam = rec.get("camera")
+    if not isinstance(cam, dict):
+        raise UserError("no 'camera' table (expected a pose.json written by crystalbox align)",
+                        file=str(path), field="camera")
+    try:
+        out = {"K": np.asarray(cam["K"], float), "dist": np.asarray(cam["dist"], float),
+               "R": np.asarray(cam["R"], float), "t": np.asarray(cam["t_mm"], float),
+               "width": int(cam["width"]), "height": int(cam["height"])}
+    except KeyError as exc:
+        raise UserError(f"missing {exc.args[0]!r}", file=str(path),
+                        field=f"camera.{exc.args[0]}") from None
+    if out["K"].shape != (3, 3) or out["R"].shape != (3, 3) or out["t"].size != 3:
+        raise UserError("expected K and R 3x3 and t_mm of 3 numbers", file=str(path),
+                        field="camera")
+    return out
+
+
+def pose_from_scene(scene) -> dict:
+    cam = scene.camera
+    if not hasattr(cam, "intrinsics") or getattr(cam, "pose", None) is None:
+        raise UserError("give --pose: the scene's camera has no OpenCV form",
+                        file=str(scene.path), field="camera")
+    half = 0.0 if cam.kind == "opencv" else 0.5
+    K = cam.intrinsics().copy()
+    K[0, 2] -= half
+    K[1, 2] -= half
+    return {"K": K, "dist": np.asarray(tuple(getattr(cam, "distortion", ()) or ()) + (0.0,) * 5)[:5],
+            "R": cam.pose.R, "t": cam.pose.t, "width": cam.width_px, "height": cam.height_px}
+
+
+def load_calibration(cal_dir: Path) -> dict:
+    """The calibration's white balance input (for the flat field) and camera -> XYZ."""
+    cal = _read_json(cal_dir / "calibration.json", "calibration")
+    c2x = _read_json(cal_dir / "camera_to_xyz.json", "camera_to_xyz")
+    try:
+        T = np.asarray(c2x["matrix_balanced_camera_rgb_to_xyz_d65"], float)
+        white = cal["inputs"]["white"]
+    except KeyError as exc:
+        raise UserError(f"missing {exc.args[0]!r}", file=str(cal_dir / "calibration.json"),
+                        field=exc.args[0]) from None
+    wpath = Path(white["path"])
+    if not wpath.is_absolute():
+        wpath = (cal_dir / wpath).resolve()
+    if not wpath.is_file():
+        raise UserError("the white-sheet photo the calibration used is not there (the flat "
+                        "field is made from it)", file=str(wpath))
+    return {"T": T, "white_path": wpath, "white_sha256": white.get("sha256"),
+            "decode": cal.get("settings", {}).get("decode", "superpixel"), "dir": str(cal_dir),
+            "record": cal}
+
+
+def photo_to_linear_srgb(photo_path, cal: dict):
+    """(linear sRGB (H, W, 3), valid mask, LinearImage) of a RAW photo (step 1)."""
+    from ..calibrate.core import analyse_white
+    from ..calibrate.rawio import read_linear
+    from .metrics import XYZ_TO_SRGB
+
+    img = read_linear(photo_path, decode=cal["decode"], what="photo")
+    white = read_linear(cal["white_path"], decode=cal["decode"], what="white sheet")
+    if white.rgb.shape != img.rgb.shape:
+        raise UserError("the photo and the calibration's white sheet differ in size",
+                        file=str(photo_path))
+    wa = analyse_white(white)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bal = np.where(wa["valid"][..., None], img.rgb / wa["flat"], 0.0)
+    rgb = bal @ cal["T"].T @ XYZ_TO_SRGB.T
+    return rgb.astype(np.float32), wa["valid"] & ~img.clipped, img
+
+
+def scaled_K(K, scale: float, offset: float) -> np.ndarray:
+    """K of an image whose pixel i sits at full-resolution ``scale * i + offset``."""
+    K2 = np.asarray(K, float).copy()
+    K2[0, 0] /= scale
+    K2[1, 1] /= scale
+    K2[0, 2] = (K2[0, 2] - offset) / scale
+    K2[1, 2] = (K2[1, 2] - offset) / scale
+    return K2
+
+
+def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 0,
+                   progress: bool = False):
+    """Render the (calibrated) scene through the undistorted OpenCV camera (step 3)."""
+    from ..renderer import sensors
+    from ..renderer.cli import _effects, settings_from_scene
+    from ..renderer.render import render
+    from .crystal_shot import oriented
+
+    rs, st, _, _ = settings_from_scene(scene)
+    Rm = np.asarray(R, float)
+    rs.camera = sensors.Camera(width, height, float(K[0, 0]), float(K[1, 1]),
+                               float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5, Rm.T,
+                               -Rm.T @ np.asarray(t, float).reshape(3), kind="opencv")
+    rs.surfaces = oriented(rs.surfaces)
+    t0 = time.perf_counter()
+    img, meta = render(rs, st, spp=spp, seed=seed, progress=progress,
+                       effects=_effects(scene, st))
+    meta["timings_s"]["wall"] = time.perf_counter() - t0
+    return img[..., :3].astype(np.float32), meta
+
+
+def ecc_register(photo, render, mask, *, iterations: int = 200):
+    """Affine warp aligning ``photo`` to ``render`` (ECC on encoded luminance), applied."""
+    import cv2
+
+    from .metrics import srgb_encode
+
+    def lum(x):
+        return srgb_encode(x @ np.array([0.2126, 0.7152, 0.0722])).astype(np.float32)
+
+    warp = np.eye(2, 3, dtype=np.float32)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, 1e-6)
+    try:
+        cc, warp = cv2.findTransformECC(lum(render), lum(photo), warp, cv2.MOTION_AFFINE, crit,
+                                        mask.astype(np.uint8), 5)
+        ok = True
+    except cv2.error as exc:  # did not converge: keep the identity, say so
+        cc, ok = float("nan"), False
+        note = str(exc).strip().splitlines()[-1]
+    H, W = render.shape[:2]
+    flags = cv2.INTER_LINEAR + cv2.WARP_INVERSE_MAP
+    out = cv2.warpAffine(photo, warp, (W, H), flags=flags, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=0)
+    valid = cv2.warpAffine(np.ones((H, W), np.uint8), warp, (W, H), flags=flags,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    rec = {"method": "cv2.findTransformECC, MOTION_AFFINE, gaussFiltSize 5",
+           "converged": ok, "correlation": float(cc), "warp": warp.tolist(),
+           "shift_px": [float(warp[0, 2]), float(warp[1, 2])]}
+    if not ok:
+        rec["note"] = note
+    return out, valid, rec
+
+
+def exposure_gains(photo, render, mask):
+    """Per-channel gains photo -> render: median ratio over ``mask`` (step 5)."""
+    m = mask & (photo.min(-1) > 1e-4) & (render.min(-1) > 1e-4)
+    if m.sum() < 50:
+        raise UserError(f"only {int(m.sum())} pixels of uncovered texture to match the "
+                        "exposure on; check the pose and the scene")
+    g = np.median(render[m] / photo[m], axis=0)
+    return g, int(m.sum())
+
+
+def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibration=None,
+            spp: int = 16, seed: int = 0, progress: bool = True, force: bool = True,
+            title: str = "crystalbox compare") -> dict:
+    """Run the comparison (module doc); writes ``out_dir`` atomically; returns metrics."""
+    import cv2
+
+    from .. import __version__
+    from ..scenes import load_scene
+    from . import metrics as M
+    from .regions import region_labels
+    from .report import write_report
+
+    timings = {}
+    t_all = time.perf_counter()
+    say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else (lambda s: None)
+    photo = Path(photo)
+    sc = load_scene(scene)
+    scene_path = Path(sc.path) if sc.path else Path(scene)
+    cal_dir = Path(calibration) if calibration else scene_path.parent
+    if not (cal_dir / "calibration.json").is_file():
+        raise UserError("no calibration.json there: give --calibration DIR (the output of "
+                        "crystalbox calibrate)", file=str(cal_dir))
+    cal = load_calibration(cal_dir)
+    pose = load_pose(pose_path) if pose_path else pose_from_scene(sc)
+
+    t0 = time.perf_counter()
+    say("compare: decoding the photo (flat field, camera -> XYZ -> linear sRGB)")
+    rgb, valid, img = photo_to_linear_srgb(photo, cal)
+    if (round(pose["width"] / img.scale), round(pose["height"] / img.scale)) != rgb.shape[1::-1]:
+        raise UserError(f"the pose is for a {pose['width']}x{pose['height']} photo but this one "
+                        f"decodes to {rgb.shape[1]}x{rgb.shape[0]} at scale {img.scale}",
+                        file=str(pose_path or scene_path), field="camera.width")
+    K = scaled_K(pose["K"], img.scale, img.offset)
+    und = cv2.undistort(rgb, K, pose["dist"], None, K)
+    und_valid = cv2.undistort(valid.astype(np.uint8) * 255, K, pose["dist"], None, K) > 254
+    timings["photo"] = time.perf_counter() - t0
+
+    H, W = und.shape[:2]
+    t0 = time.perf_counter()
+    if render_path:
+        from ..renderer.output import read_exr
+
+        rimg, names, rmeta = read_exr(render_path)
+        try:
+            ren = np.stack([rimg[..., names.index(c)] for c in "RGB"], -1)
+        except ValueError:
+            raise UserError("the render has no R, G, B channels", file=str(render_path)) from None
+        if ren.shape[:2] != (H, W):
+            raise UserError(f"the render is {ren.shape[1]}x{ren.shape[0]}, the undistorted photo "
+                            f"{W}x{H}: render at the photo's decoded size", file=str(render_path))
+        render_rec = {"path": str(render_path), "sha256": _sha256(render_path), "metadata": rmeta}
+    else:
+        say(f"compare: rendering the matched scene ({W}x{H}, {spp} spp)")
+        ren, rmeta = render_matched(sc, K, pose["R"], pose["t"], W, H, spp=spp, seed=seed,
+                                    progress=progress)
+        render_rec = {"path": None, "metadata": rmeta}
+    timings["render"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    labels, regions = region_labels(sc, K, pose["R"], pose["t"], W, H)
+    tex0 = (labels == 1) & und_valid
+    say("compare: registering (ECC) and matching the exposure")
+    g0, _ = exposure_gains(und, ren, tex0)
+    reg, reg_valid, ecc = ecc_register(und * g0, ren, und_valid)
+    ok = reg_valid
+    gains, n_fit = exposure_gains(reg, ren, (labels == 1) & ok)
+    reg = reg * gains
+    gains = gains * g0
+    timings["register"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    say("compare: difference maps (CIEDE2000, SSIM, FLIP)")
+    maps = {"delta_e_2000": M.delta_e_2000(reg, ren), "ssim": M.ssim_map(reg, ren),
+            "flip": M.flip_map(reg, ren), "signed_difference": reg - ren}
+    stats = M.region_stats(maps, labels, regions, ok)
+    timings["metrics"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_all
+
+    try:
+        from ..scenes.effects import analyze
+        effects = analyze(sc).to_dict()
+    except Exception as exc:  # informative only
+        effects = {"error": str(exc)}
+    record = {
+        "format": "crystalbox-compare/1", "crystalbox_version": __version__,
+        "inputs": {"photo": {"path": str(photo), "sha256": img.sha256},
+                   "scene": {"path": str(scene_path), "sha256": sc.sha256},
+                   "pose": None if not pose_path else {"path": str(pose_path),
+                                                       "sha256": _sha256(pose_path)},
+                   "calibration": {"dir": cal["dir"], "white": str(cal["white_path"]),
+                                   "white_sha256": cal["white_sha256"],
+                                   "camera_to_xyz_d65": cal["T"].tolist()},
+                   "render": render_rec},
+        "settings": {"decode": cal["decode"], "working_size": [W, H], "spp": spp,
+                     "seed": seed, "K": K.tolist(), "dist": pose["dist"].tolist(),
+                     "colour_space": "linear sRGB (BT.709, D65); CIELAB with the white "
+                                     "sheet as Y = 1", "region_margin_px": 3},
+        "effects": effects,
+        "registration": ecc,
+        "exposure": {"gains_rgb": gains.tolist(), "fit": "per-channel median of render/photo "
+                     "over the uncovered texture", "pixels": n_fit},
+        "regions": stats,
+        "summary": summary_line(stats),
+        "timings_s": timings,
+    }
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not force:
+        raise UserError("output directory exists", file=str(out_dir))
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".compare-", dir=out_dir.parent))
+    try:
+        write_report(tmp, record, photo=reg, render=ren, maps=maps, labels=labels,
+                     regions=regions, valid=ok, title=title)
+        (tmp / "metrics.json").write_text(json.dumps(record, indent=1, default=_json_default))
+        if out_dir.exists():
+            for p in tmp.iterdir():
+                os.replace(p, out_dir / p.name)
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return record
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def summary_line(stats: dict) -> str:
+    """"uncovered texture: ΔE 0.9; top face: ΔE 1.8; side faces: ΔE 9.5" (medians)."""
+    parts = []
+    for key in ["uncovered texture", "top face", "side faces"] + sorted(stats):
+        if key in stats and key not in [p[0] for p in parts]:
+            parts.append((key, stats[key]["delta_e_2000"]["median"]))
+    return "; ".join(f"{k}: \u0394E {v:.2f}" for k, v in parts[:3] + [
+        p for p in parts[3:] if p[0] != "all faces"])
