@@ -21,7 +21,8 @@ from .errors import UserError
 #: Modules that register verbs, in the order ``--help`` lists them.
 COMMAND_MODULES = (
     "crystalbox.compare.cli",  # demo, compare
-    "crystalbox.renderer.cli",  # render, study
+    "crystalbox.renderer.cli",  # render
+    "crystalbox.study.cli",  # study
     "crystalbox.scenes.cli",  # scene, export-mitsuba
     "crystalbox.verify.cli",  # verify, interface
     "crystalbox.calibrate.cli",  # simulate-photo, calibrate

@@ -1,0 +1,1 @@
+"""crystalbox.study: what accuracy costs in time."""
