@@ -130,11 +130,16 @@ class Tracer:
         self._keepalive = info["keepalive"]
         import drjit as dr
 
+        # per registry id: 0 wall/lamp/black, 1..K crystal k, K+1..K+P polarizer p
+        K = len(rs.crystals)
         size = max(self.crystal_of_id) + 1
         table = np.zeros(size, np.uint32)
         for sid, c in self.crystal_of_id.items():
             table[sid] = c
+        for sid, q in info["polarizer_of_id"].items():
+            table[sid] = K + q
         self._crystal_table = mi.UInt32(table)
+        self.n_crystals = K
         # media: 0 = ambient, i = crystal i interior
         self.media = [rs.ambient] + [c.medium for c in rs.crystals]
         self.sorted_media = [_sorted_medium(m) for m in self.media]
@@ -223,7 +228,7 @@ class Tracer:
             ok = active & si.is_valid()
             sid = dr.reinterpret_array(mi.UInt32, si.shape)
             crystal = dr.gather(mi.UInt32, self._crystal_table, sid, ok)
-            hit = ok & (crystal > 0)
+            hit = ok & (crystal > 0)  # a crystal face or a polarizer sheet
             in_air = (st["med"] == 0) if "med" in st else True
             em_mask = ok & (crystal == 0) & in_air
             Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
@@ -319,31 +324,88 @@ class Tracer:
 
     # ------------------------------------------------------------------ interfaces
     def _interfaces(self, st):
-        """Handle every (compacted) lane: each hit a crystal face; grouped by the media pair."""
+        """Handle every (compacted) lane: each hit a crystal face (grouped by the media
+        pair) or a polarizer sheet."""
         import drjit as dr
 
         mi = self.mi
-        n_geo, crystal = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
+        K = self.n_crystals
+        n_geo, code = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
+        for j in range(len(self.rs.polarizers)):
+            ids = dr.compress(code == K + 1 + j)
+            if dr.width(ids) > 0:
+                self._polarizer_event(st, ids, j)
+        on_crystal = code <= K
+        crystal = dr.select(on_crystal, code, 0)
         entering = dr.dot(st["d"], n_geo) < 0
-        K = len(self.rs.crystals)
         # exterior of every crystal: the ambient medium (0)
         inc_med = dr.select(entering, mi.UInt32(0), crystal)
         out_med = dr.select(entering, crystal, mi.UInt32(0))
-        mismatch = inc_med != st["med"]
+        mismatch = on_crystal & (inc_med != st["med"])
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
         if K > 0:
             self.stats["lost_paths"] += int(dr.count(mismatch)[0])
-        st["active"] = ~mismatch
+        st["active"] = st["active"] & ~mismatch
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
         p = st["_p"]
         pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
         for (a, b) in pairs:
-            mask = ~mismatch & (inc_med == a) & (out_med == b)
+            mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b)
             ids = dr.compress(mask)
             if dr.width(ids) == 0:
                 continue
             self._event(st, ids, a, b, N, p)
+
+    def _polarizer_event(self, st, ids, j):
+        """A thin ideal linear polarizer: ``M <- M P`` and the path goes straight on.
+
+        P is the Mueller matrix of a linear polarizer (principal transmittances 1 and
+        ``x``, the extinction) whose axis makes the angle psi with e1 on the physical frame
+        ``(e1, k x e1)`` of the light (k = -d), psi from the axis projected normal to k
+        (Collett, *Field Guide to Polarization*, linear diattenuator). A polarizer is its own
+        reciprocal, so the physical matrix is used as it is.
+        """
+        import drjit as dr
+
+        mi = self.mi
+        q = self.rs.polarizers[j]
+        d = _gather(mi.Vector3f, st["d"], ids)
+        e1 = _gather(mi.Vector3f, st["e1"], ids)
+        pos = _gather(mi.Point3f, st["_p"], ids)
+        med = dr.gather(mi.UInt32, st["med"], ids)
+        M = [[dr.gather(mi.Float, st["M"][r][c], ids) for c in range(4)] for r in range(4)]
+        k = -d
+        e2 = dr.cross(k, e1)
+        a = mi.Vector3f(*[float(x) for x in np.asarray(q.axis, float) / np.linalg.norm(q.axis)])
+        at = a - dr.dot(a, k) * k
+        psi = dr.atan2(dr.dot(at, e2), dr.dot(at, e1))
+        c2, s2 = dr.cos(2 * psi), dr.sin(2 * psi)
+        # the field component along the projected axis passes (transmittance 1), the
+        # crossed one with the extinction (an ideal sheet polarizer, any incidence)
+        t1 = 1.0
+        t2 = float(q.extinction)
+        tp, tm, g = 0.5 * (t1 + t2), 0.5 * (t1 - t2), math.sqrt(t1 * t2)
+        X = [[mi.Float(tp), tm * c2, tm * s2, 0.0],
+             [tm * c2, tp * c2 * c2 + g * s2 * s2, (tp - g) * c2 * s2, 0.0],
+             [tm * s2, (tp - g) * c2 * s2, tp * s2 * s2 + g * c2 * c2, 0.0],
+             [0.0, 0.0, 0.0, mi.Float(g)]]
+        pol = self.settings.polarization
+        for r in range(4):
+            for c in range(4):
+                if not pol and (r > 0 or c > 0):
+                    continue
+                acc = None
+                for kk in range(4):
+                    if (not pol and kk > 0) or (isinstance(X[kk][c], float) and X[kk][c] == 0.0):
+                        continue
+                    t = M[r][kk] * X[kk][c]
+                    acc = t if acc is None else acc + t
+                dr.scatter(st["M"][r][c], acc if acc is not None else mi.Float(0.0), ids)
+        eps = 2e-5 * (1.0 + dr.max(dr.abs(pos)))
+        _scatter(st["o"], pos + d * eps, ids)
+        # a polarizer sits in the ambient medium; one met inside a crystal is a scene error
+        dr.scatter(st["active"], med == 0, ids)
 
     def _event(self, st, ids, a, b, N_all, p_all):
         """One media pair: solve, choose an outgoing wave, update the lanes ``ids``."""

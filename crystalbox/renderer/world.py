@@ -70,6 +70,7 @@ class Surface:
     rgb: tuple = (0.0, 0.0, 0.0)
     scale: float = 1.0
     emitting: bool = True
+    spectrum: str | None = None  # "E" (equal energy) or "D65" instead of rgb / texture
 
     @property
     def normal(self) -> np.ndarray:
@@ -78,10 +79,25 @@ class Surface:
 
 
 @dataclass
+class PolarizerSheet:
+    """An ideal linear polarizer: a thin rectangle ``origin + s edge_u + t edge_v`` in the
+    ambient medium; ``axis``: world direction of the transmitted electric field;
+    ``extinction``: intensity transmittance of the crossed component (0 = ideal)."""
+
+    name: str
+    origin: np.ndarray
+    edge_u: np.ndarray
+    edge_v: np.ndarray
+    axis: np.ndarray
+    extinction: float = 0.0
+
+
+@dataclass
 class RenderScene:
     crystals: list
     surfaces: list
     camera: object
+    polarizers: list = field(default_factory=list)
     ambient: Medium = field(default_factory=lambda: Medium(load_material("vacuum")))
     name: str = "scene"
     source_hash: str = ""
@@ -100,7 +116,11 @@ class RenderScene:
                 h.update(np.asarray(v, float).tobytes())
             if s.texture is not None:
                 h.update(np.ascontiguousarray(s.texture, np.float32).tobytes())
-            h.update(json.dumps([list(map(float, s.rgb)), s.scale, s.emitting]).encode())
+            h.update(json.dumps([list(map(float, s.rgb)), s.scale, s.emitting, s.spectrum]).encode())
+        for q in self.polarizers:
+            for v in (q.origin, q.edge_u, q.edge_v, q.axis):
+                h.update(np.asarray(v, float).tobytes())
+            h.update(json.dumps([q.extinction]).encode())
         h.update(json.dumps(self.camera.to_dict(), sort_keys=True).encode())
         return h.hexdigest()
 
@@ -150,7 +170,8 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
     ``twin_path=True`` gives every crystal Mitsuba's ``dielectric`` with its index at
     ``twin_wavelength_nm`` (isotropic crystals only) so Mitsuba's ``path`` can render it.
     Returns ``(scene, info)`` with ``info['crystal_of_id']``: registry id -> crystal
-    index + 1 (0: not a crystal).
+    index + 1 (0: not a crystal), and ``info['polarizer_of_id']``: registry id ->
+    polarizer index + 1.
     """
     import drjit as dr
 
@@ -169,10 +190,18 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
         d[f"crystal_{i}"], held = _mesh(mi, f"crystal_{i}", c.vertices, c.triangles, bsdf)
         keep.append(held)
     for j, s in enumerate(rs.surfaces):
-        sd = {"type": "rectangle", "to_world": _rect_transform(mi, s),
+        sd = {"type": "rectangle", "id": f"surface_{j}", "to_world": _rect_transform(mi, s),
               "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}}
         if s.emitting:
-            if s.texture is not None:
+            if s.spectrum is not None:
+                if s.spectrum == "E":
+                    rad = {"type": "uniform", "value": float(s.scale)}
+                elif s.spectrum == "D65":
+                    rad = {"type": "d65", "scale": float(s.scale)}
+                else:
+                    raise UserError(f"unknown spectrum {s.spectrum!r} (expected 'E', 'D65' or an "
+                                    "RGB triple)", field=f"lamps.{s.name}.spectrum")
+            elif s.texture is not None:
                 tex = np.ascontiguousarray(np.asarray(s.texture, np.float32) * s.scale)
                 # Mitsuba's bitmap: row 0 at v = 0 (checked by tests/renderer, texture orientation)
                 keep.append(tex)  # Bitmap may alias the NumPy buffer
@@ -182,16 +211,23 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
                 rad = {"type": "rgb", "value": [float(x) * s.scale for x in s.rgb]}
             sd["emitter"] = {"type": "area", "radiance": rad}
         d[f"surface_{j}"] = sd
-    scene = mi.load_dict(d)
+    for j, q in enumerate(rs.polarizers):
+        d[f"polarizer_{j}"] = {"type": "rectangle", "id": f"polarizer_{j}",
+                               "to_world": _rect_transform(mi, Surface(q.name, q.origin, q.edge_u,
+                                                                       q.edge_v)),
+                               "bsdf": {"type": "null"}}
+    scene = mi.load_dict(d, optimize=False)  # keep every shape (and its id) separate
     keep.extend(v for k, v in d.items() if k.startswith("crystal_"))
-    crystal_of_id = {}
+    crystal_of_id, polarizer_of_id = {}, {}
     for s in scene.shapes():
         sid = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0])
+        crystal_of_id[sid] = 0
         if s.id().startswith("crystal_"):
             crystal_of_id[sid] = int(s.id().split("_")[1]) + 1
-        else:
-            crystal_of_id[sid] = 0
-    return scene, {"crystal_of_id": crystal_of_id, "keepalive": keep}
+        elif s.id().startswith("polarizer_"):
+            polarizer_of_id[sid] = int(s.id().split("_")[1]) + 1
+    return scene, {"crystal_of_id": crystal_of_id, "polarizer_of_id": polarizer_of_id,
+                   "keepalive": keep}
 
 
 # ----------------------------------------------------------------------------- from the scene format
@@ -260,13 +296,14 @@ def camera_from_scene(cam):
 
 def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
     """Build the renderer's :class:`RenderScene` from a loaded :class:`crystalbox.scenes.model.Scene`."""
+    where = str(scene.path) if scene.path else None
     unsupported = [(name, objs) for name, objs in (
-        ("plates", scene.plates), ("filters", scene.filters), ("screens", scene.screens),
-        ("polarizers", scene.polarizers), ("lamps", scene.lamps)) if objs]
+        ("plates", scene.plates), ("filters", scene.filters), ("screens", scene.screens))
+        if objs]
     if unsupported:
         names = ", ".join(f"{k} ({len(v)})" for k, v in unsupported)
         raise UserError(f"the crystal tracer does not render {names} yet; it renders box walls, "
-                        "crystals and cameras", file=str(scene.path) if scene.path else None,
+                        "area lamps, polarizers, crystals and cameras", file=where,
                         field=unsupported[0][0])
     crystals = []
     for c in scene.crystals:
@@ -278,5 +315,47 @@ def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
             placement = scene.texture if (scene.texture is not None and
                                           scene.texture.wall == wall.name) else None
             surfaces.append(_wall_surface(wall, placement, px_per_mm))
-    return RenderScene(crystals, surfaces, camera_from_scene(scene.camera),
+    for lamp in scene.lamps:
+        surfaces.append(_lamp_surface(lamp, where))
+    polarizers = []
+    for q in scene.polarizers:
+        c = q.corners if hasattr(q, "corners") else None
+        w, h = q.size_mm
+        c = q.pose.point([[-w / 2, -h / 2, 0], [w / 2, -h / 2, 0], [-w / 2, h / 2, 0]])
+        polarizers.append(PolarizerSheet(q.name, c[0], c[1] - c[0], c[2] - c[0],
+                                         np.asarray(q.transmission_axis, float),
+                                         float(q.extinction)))
+    return RenderScene(crystals, surfaces, camera_from_scene(scene.camera), polarizers=polarizers,
                        ambient=Medium(scene.ambient), name=scene.name, source_hash=scene.sha256)
+
+
+def _lamp_surface(lamp, where) -> Surface:
+    """An area lamp as an emitting rectangle facing ``lamp.direction`` (backward paths can
+    reach only emitters with an area: point, spot and directional lamps cannot be hit)."""
+    fld = f"lamps.{lamp.name}"
+    if lamp.kind != "area":
+        raise UserError(f"a {lamp.kind} lamp has no area, so a backward (camera -> light) path "
+                        "through specular crystals never reaches it; use kind = \"area\"",
+                        file=where, field=f"{fld}.kind")
+    if lamp.cone_half_angle_deg < 90.0:
+        raise UserError("area lamps with a limited cone are not rendered yet (Lambertian only)",
+                        file=where, field=f"{fld}.cone_half_angle_deg")
+    if lamp.polarization != "unpolarized":
+        raise UserError("polarized lamps are not rendered yet; put a polarizer in front of an "
+                        "unpolarized lamp", file=where, field=f"{fld}.polarization")
+    n = np.asarray(lamp.direction, float)
+    n = n / np.linalg.norm(n)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(ref, n)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)  # u x v = n: emits along the lamp's direction
+    w, h = lamp.size_mm
+    origin = np.asarray(lamp.position_mm, float) - u * w / 2 - v * h / 2
+    if isinstance(lamp.spectrum, str):
+        if lamp.spectrum not in ("E", "D65"):
+            raise UserError(f"lamp spectrum {lamp.spectrum!r} is not rendered yet (E, D65 or an "
+                            "RGB triple are)", file=where, field=f"{fld}.spectrum")
+        return Surface(lamp.name, origin, u * w, v * h, scale=float(lamp.scale),
+                       spectrum=lamp.spectrum)
+    return Surface(lamp.name, origin, u * w, v * h, rgb=tuple(lamp.spectrum),
+                   scale=float(lamp.scale))
