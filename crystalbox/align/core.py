@@ -13,9 +13,11 @@ Stages (each feeds the next; see :mod:`.features` and :mod:`.solve`):
    predicted image curve, refine everything together, sample again closer, refine again.
 
 Free parameters: pose, ``f``, ``k1``, ``k2`` always; the principal point is free with a
-weak prior at the image centre (sigma: 2 % of the image width), which only non-coplanar
-features (box edges off the floor) or hand-given points off the floor can move far: with
-all features on the floor plane the principal point is not observable from one photo.
+weak prior at the image centre (sigma: 2 % of the image width), which non-coplanar
+features (the walls' silhouettes, hand-given points off the floor) determine.  With all
+features on the floor plane the principal point is not observable from one photo (only
+the distortion pattern hints at it, and on simulated photos it drifted by up to 12 px):
+it is then held at the image centre (sigma 0.1 % of the width).
 """
 from __future__ import annotations
 
@@ -36,6 +38,8 @@ class AlignOptions:
     #: which box edges to look for (see AlignModel.box_edges): silhouettes by default
     box_edge_kinds: tuple = ("top", "free")
     pp_prior_frac: float = 0.02
+    #: the principal point's prior when every feature lies on the floor (fraction of W)
+    planar_pp_sigma_frac: float | None = 0.001
     k2_prior: float = 0.25
     f_prior_frac: float | None = None  # relative sigma of an EXIF focal length prior
     fov_guess_deg: float = 50.0
@@ -266,10 +270,19 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             free, pri = _free_and_priors(cam, opts, f_exif, "corners" if rnd == 0 else "all")
             sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
             cam = sol.camera
-    det.edges = use_edges
-    det.points = {n: p for n, p in zip(nm, px)}
     allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in use_edges]) if use_edges else Xw
     coplanar = S.is_coplanar(allX, 1e-3)
+    if coplanar and opts.planar_pp_sigma_frac is not None:
+        # one view of a plane does not fix the principal point: only the distortion pattern
+        # weakly does, and on the simulator it drifted further than a real lens's offset
+        # (a few pixels); hold it at the image centre
+        free, pri = _free_and_priors(cam, opts, f_exif, "all")
+        pri["cx"] = ((Ww - 1) / 2, opts.planar_pp_sigma_frac * Ww)
+        pri["cy"] = ((Hh - 1) / 2, opts.planar_pp_sigma_frac * Ww)
+        sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+        cam = sol.camera
+    det.edges = use_edges
+    det.points = {n: p for n, p in zip(nm, px)}
     res = AlignResult(camera=cam, solution=sol, detection=det, point_names=nm, world=Xw,
                       pixels=px, notes=det.notes, coplanar=coplanar,
                       manual_names=set(man_label), focal_source=f_source)

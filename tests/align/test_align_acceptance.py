@@ -51,14 +51,16 @@ def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
 
 
 @pytest.mark.slow
-def test_simulated_raw_texture_only(tmp_path):
-    """The simulator's own camera frames the texture only: all features on the floor."""
-    ps, truth, photo = _shoot(tmp_path, 0)
+@pytest.mark.parametrize("seed", [0, 3])
+def test_simulated_raw_texture_only(tmp_path, seed):
+    """The simulator's own camera frames the texture only: all features on the floor, the
+    principal point (true offsets of a few pixels) held at the image centre.  Measured
+    (seeds 0-3): rotation 0.027-0.071 deg, position 0.05-0.17 %, focal length 0.05-0.18 %."""
+    ps, truth, photo = _shoot(tmp_path, seed)
     r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
     e = errors(r.camera, truth.R, truth.center, truth.fx, ps.texture_center_world)
     assert r.coplanar
-    # the principal point (true offset ~4 px) is held at the centre: pose absorbs it
-    assert e["rot_deg"] <= 0.2, e
-    assert e["pos_rel"] <= 0.005, e
-    assert e["f_rel"] <= 0.005, e
+    assert e["rot_deg"] <= 0.1, e
+    assert e["pos_rel"] <= 0.0025, e
+    assert e["f_rel"] <= 0.0025, e
     assert reprojection_stats(r)["all"]["median"] <= 0.3
