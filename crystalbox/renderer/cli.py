@@ -39,8 +39,8 @@ def register(subparsers) -> None:
                    help="carry scalar intensities only (same as --force polarization=off)")
     p.add_argument("--force", action="append", metavar="EFFECT=on|off",
                    help="override the scene's effect analysis (crystalbox scene info); "
-                        "the tracer honours polarization and dispersion, an effect forced off "
-                        "is recorded as an approximation")
+                        "the tracer honours polarization, dispersion and absorption; an effect "
+                        "forced off is recorded as an approximation")
     p.add_argument("--pass-spp", type=int, help="samples per pixel per pass (memory bound)")
     p.add_argument("--target-error", type=float,
                    help="stop when the estimated relative RMSE of the luminance falls below this")
@@ -71,18 +71,21 @@ def settings_from_scene(scene, args=None):
     effects = _effect_set(scene, args)
     polarization = not getattr(args, "no_polarization", False)
     dispersion = None
+    absorption = True
     if effects is not None:
         polarization = polarization and effects.is_on("polarization")
         dispersion = effects.is_on("dispersion")
+        absorption = effects.is_on("absorption") or not effects["absorption"].present
         for e in effects.approximations:
-            if e.name not in ("polarization", "dispersion", "total_internal_reflection"):
+            if e.name not in ("polarization", "dispersion", "absorption",
+                              "total_internal_reflection"):
                 raise UserError(f"the crystal tracer cannot switch {e.name} off (it honours "
-                                "polarization=off and dispersion=off)", field="--force")
+                                "polarization, dispersion and absorption = off)", field="--force")
             if e.name == "total_internal_reflection":
                 raise UserError("total internal reflection follows from the indices and "
                                 "cannot be switched off", field="--force")
     settings = TraceSettings(max_depth=depth, spectral=ss, polarization=polarization,
-                             dispersion=dispersion)
+                             dispersion=dispersion, absorption=absorption)
     res = getattr(args, "resolution", None)
     if res:
         rs.camera = rs.camera.resized(*res)

@@ -66,10 +66,12 @@ class TraceSettings:
     precision: str = "float32"
     polarization: bool = True     # carry Stokes/Mueller; False: scalar (unpolarized powers)
     dispersion: bool | None = None  # None: from the scene
+    absorption: bool = True       # False: absorbing media traced as lossless (approximation)
     variant: str = "llvm_ad_spectral_polarized"
 
     def to_dict(self) -> dict:
         return {"max_depth": self.max_depth, "precision": self.precision,
+                "absorption": self.absorption,
                 "polarization": self.polarization, "dispersion": self.dispersion,
                 "variant": self.variant,
                 "spectral": {"mode": self.spectral.mode, "count": self.spectral.count,
@@ -145,9 +147,17 @@ class Tracer:
         self.sorted_media = [_sorted_medium(m) for m in self.media]
         self.dispersive = rs.dispersive if settings.dispersion is None else bool(settings.dispersion)
         self.spectral = sp.SpectralSampler(mi, settings.spectral)
-        if rs.absorbing:
-            raise UserError("absorbing crystals (pleochroism) are not supported by this tracer yet",
-                            field="crystals.material.absorption")
+        # absorption per principal axis (1/mm), resampled on a 1 nm grid 360-830 nm
+        self._absorption = {}
+        grid = np.arange(360.0, 831.0, 1.0)
+        for m, med in enumerate(self.media):
+            a = med.material.absorption
+            if a is not None and settings.absorption:
+                rows = a(grid)  # (3, K): crystal-frame axes x, y, z
+                self._absorption[m] = [mi.Float(r.astype(np.float32)) for r in rows]
+        if 0 in self._absorption:
+            raise UserError("an absorbing ambient medium is not supported (the walls emit into "
+                            "a lossless box)", field="box.medium")
         self.stats = {"lost_paths": 0, "truncated_paths": 0}
 
     # ------------------------------------------------------------------ media on lanes
@@ -231,6 +241,9 @@ class Tracer:
             hit = ok & (crystal > 0)  # a crystal face or a polarizer sheet
             in_air = (st["med"] == 0) if "med" in st else True
             em_mask = ok & (crystal == 0) & in_air
+            if "alpha" in st:  # Beer-Lambert along the segment just traced (0 in the ambient)
+                t_seg = dr.select(ok, pi.t, 0.0)
+                st["tp"] = st["tp"] * dr.exp(-st["alpha"] * t_seg)
             Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
             self._splat(film, st, Le, em_mask)
             if "med" in st:
@@ -257,6 +270,8 @@ class Tracer:
                 st["wn"] = mi.Vector3f(st["d"])
                 st["tp"] = dr.full(mi.UnpolarizedSpectrum, 1.0, m)
                 st["hero"] = dr.full(mi.Bool, False, m)
+                if self._absorption:
+                    st["alpha"] = dr.zeros(mi.UnpolarizedSpectrum, m)
             st["active"] = dr.full(mi.Bool, True, dr.width(live))
             self._interfaces(st)
             for k in ("_p", "_n", "_crystal"):
@@ -297,6 +312,8 @@ class Tracer:
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
                 st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wlw"], st["hero"])
+        if "alpha" in st:
+            dr.eval(st["alpha"])
 
     def _splat(self, film, st, Le, mask):
         import drjit as dr
@@ -356,6 +373,44 @@ class Tracer:
             if dr.width(ids) == 0:
                 continue
             self._event(st, ids, a, b, N, p)
+
+    def _mode_absorption(self, m, wave, slot, wl):
+        """Absorption coefficient (1/mm, per wavelength lane) of a wave in medium ``m``.
+
+        Weak-absorption limit: ``alpha = sum_i alpha_i |e . a_i|^2`` with ``e`` the unit
+        electric field of the mode and ``a_i`` the principal axes (dichroism/pleochroism);
+        an isotropic wave uses ``alpha_1``.
+        """
+        import drjit as dr
+
+        mi = self.mi
+        rows = self._absorption.get(m)
+        if rows is None:
+            return mi.UnpolarizedSpectrum(0.0)
+        if slot is None or self.media[m].kind == "isotropic":
+            wts = (1.0, 0.0, 0.0)
+        else:
+            axes = np.asarray(self.media[m].axes, float)
+            E = wave.E
+            norm = sum(E[i].re * E[i].re + E[i].im * E[i].im for i in range(3))
+            wts = []
+            for ax in axes:
+                re = sum(E[i].re * float(ax[i]) for i in range(3))
+                im = sum(E[i].im * float(ax[i]) for i in range(3))
+                wts.append(mi.Float((re * re + im * im) / norm))
+        out = mi.UnpolarizedSpectrum(0.0)
+        for k in range(sp.LANES):
+            x = dr.clip(wl[k] - 360.0, 0.0, 469.999)
+            i = mi.UInt32(x)
+            f = x - mi.Float(i)
+            acc = mi.Float(0.0)
+            for w, row in zip(wts, rows):
+                if isinstance(w, float) and w == 0.0:
+                    continue
+                val = dr.lerp(dr.gather(mi.Float, row, i), dr.gather(mi.Float, row, i + 1), f)
+                acc = acc + w * val
+            out[k] = acc
+        return out
 
     def _polarizer_event(self, st, ids, j):
         """A thin ideal linear polarizer: ``M <- M P`` and the path goes straight on.
@@ -494,6 +549,7 @@ class Tracer:
         new_mode = mi.Int32(mode)
         new_med = mi.UInt32(a)
         side_sign = mi.Float(1.0)
+        new_alpha = dr.zeros(mi.UnpolarizedSpectrum, dr.width(ids)) if "alpha" in st else None
         pol = self.settings.polarization
         for j, (side, slot) in enumerate(cands):
             sel = chosen == j
@@ -522,6 +578,9 @@ class Tracer:
                 new_mode = dr.select(sel, 1 if slot == "fast" else -1, new_mode)
             new_med = dr.select(sel, a if side == "reflected" else b, new_med)
             side_sign = dr.select(sel, 1.0 if side == "reflected" else -1.0, side_sign)
+            if "alpha" in st:
+                alpha_j = self._mode_absorption(a if side == "reflected" else b, wave, slot, wl)
+                new_alpha = dr.select(sel, alpha_j, new_alpha)
         new_dir = dr.normalize(new_dir)
         eps = 2e-5 * (1.0 + dr.max(dr.abs(pos)))
         new_o = pos + N * (side_sign * eps)
@@ -537,6 +596,8 @@ class Tracer:
             for c in range(4):
                 s(st["M"][r][c], newM[r][c])
         dr.scatter(st["active"], alive, ids)
+        if new_alpha is not None:
+            _scatter(st["alpha"], new_alpha, ids)
         forced = self.settings.dispersion is True  # dispersion forced on: hero kernel everywhere
         if self.dispersive and (forced or self.media[a].material.dispersive
                                 or self.media[b].material.dispersive):
