@@ -24,7 +24,7 @@ def main(argv=None):
     ap.add_argument("--resolution", default="320x290")
     ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("--depth", type=int, default=15)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
     a = ap.parse_args(argv)
     W, H = (int(x) for x in a.resolution.split("x"))
 
@@ -80,7 +80,10 @@ def main(argv=None):
           f"llvm_ad_spectral_polarized, {n / 1e6:.2f} M paths per render (best of {a.repeats})")
     print(f"crystalbox tracer : {r_ours:6.2f} M paths/s  ({min(t_ours):.2f} s)")
     print(f"mitsuba 'path'    : {r_mi:6.2f} M paths/s  ({min(t_mi):.2f} s)")
-    print(f"ratio crystalbox / mitsuba = {r_ours / r_mi:.2f}x")
+    print(f"ratio crystalbox / mitsuba = {r_ours / r_mi:.2f}x (best times)")
+    pair = sorted(tm / to for to, tm in zip(t_ours, t_mi))  # adjacent runs: same load
+    print(f"ratio per adjacent pair: median {pair[len(pair) // 2]:.2f}x, "
+          f"range {pair[0]:.2f}-{pair[-1]:.2f}x")
     del info
 
 
