@@ -100,8 +100,10 @@ class AlignModel:
     @classmethod
     def from_photo_scene(cls, ps, walls=None) -> "AlignModel":
         """From the photo simulator's :class:`crystalbox.calibrate.simulate.PhotoScene`
-        (its frame: box ``[0, W] x [0, D] x [0, H]``)."""
-        return cls.from_layout(ps.layout, box_min=(0.0, 0.0, 0.0), box_max=tuple(ps.box_mm),
+        (its frame: box from ``box_min``, ``[0, W] x [0, D] x [0, H]`` for its default
+        scene, the scene's frame for one read from a scene file)."""
+        lo = np.asarray(getattr(ps, "box_min", (0.0, 0.0, 0.0)), float)
+        return cls.from_layout(ps.layout, box_min=tuple(lo), box_max=tuple(lo + np.asarray(ps.box_mm)),
                                texture_origin=ps.texture_origin, texture_u=ps.texture_u,
                                texture_v=ps.texture_v,
                                walls=tuple(walls if walls is not None else ps.walls),
