@@ -26,7 +26,7 @@ vectorised). :meth:`Camera.mitsuba_sensor` gives the equivalent Mitsuba
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

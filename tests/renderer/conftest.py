@@ -1,7 +1,6 @@
 """Shared small scenes for the renderer tests."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import crystalbox  # noqa: F401  (sets DRJIT_LIBLLVM_PATH before Dr.Jit loads)
