@@ -3,8 +3,9 @@
 ``crystalbox verify [--model CMD] [--json FILE] [--timeout S] [--cases N]`` runs the
 suite of :mod:`crystalbox.verify.numerical` against a local model that speaks the
 interface protocol (default: the bundled one, ``python -m crystalbox interface``),
-prints a table and exits 1 when a test fails. ``--visual`` is reserved for the visual
-tests of the paper's section 4 (not available yet).
+prints a table and exits 1 when a test fails. ``crystalbox verify --visual [-o DIR] [--full]``
+runs the visual tests of the paper's section 4 (:mod:`crystalbox.verify.visual`) and writes
+their images, measurements and verdicts to DIR (report.json, report.html, PNGs).
 """
 from __future__ import annotations
 
@@ -44,7 +45,10 @@ def register(subparsers) -> None:
                    help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")
     p.add_argument("--list", action="store_true", help="list the tests and exit")
     p.add_argument("--quiet", action="store_true", help="print only failing tests and the summary")
-    p.add_argument("--visual", action="store_true", help="the visual tests of section 4 (not available yet)")
+    p.add_argument("--visual", action="store_true",
+                   help="the visual tests of section 4 (conoscopy, interference colours, conical refraction)")
+    p.add_argument("-o", "--output", metavar="DIR", default=None,
+                   help="with --visual: directory for the report (default: visual-report)")
     p.set_defaults(func=run_verify)
     import importlib
 
@@ -110,9 +114,9 @@ def run_verify(args) -> int:
     from .protocol import ModelFailure, ModelSession, split_command
 
     if args.visual:
-        print("crystalbox verify: the visual tests (--visual, section 4 of the paper) are not available yet",
-              file=sys.stderr)
-        return 2
+        from .visual_report import run_visual
+
+        return run_visual(args)
     if args.list:
         for cs, ch in numerical.catalogue():
             print(f"{ch.id:28s} {ch.section:12s} tol {ch.tolerance:<8g} {ch.statement}")
