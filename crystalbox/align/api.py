@@ -39,6 +39,25 @@ def load_model(scene, walls=("left", "right", "back")) -> tuple[AlignModel, str,
     return AlignModel.from_photo_scene(ps, walls=walls), str(scene), sha256_file(scene)
 
 
+def scene_focal_hint(scene, width: int, height: int) -> tuple[float, str] | None:
+    """The scene camera's focal length in pixels of a ``width x height`` photo, when the
+    scene has a camera with intrinsics (pinhole, thin lens, OpenCV) of the same aspect.
+
+    The paper's protocol (section 4.3.4) sets the real lens to the virtual camera's focal
+    length ``zn``, so this is a fair start and a weak prior where EXIF says nothing."""
+    try:
+        from ..scenes import load_scene  # type: ignore[attr-defined]
+        sc = load_scene(scene)
+        cam = sc.camera
+        K = cam.intrinsics()
+        Ws, Hs = cam.width_px, cam.height_px
+    except Exception:  # noqa: BLE001 -- no loader, no such camera: no hint
+        return None
+    if abs((width / height) / (Ws / Hs) - 1) > 0.01 or abs(K[0, 0] / K[1, 1] - 1) > 0.01:
+        return None
+    return float(K[0, 0] * width / Ws), f"the scene's {cam.kind} camera ({K[0, 0]:.1f} px at {Ws} px wide)"
+
+
 def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = "",
                 scene_sha256: str = "", points_file=None, photometric: bool = False,
                 max_reprojection_px: float = 1.0, focal_px: float | None = None,
@@ -69,6 +88,10 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
         f0, is_exif, src = photo.focal_px, True, photo.focal_source
     else:
         f0, is_exif, src = None, False, "none"
+        hint = scene_focal_hint(scene_path, photo.rgb.shape[1], photo.rgb.shape[0]) \
+            if scene_path else None
+        if hint is not None:
+            f0, is_exif, src = hint[0], True, hint[1]
     if is_exif and opts.f_prior_frac is None:
         opts.f_prior_frac = 0.05  # EXIF focal lengths are rounded; a weak prior
     try:

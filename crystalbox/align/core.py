@@ -288,5 +288,10 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
                       manual_names=set(man_label), focal_source=f_source)
     if coplanar:
         res.notes.append("all features used lie on the floor plane: the principal point is held "
-                         "by its prior at the image centre (not observable from one planar view)")
+                         "at the image centre (not observable from one planar view)")
+    sf = sol.std.get("f")
+    if sf is not None and sf > 0.005 * cam.f:
+        res.notes.append(f"the focal length is poorly determined by this view: +-{100 * sf / cam.f:.1f} % "
+                         "(1 sigma); a view closer to face-on to the floor couples it with the "
+                         "distance -- give it with --focal-px or EXIF, or tilt the camera more")
     return res

@@ -22,6 +22,10 @@ convention (centre of the top-left pixel at ``(0, 0)``, ``u`` right, ``v`` down)
 ``edges``
     every edge feature: ``name``, ``world_mm`` (its two ends), ``samples``,
     ``inliers``, ``weight``, ``median_abs_px``, ``rms_px``.
+``uncertainty_1sigma``
+    Gauss-Newton 1-sigma of each free parameter (``rx..tz`` rad/mm, ``f``, ``cx``, ``cy``
+    px, ``k1``, ``k2``), ``centre_mm`` (x, y, z), ``rotation_deg``, ``residual_sigma_px``:
+    the noise part only (a bias such as a held principal point is not in it).
 ``photo``, ``scene``, ``points_file``
     paths and SHA-256 of the inputs, the photo's EXIF focal tags and where the starting
     focal length came from; the scene geometry the aligner used (``model``).
@@ -133,6 +137,7 @@ def pose_record(result, *, photo, model: AlignModel, scene_path, scene_sha256, p
         {"path": str(points_file), "sha256": sha256_file(points_file)},
         "camera": camera_record(cam),
         "reprojection_px": reprojection_stats(result),
+        "uncertainty_1sigma": result.solution.std,
         "free_parameters": list(sol.free),
         "settings": settings,
         "notes": list(result.notes),

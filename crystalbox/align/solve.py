@@ -52,6 +52,8 @@ class Solution:
     free: tuple = ()
     iterations: int = 0
     nlopt_result: int = 0
+    #: 1-sigma uncertainties of the free parameters (and centre_mm, rotation_deg)
+    std: dict = field(default_factory=dict)
 
 
 def is_coplanar(X: np.ndarray, rel_tol: float = 1e-6) -> bool:
@@ -278,5 +280,30 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
             if not changed and it >= 1:
                 break
     rp, re = residuals(cam, X, px, edges)
+    # 1-sigma uncertainties from the Gauss-Newton covariance sigma^2 (J^T J)^-1 of the free
+    # parameters at the solution (the last round's inliers, weights and priors)
+    std: dict = {}
+    try:
+        _, Jf = full_res_jac(cam.params())
+        Jf = Jf[:, free_idx]
+        cov = sigma ** 2 * np.linalg.inv(Jf.T @ Jf)
+        for k, i in enumerate(free_idx):
+            std[PARAM_NAMES[i]] = float(np.sqrt(max(cov[k, k], 0.0)))
+        # the camera centre C = -R^T t, propagated through a numerical Jacobian
+        p = cam.params()
+        Jc = np.zeros((3, len(free_idx)))
+        for k, i in enumerate(free_idx):
+            h = 1e-6 * max(1.0, abs(p[i]))
+            dp = np.zeros_like(p)
+            dp[i] = h
+            Jc[:, k] = (cam.with_params(p + dp).centre - cam.with_params(p - dp).centre) / (2 * h)
+        std["centre_mm"] = np.sqrt(np.clip(np.diag(Jc @ cov @ Jc.T), 0, None)).tolist()
+        rot = [k for k, i in enumerate(free_idx) if i < 3]
+        if rot:
+            std["rotation_deg"] = float(np.degrees(np.sqrt(np.trace(cov[np.ix_(rot, rot)]))))
+        std["residual_sigma_px"] = float(sigma)
+    except (np.linalg.LinAlgError, ValueError, NameError):
+        std = {}
     return Solution(camera=cam, point_residuals=rp, point_inliers=pt_in, edge_residuals=re,
-                    edge_inliers=ed_in, free=tuple(free), iterations=n_iter, nlopt_result=result)
+                    edge_inliers=ed_in, free=tuple(free), iterations=n_iter, nlopt_result=result,
+                    std=std)

@@ -40,6 +40,10 @@ def test_cli_writes_pose_camera_block_and_overlay(shot, capsys):
     assert np.linalg.norm(np.array(cam["center_mm"]) - truth.center) / dist < 0.005
     assert cam["K"][0][0] == pytest.approx(truth.fx, rel=0.005)
     assert rec["reprojection_px"]["all"]["median"] < 0.3
+    # the start came from the scene's camera (no EXIF in simulated DNGs); 1-sigma given
+    assert "scene" in rec["photo"]["focal_start_source"]
+    u = rec["uncertainty_1sigma"]
+    assert 0 < u["f"] < 0.05 * cam["K"][0][0] and len(u["centre_mm"]) == 3
     assert len(rec["points"]) > 100 and all(len(p["world_mm"]) == 3 for p in rec["points"])
     # the reprojected pixels are the camera's projection of the world points
     from crystalbox.align.camera import Camera

@@ -109,3 +109,11 @@ def test_points_file_errors_name_the_field(tmp_path, doc, field):
     assert "pts.json" in str(e.value)
     if field:
         assert e.value.field == field
+
+
+def test_scene_camera_focal_hint():
+    from crystalbox.align.api import scene_focal_hint
+    # calcite_box: pinhole zn = 26 mm on a back wall sw = 36 mm, 480 px: f = zn M / sw
+    f, src = scene_focal_hint("calcite_box", 960, 870)
+    assert f == pytest.approx(26.0 * 960 / 36.0) and "pinhole" in src
+    assert scene_focal_hint("calcite_box", 1200, 800) is None  # another aspect
