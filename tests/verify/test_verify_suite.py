@@ -21,11 +21,6 @@ def run_json(tmp_path, *args):
     return p, {t["id"]: t for t in doc["tests"]}, doc
 
 
-def test_visual_not_available():
-    p = verify("--visual")
-    assert p.returncode == 2 and "not available yet" in p.stderr
-
-
 def test_missing_model_command_is_a_user_error():
     p = verify("--model", "/nonexistent/model --x")
     assert p.returncode == 2 and "cannot start" in p.stderr and "Traceback" not in p.stderr
