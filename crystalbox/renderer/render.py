@@ -117,7 +117,7 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
         try:
             while passes_done < n_passes:
                 k = min(pass_spp, spp - passes_done * pass_spp)
-                img = tracer.render_pass(passes_done, k, seed)
+                img = tracer.render_pass(passes_done, k, seed, sample_offset=passes_done * pass_spp)
                 trace_s += tracer.last_trace_s
                 total += img
                 pass_lum_sq += (img[..., 3] / k) ** 2

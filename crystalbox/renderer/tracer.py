@@ -185,7 +185,7 @@ class Tracer:
         return itf.medium(self.P, n, ax, isotropic=(mat.kind == "isotropic"))
 
     # ------------------------------------------------------------------ one pass
-    def render_pass(self, pass_index: int, spp: int, seed: int = 0):
+    def render_pass(self, pass_index: int, spp: int, seed: int = 0, sample_offset: int | None = None):
         """Trace ``spp`` samples per pixel; returns a (H, W, 7) float64 array of sums.
 
         Each bounce: intersect the live paths, add the light of those that reached an
@@ -212,9 +212,19 @@ class Tracer:
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
-        # wavelengths stratified over the spp samples of a pixel in this pass (unbiased,
-        # far less colour noise than independent picks)
-        u_wl = (mi.Float(idx % spp) + rng.next_float32()) * (1.0 / spp)
+        # wavelengths: a rank-1 lattice over the pixel's samples (golden-ratio sequence of
+        # the global sample index, Cranley-Patterson rotated by one random offset per pixel),
+        # well spread for any number of samples and passes; unbiased (each u is uniform)
+        if sample_offset is None:
+            sample_offset = pass_index * spp
+        px_rng = mi.PCG32(n, (int(seed) * 0x632BE5AB + 0x1B873593) & 0xFFFFFFFFFFFF, pix)
+        # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
+        # would lose the fraction at large sample indices)
+        s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
+        weyl = s_index * 0x9E3779B9  # wraps mod 2^32
+        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + px_rng.next_float32()
+        u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
+        rng.next_float32()  # keep the per-lane stream's layout
         wl, wlw = self.spectral.sample(u_wl)
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
         # one slot per path: a path adds its light once (when it reaches an emitter), so a
