@@ -203,7 +203,8 @@ class Conoscope:
     """An angular (conoscopic) image of the light passing a focus point.
 
     Image radius r (pixels from the centre, r_max = min(W, H)/2) maps to a
-    direction at theta from the axis with ``sin theta = NA r / r_max``; rays
+    direction at theta from the axis with ``sin theta = NA r / r_max``, the light's
+    direction (specimen -> observer) tilted towards the pixel's side of the image; rays
     pass through a disk of ``field_radius`` (mm) about ``focus`` normal to the
     axis, starting ``working_distance`` in front of it. Pixels outside r_max are
     not sampled (black).
@@ -235,10 +236,10 @@ class Conoscope:
                 "field_radius": self.field_radius, "working_distance": self.working_distance}
 
     def direction_of(self, px, py):
-        """NumPy: unit camera-frame direction for pixel coordinates (NaN outside r_max)."""
+        """NumPy: unit camera-frame direction of the backward ray (NaN outside r_max)."""
         r_max = min(self.width, self.height) / 2
-        x = np.asarray(px, float) - self.width / 2
-        y = np.asarray(py, float) - self.height / 2
+        x = self.width / 2 - np.asarray(px, float)
+        y = self.height / 2 - np.asarray(py, float)
         s = self.numerical_aperture * np.hypot(x, y) / r_max
         with np.errstate(invalid="ignore", divide="ignore"):
             phi = np.arctan2(y, x)
@@ -257,7 +258,9 @@ class Conoscope:
         valid = r <= r_max
         s = dr.minimum(self.numerical_aperture * r / r_max, 1.0)
         rs = dr.select(r > 0, 1.0 / dr.select(r > 0, r, 1.0), 0.0)
-        d_cam = mi.Vector3f(s * x * rs, s * y * rs, dr.safe_sqrt(1 - s * s))
+        # a pixel right of (above) the centre sees light travelling towards the observer
+        # tilted right (up): the backward ray is tilted the other way
+        d_cam = mi.Vector3f(-s * x * rs, -s * y * rs, dr.safe_sqrt(1 - s * s))
         disk = mi.warp.square_to_uniform_disk_concentric(u_lens) * self.field_radius
         Rm = [[float(self.rotation[i, j]) for j in range(3)] for i in range(3)]
 

@@ -106,3 +106,22 @@ def test_texture_row_zero_lies_at_v_zero(mi):
     assert np.argmax(at((0.0, -40.0, 0.0))) == 0   # v = 0.1: row 0, red
     assert np.argmax(at((0.0, 40.0, 0.0))) == 2    # v = 0.9: last row, blue
     assert np.argmax(at((-40.0, 0.0, 0.0))) == 1   # u = 0.1: column 0, green
+
+
+def test_conoscope_matches_the_scene_formats_pixel_directions(mi):
+    """The scene model (crystalbox.scenes.model.ConoscopeCamera.pixel_directions) defines
+    the light's direction, specimen -> observer, of every pixel centre; the backward rays
+    are the opposite directions."""
+    from crystalbox.renderer.world import camera_from_scene
+    from crystalbox.scenes.loader import load_scene
+
+    scene_cam = load_scene("conoscopy_calcite").camera
+    cam = camera_from_scene(scene_cam).resized(41, 41)
+    from dataclasses import replace
+
+    ref_dirs, valid = replace(scene_cam, width_px=41, height_px=41).pixel_directions()
+    jj, ii = np.meshgrid(np.arange(41) + 0.5, np.arange(41) + 0.5)
+    o, d, ok, _ = cam.generate(mi, mi.Float(jj.ravel()), mi.Float(ii.ravel()), None,
+                               mi.Point2f(0.5, 0.5))
+    D = np.stack([np.asarray(d[i]) for i in range(3)], 1).reshape(41, 41, 3)
+    np.testing.assert_allclose(D[valid], -ref_dirs[valid], atol=1e-5)
