@@ -90,8 +90,8 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
         f0, is_exif, src = None, False, "none"
         hint = scene_focal_hint(scene_path, photo.rgb.shape[1], photo.rgb.shape[0]) \
             if scene_path else None
-        if hint is not None:
-            f0, is_exif, src = hint[0], True, hint[1]
+        if hint is not None:  # a start only: the data decide
+            f0, is_exif, src = hint[0], False, hint[1]
     if is_exif and opts.f_prior_frac is None:
         opts.f_prior_frac = 0.05  # EXIF focal lengths are rounded; a weak prior
     try:

@@ -15,9 +15,9 @@ Stages (each feeds the next; see :mod:`.features` and :mod:`.solve`):
 Free parameters: pose, ``f``, ``k1``, ``k2`` always; the principal point is free with a
 weak prior at the image centre (sigma: 2 % of the image width), which non-coplanar
 features (the walls' silhouettes, hand-given points off the floor) determine.  With all
-features on the floor plane the principal point is not observable from one photo (only
-the distortion pattern hints at it, and on simulated photos it drifted by up to 12 px):
-it is then held at the image centre (sigma 0.1 % of the width).
+features on the floor plane only the lens distortion pattern tells where the principal
+point is -- well across the tilt axis, often poorly along it: a coordinate whose 1-sigma
+exceeds ``pp_hold_std_px`` (2 px) is then held at the image centre.
 """
 from __future__ import annotations
 
@@ -38,8 +38,10 @@ class AlignOptions:
     #: which box edges to look for (see AlignModel.box_edges): silhouettes by default
     box_edge_kinds: tuple = ("top", "free")
     pp_prior_frac: float = 0.02
-    #: the principal point's prior when every feature lies on the floor (fraction of W)
+    #: when every feature lies on the floor, a principal-point coordinate whose 1-sigma
+    #: exceeds pp_hold_std_px is held at the centre with this sigma (fraction of W)
     planar_pp_sigma_frac: float | None = 0.001
+    pp_hold_std_px: float = 2.0
     k2_prior: float = 0.25
     f_prior_frac: float | None = None  # relative sigma of an EXIF focal length prior
     fov_guess_deg: float = 50.0
@@ -90,13 +92,14 @@ def _inside(pts, margin, W, H):
     return (pts[:, 0] > m) & (pts[:, 1] > m) & (pts[:, 0] < W - 1 - m) & (pts[:, 1] < H - 1 - m)
 
 
-def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det):
+def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_source="given"):
     """Stages 1-3: the outline, the grid corners, a homography, a focal length, a pose.
     Returns (camera, corners (N, 2), good (N,)) or None."""
     import cv2
     names, Xg, STg = _grid_arrays(model)
     Hh, Ww = img.shape[:2]
     cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
+    from_scene = f_source.startswith("the scene")
     quad, qscore, alternatives = F.find_texture_quad(img, model, grad)
     det.score = qscore
     if quad is None or qscore <= 1.5:
@@ -127,8 +130,8 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det):
             continue
         Hr2, _ = cv2.findHomography(STg[good2], ref2[good2], cv2.RANSAC, 1.0)
         Hr2 = Hr2 if Hr2 is not None else Hr
-        f0, src = f_guess, "given"
-        if not f_is_exif:
+        f0, src = f_guess, f_source
+        if not f_is_exif and not from_scene:
             fz = S.focal_from_homography(Hr2 @ np.linalg.inv(model.texture_plane_homography()),
                                          cx0, cy0)
             if fz is not None and 0.2 * Ww < fz < 20 * Ww:
@@ -192,8 +195,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
         err.detection = det
         raise err
 
-    start = _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det) if detect \
-        else None
+    start = _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det,
+                           f_source) if detect else None
     if start is not None:
         cam, ref, good = start
         if "plane homography" in det.notes[-1]:
@@ -272,23 +275,31 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             cam = sol.camera
     allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in use_edges]) if use_edges else Xw
     coplanar = S.is_coplanar(allX, 1e-3)
+    held = []
     if coplanar and opts.planar_pp_sigma_frac is not None:
         # one view of a plane does not fix the principal point: only the distortion pattern
-        # weakly does, and on the simulator it drifted further than a real lens's offset
-        # (a few pixels); hold it at the image centre
-        free, pri = _free_and_priors(cam, opts, f_exif, "all")
-        pri["cx"] = ((Ww - 1) / 2, opts.planar_pp_sigma_frac * Ww)
-        pri["cy"] = ((Hh - 1) / 2, opts.planar_pp_sigma_frac * Ww)
-        sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
-        cam = sol.camera
+        # does, for the coordinate across the tilt axis (measured 1-sigma 0.1-0.3 px) but
+        # often not along it (5-6 px on the simulator's default view, where it then drifted
+        # up to 12 px): a coordinate the data leave looser than pp_hold_std_px is held at
+        # the image centre
+        held = [c for c in ("cx", "cy") if sol.std.get(c, np.inf) > opts.pp_hold_std_px]
+        if held:
+            free, pri = _free_and_priors(cam, opts, f_exif, "all")
+            centre = {"cx": (Ww - 1) / 2, "cy": (Hh - 1) / 2}
+            for c in held:
+                pri[c] = (centre[c], opts.planar_pp_sigma_frac * Ww)
+            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+            cam = sol.camera
     det.edges = use_edges
     det.points = {n: p for n, p in zip(nm, px)}
     res = AlignResult(camera=cam, solution=sol, detection=det, point_names=nm, world=Xw,
                       pixels=px, notes=det.notes, coplanar=coplanar,
                       manual_names=set(man_label), focal_source=f_source)
     if coplanar:
-        res.notes.append("all features used lie on the floor plane: the principal point is held "
-                         "at the image centre (not observable from one planar view)")
+        res.notes.append("all features used lie on the floor plane" + (
+            f": principal point {' and '.join(held)} held at the image centre (not "
+            "determined by this planar view)" if held else
+            "; the distortion pattern determined the principal point"))
     sf = sol.std.get("f")
     if sf is not None and sf > 0.005 * cam.f:
         res.notes.append(f"the focal length is poorly determined by this view: +-{100 * sf / cam.f:.1f} % "
