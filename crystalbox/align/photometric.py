@@ -17,8 +17,6 @@ cost; its record says by how much and how far it moved the camera.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from .bare import render_bare
@@ -94,7 +92,6 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
         evals[0] += 1
         return cost_of(cam_of(np.asarray(x))[0])
 
-    t0 = time.perf_counter()
     c_start = objective(np.zeros(7), np.zeros(0))
     opt = nlopt.opt(nlopt.LN_BOBYQA, 7)
     opt.set_min_objective(objective)
@@ -108,12 +105,11 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
     except Exception:  # noqa: BLE001 -- nlopt's SWIG errors: keep the start
         x = np.zeros(7)
     c_end = objective(x, np.zeros(0))
-    elapsed = time.perf_counter() - t0
     new_cam = cam_of(x)[1]
     dR = cam.R.T @ new_cam.R
     rec = {
         "method": "nlopt LN_BOBYQA on high-passed, gain-matched bare-scene renders",
-        "image_size": [W, H], "evaluations": evals[0], "seconds": round(elapsed, 2),
+        "image_size": [W, H], "evaluations": evals[0],
         "cost_start": c_start, "cost_end": c_end,
         "rotation_change_deg": float(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))),
         "centre_change_mm": float(np.linalg.norm(new_cam.centre - cam.centre)),
