@@ -487,6 +487,10 @@ def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: f
     """Edge samples of every model segment, predicted through ``cam``."""
     edges = []
     W, H = cam.width, cam.height
+    # a wall seen from outside is kept: the real box's walls are opaque (black paper,
+    # section 4.3.2), so their tops are silhouettes from either side; where a photo's wall
+    # is not there (the simulator's one-sided walls), the samples find no consistent edge
+    # and the solver's per-edge rejection drops them
     for name, a, b, fr, kind in model_segments(model, include_box, box_kinds):
         P = a[None, :] + fr[:, None] * (b - a)[None, :]
         front = cam.in_front(P)
