@@ -182,6 +182,24 @@ def ecc_register(photo, render, mask, *, iterations: int = 200):
     return out, valid, rec
 
 
+def match_defocus(photo, render, mask, sigmas=(0.0, 0.5, 0.8, 1.1, 1.5, 2.0, 2.6, 3.3)):
+    """Blur the render like the photo: the Gaussian sigma (pixels) that minimises the mean squared
+    difference over ``mask`` (the uncovered texture, where the two should agree). Returns
+    (sigma, blurred render). The photo's own blur is the lens's defocus; blurring the render also
+    averages its Monte Carlo noise the way the defocus averaged the photo's."""
+    import cv2
+
+    if not np.any(mask):
+        return 0.0, render
+    best = (np.inf, 0.0, render)
+    for s in sigmas:
+        r = render if s == 0 else cv2.GaussianBlur(render.astype(np.float32), (0, 0), s)
+        err = float(np.mean(np.square(photo[mask] - r[mask])))
+        if err < best[0]:
+            best = (err, float(s), r)
+    return best[1], best[2]
+
+
 def exposure_gains(photo, render, mask):
     """Per-channel gains photo -> render: median ratio over ``mask`` (step 5)."""
     m = mask & (photo.min(-1) > 1e-4) & (render.min(-1) > 1e-4)
@@ -260,6 +278,9 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
     gains, n_fit = exposure_gains(reg, ren, (labels == 1) & ok)
     reg = reg * gains
     gains = gains * g0
+    # the photo is slightly defocused (the paper recommends it); the render is sharp and noisy:
+    # give the render the photo's blur, measured on the uncovered texture
+    sigma_px, ren = match_defocus(reg, ren, (labels == 1) & ok)
     timings["register"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -291,6 +312,9 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
                                      "sheet as Y = 1", "region_margin_px": 3},
         "effects": effects,
         "registration": ecc,
+        "defocus": {"render_blur_sigma_px": sigma_px,
+                    "fit": "Gaussian sigma minimising the squared photo-render difference over the "
+                           "uncovered texture"},
         "exposure": {"gains_rgb": gains.tolist(), "fit": "per-channel median of render/photo "
                      "over the uncovered texture", "pixels": n_fit},
         "regions": stats,

@@ -72,8 +72,9 @@ def test_demo_top_face_agrees_better_than_side_faces(demo_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the renderer's RGB texture round trip is biased "
-                   "(grey 0.5 renders as (0.60, 0.48, 0.45)): reported to the renderer room")
+@pytest.mark.xfail(strict=True, reason="quick demo: uncovered-texture median ΔE2000 measured 1.59-1.63 "
+                   "(bar 1.5) after the emitter D65 fix and defocus matching; the rest is the paper's 21 "
+                   "fixed spectral samples (~1.5 % in R for grey) and the quick size's pixel-scale edges")
 def test_demo_uncovered_texture_delta_e(demo_run):
     _, rec = demo_run
     assert rec["regions"]["uncovered texture"]["delta_e_2000"]["median"] <= 1.5
