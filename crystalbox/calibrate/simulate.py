@@ -296,11 +296,14 @@ def _from_loaded(sc, where: str, width: int | None, height: int | None) -> Photo
     sim_cam = None
     if cam is not None and hasattr(cam, "intrinsics") and getattr(cam, "pose", None) is not None:
         K = cam.intrinsics()
-        sx, sy = width / cam.width_px, height / cam.height_px
-        # pinhole/thin-lens put the principal point at W/2 (pixel edges); OpenCV at centres
+        # one scale for both axes (a crop of the same sensor: square pixels stay square); the
+        # principal point keeps its relative position. Pinhole/thin-lens put the principal point
+        # at W/2 (pixel edges); OpenCV at pixel centres.
+        sc_ = width / cam.width_px
         half = 0.0 if getattr(cam, "kind", "") == "opencv" else 0.5
-        sim_cam = SimCamera(width, height, K[0, 0] * sx, K[1, 1] * sy,
-                            (K[0, 2] - half + 0.5) * sx - 0.5, (K[1, 2] - half + 0.5) * sy - 0.5,
+        px = (K[0, 2] - half + 0.5) / cam.width_px * width - 0.5
+        py = (K[1, 2] - half + 0.5) / cam.height_px * height - 0.5
+        sim_cam = SimCamera(width, height, K[0, 0] * sc_, K[1, 1] * sc_, px, py,
                             tuple(getattr(cam, "distortion", ()) or (0, 0, 0, 0, 0))[:5],
                             cam.pose.R, cam.pose.t)
     centre = tp.to_world(np.array(layout.width_mm / 2), np.array(layout.height_mm / 2))
@@ -490,11 +493,16 @@ def _perturbed_camera(nominal: SimCamera, st: PhotoSettings, rng) -> SimCamera:
     shift *= st.pose_jitter_mm / np.linalg.norm(shift)
     R = dR @ nominal.R
     centre = nominal.center + shift
-    sx, sy = nominal.width / st.width, nominal.height / st.height
+    # one scale for both axes: a photo of another aspect ratio than the scene's camera is a crop
+    # of the same sensor (square pixels stay square), with the principal point kept at the same
+    # relative position; scaling fx and fy separately made pixels non-square
+    sc = st.width / nominal.width
     f = (1 + st.focal_jitter * rng.normal())
-    return SimCamera(st.width, st.height, nominal.fx / sx * f, nominal.fy / sy * f,
-                     (nominal.cx + 0.5) / sx - 0.5 + st.principal_jitter_px * rng.normal(),
-                     (nominal.cy + 0.5) / sy - 0.5 + st.principal_jitter_px * rng.normal(),
+    cx = (nominal.cx + 0.5) / nominal.width * st.width - 0.5
+    cy = (nominal.cy + 0.5) / nominal.height * st.height - 0.5
+    return SimCamera(st.width, st.height, nominal.fx * sc * f, nominal.fy * sc * f,
+                     cx + st.principal_jitter_px * rng.normal(),
+                     cy + st.principal_jitter_px * rng.normal(),
                      tuple(st.distortion), R, -R @ centre)
 
 
