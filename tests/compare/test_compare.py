@@ -72,12 +72,16 @@ def test_demo_top_face_agrees_better_than_side_faces(demo_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="quick demo: uncovered-texture median ΔE2000 measured 1.59-1.63 "
-                   "(bar 1.5) after the emitter D65 fix and defocus matching; the rest is the paper's 21 "
-                   "fixed spectral samples (~1.5 % in R for grey) and the quick size's pixel-scale edges")
-def test_demo_uncovered_texture_delta_e(demo_run):
-    _, rec = demo_run
-    assert rec["regions"]["uncovered texture"]["delta_e_2000"]["median"] <= 1.5
+def test_demo_uncovered_texture_delta_e(tmp_path):
+    """Acceptance (issue 9): after calibration the uncovered texture agrees to median ΔE2000 <= 1.5,
+    and the top face better than the side faces, on the full-size demo (1200x800; about 2.5 min here).
+    The quick size measures 1.6-1.7: its 800x540 cells are too few pixels for the edges' share."""
+    from crystalbox.compare.demo import run_demo
+
+    rec = run_demo(tmp_path / "full", quick=False, progress=False)
+    st = rec["regions"]
+    assert st["uncovered texture"]["delta_e_2000"]["median"] <= 1.5
+    assert st["top face"]["delta_e_2000"]["median"] < st["side faces"]["delta_e_2000"]["median"]
 
 
 @pytest.mark.slow
