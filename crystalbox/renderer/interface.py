@@ -105,12 +105,15 @@ class MediumArrays:
     ``eta``: principal inverse permittivities, ``eta[0] >= eta[1] >= eta[2]``;
     ``axes``: the matching principal directions (world frame, orthonormal);
     ``isotropic``: a Python bool when known for all lanes (lets the tracer drop
-    the anisotropic work), else a per-lane Bool.
+    the anisotropic work), else a per-lane Bool. ``uniaxial`` (static): both sheets
+    are quadratics in q (a sphere and an ellipsoid), so the vertex and the roots
+    are exact in closed form and the iterations reduce to a polish.
     """
 
     eta: tuple
     axes: tuple
     isotropic: object
+    uniaxial: bool = False  # static: two equal indices in every lane (quadratic sheets, exact roots)
     trace: object = field(init=False)
     split: object = field(init=False)  # eta_alpha - eta_gamma
     b1: tuple = field(init=False)
@@ -140,13 +143,17 @@ class MediumArrays:
         return self.isotropic
 
 
-def medium(P, n, axes=None, isotropic=None) -> MediumArrays:
+def medium(P, n, axes=None, isotropic=None, uniaxial=None) -> MediumArrays:
     """Medium from principal indices ``n = (n_alpha, n_beta, n_gamma)`` (ascending) and their axes.
 
     ``axes`` are three world-frame vectors (each a 3-tuple of floats or arrays);
-    default: the world x, y, z axes. ``isotropic`` defaults to "all three
-    indices equal" evaluated statically when the indices are Python numbers.
+    default: the world x, y, z axes. ``isotropic`` and ``uniaxial`` default to
+    "all three / two indices equal" evaluated statically when the indices are
+    Python numbers (else: not known for all lanes, the general path runs).
     """
+    if uniaxial is None:
+        uniaxial = (all(isinstance(x, (int, float)) for x in n)
+                    and (n[0] == n[1] or n[1] == n[2]) and n[0] != n[2])
     F = P.Float
     n = [x if isinstance(x, F) else F(x) for x in n]
     eta = tuple(1.0 / (x * x) for x in n)
@@ -157,7 +164,7 @@ def medium(P, n, axes=None, isotropic=None) -> MediumArrays:
         isotropic = (eta[0] == eta[2])
         if dr.width(isotropic) == 1:
             isotropic = bool(isotropic[0])
-    return MediumArrays(eta, axes, isotropic)
+    return MediumArrays(eta, axes, isotropic, bool(uniaxial) and isotropic is not True)
 
 
 # ----------------------------------------------------------------------------- waves
@@ -258,7 +265,7 @@ def _vertex(med, kt, N, sigma, kt2, settings):
     best_q, best_F = q0, F0
     q1 = q0 - d0 / (2 * a)
     curv = a
-    for _ in range(settings.split_iterations):
+    for _ in range(1 if med.uniaxial else settings.split_iterations):
         F1, d1 = _sheet(med, kt, N, q1, sigma, kt2)
         better = F1 < best_F
         best_q = dr.select(better, q1, best_q)
@@ -272,11 +279,16 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         curv = 0.5 * slope
         q0, d0 = q1, d1
         q1 = q1 - d1 / slope
+    if med.uniaxial:
+        # quadratic sheets: the q² coefficient in closed form, ½(tr η − N·ηN ± (η_α−η_γ)|N×c|²)
+        curv = a + 0.5 * sigma * med.split * cm.norm(cm.cross(N, med.b1)) * cm.norm(cm.cross(N, med.b2))
+        _, dv = _sheet(med, kt, N, q1, sigma, kt2)
+        q1 = q1 - dv / (2 * curv)
     F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
     better = F1 < best_F
     best_q = dr.select(better, q1, best_q)
     best_F = dr.select(better, F1, best_F)
-    if med.isotropic is not True:
+    if med.isotropic is not True and not med.uniaxial:  # uniaxial sheets are smooth: no kink
         for bn in (med.b1, med.b2):
             nb = cm.cross(N, bn)
             nb2 = cm.norm2(nb)
@@ -399,7 +411,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         mask, q_known = deflate
         G_prev = _sheet_quotient(med, kt, N, q_known, q_known, sigma)  # = F'(q_in) < 0
         q_prev = q_known
-    for _ in range(settings.newton_iterations):
+    for _ in range(2 if med.uniaxial else settings.newton_iterations):
         F, dF = _sheet(med, kt, N, q, sigma, kt2)
         if deflate is not None:
             # the incident sheet: secant steps on the quotient G (root above q_in)

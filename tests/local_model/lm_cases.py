@@ -32,7 +32,13 @@ def medium_lanes(P, n, R):
     """Medium with principal indices ``n`` (ascending) and principal axes = rows of R[m] (m lanes)."""
     m = R.shape[0]
     axes = tuple(lanes(P, R[:, j, :]) for j in range(3))
-    return lm.medium(P, tuple(P.Float(np.full(m, x)) for x in n), axes, isotropic=(n[0] == n[2]))
+    return lm.medium(P, tuple(P.Float(np.full(m, x)) for x in n), axes, isotropic=(n[0] == n[2]),
+                     uniaxial=UNIAXIAL_FAST_PATH and (n[0] == n[1] or n[1] == n[2]) and n[0] != n[2])
+
+
+#: use the local model's closed-form path for uniaxial media (as the tracer does); the tests run with
+#: it, and the general path is exercised by the biaxial media and by UNIAXIAL_FAST_PATH = False runs
+UNIAXIAL_FAST_PATH = True
 
 
 def downward_directions(rng, m):
