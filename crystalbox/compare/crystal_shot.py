@@ -80,14 +80,19 @@ def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm
     a = math.radians(angle_deg)
     Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     Rturn = np.eye(3) + math.sin(a) * Kx + (1 - math.cos(a)) * Kx @ Kx
+    Nu = N / np.linalg.norm(N, axis=1, keepdims=True)
+    du = d / np.linalg.norm(N, axis=1)
+    whole = polyhedron_from_planes(Nu, du)
+    scale = float(np.ptp(whole.vertices, axis=0).max())
     parts = []
     for sign, med in ((1.0, medium), (-1.0, Medium(medium.material,
                                                    np.asarray(medium.axes) @ Rturn.T))):
         cut = sign * offset_mm - gap_mm / 2
-        Nu = N / np.linalg.norm(N, axis=1, keepdims=True)
-        du = d / np.linalg.norm(N, axis=1)
-        # a face parallel to the cut on the kept side is made redundant by it
-        keep = ~((Nu @ (sign * n) > 1 - 1e-9) & (du >= cut))
+        # a face of the whole crystal bounds the part only if some of its corners lie
+        # strictly on the kept side (faces cut away entirely, or parallel to the cut
+        # beyond it, are dropped)
+        side = whole.vertices @ (sign * n) - cut
+        keep = np.array([np.any(side[list(f)] < -1e-9 * scale) for f in whole.faces])
         NN = np.vstack([Nu[keep], sign * n])
         dd = np.concatenate([du[keep], [cut]])
         try:

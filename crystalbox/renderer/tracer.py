@@ -142,6 +142,15 @@ class Tracer:
             table[sid] = K + q
         self._crystal_table = mi.UInt32(table)
         self.n_crystals = K
+        # crystal-crystal contacts (twin planes): per crystal code, the offset of its
+        # triangles in one flat table of neighbour codes (0: the ambient medium)
+        self.contacts = info["contacts"]
+        self.contact_pairs = [(a, b) for (i, j) in self.contacts.pairs for (a, b) in ((i, j), (j, i))]
+        if self.contacts.any:
+            offs = np.zeros(K + 1, np.uint32)
+            offs[1:] = np.cumsum([0] + [len(x) for x in self.contacts.neighbour[:-1]])
+            self._contact_offset = mi.UInt32(offs)
+            self._contact_table = mi.UInt32(np.concatenate(self.contacts.neighbour).astype(np.uint32))
         # media: 0 = ambient, i = crystal i interior
         self.media = [rs.ambient] + [c.medium for c in rs.crystals]
         self.sorted_media = [_sorted_medium(m) for m in self.media]
@@ -265,6 +274,11 @@ class Tracer:
             if dr.width(live) == 0:
                 break
             st["_crystal"] = crystal
+            if self.contact_pairs:
+                # the crystal on the other side of the face hit (0: the ambient medium)
+                on_c = hit & (crystal <= self.n_crystals)
+                base = dr.gather(mi.UInt32, self._contact_offset, crystal, on_c)
+                st["_other"] = dr.gather(mi.UInt32, self._contact_table, base + si.prim_index, on_c)
             st = self._compact(st, live)
             # the surface interaction of the compacted paths only, from their preliminary hit
             pic = dr.gather(mi.PreliminaryIntersection3f, pi, live)
@@ -284,8 +298,8 @@ class Tracer:
                     st["alpha"] = dr.zeros(mi.UnpolarizedSpectrum, m)
             st["active"] = dr.full(mi.Bool, True, dr.width(live))
             self._interfaces(st)
-            for k in ("_p", "_n", "_crystal"):
-                del st[k]
+            for k in ("_p", "_n", "_crystal", "_other"):
+                st.pop(k, None)
             self._eval(st)
             active = st["active"]
             depth += 1
@@ -365,9 +379,12 @@ class Tracer:
         on_crystal = code <= K
         crystal = dr.select(on_crystal, code, 0)
         entering = dr.dot(st["d"], n_geo) < 0
-        # exterior of every crystal: the ambient medium (0)
-        inc_med = dr.select(entering, mi.UInt32(0), crystal)
-        out_med = dr.select(entering, crystal, mi.UInt32(0))
+        # the other side of the face: the ambient medium (0), or the crystal in contact
+        # (a twin plane; either of the two coincident faces may be the one hit, and the
+        # rule is symmetric: entering B from A through B's face = leaving A through A's)
+        other = st["_other"] if "_other" in st else mi.UInt32(0)
+        inc_med = dr.select(entering, other, crystal)
+        out_med = dr.select(entering, crystal, other)
         mismatch = on_crystal & (inc_med != st["med"])
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
@@ -377,6 +394,7 @@ class Tracer:
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
         p = st["_p"]
         pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
+        pairs += self.contact_pairs  # crystal -> crystal (empty without contacts)
         for (a, b) in pairs:
             mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b)
             ids = dr.compress(mask)

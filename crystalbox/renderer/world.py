@@ -17,6 +17,15 @@ tests and benchmarks. :func:`build_mitsuba` turns it into a Mitsuba scene:
 
 Shapes are identified per lane by their registry id
 (``dr.reinterpret_array(mi.UInt32, si.shape)``).
+
+**Crystals in contact** (twins, intergrowths): two closed crystal meshes may share a
+face, e.g. a rhomb split by a twin plane into parts with different optic-axis
+orientations. :func:`find_contacts` detects this once per scene (pairs of coplanar,
+overlapping triangles with opposite outward normals, within
+``RenderScene.contact_tolerance_mm``) and stores, per crystal and per triangle, the
+crystal on the other side (0: the ambient medium). The tracer then treats a hit on such
+a triangle as a crystal-crystal interface. Scenes without contacts pay only a
+bounding-box test at build time.
 """
 from __future__ import annotations
 
@@ -28,6 +37,11 @@ import numpy as np
 
 from ..errors import UserError
 from .media import Medium, load_material
+
+
+#: default coplanarity tolerance of touching crystal faces (mm); well below the tracer's
+#: ray nudge (2e-5 (1 + |x|) mm, about 1e-3 mm at 50 mm from the origin)
+CONTACT_TOLERANCE_MM = 1e-4
 
 
 @dataclass
@@ -101,6 +115,8 @@ class RenderScene:
     ambient: Medium = field(default_factory=lambda: Medium(load_material("vacuum")))
     name: str = "scene"
     source_hash: str = ""
+    #: faces of two crystals closer than this (mm) and overlapping are in contact
+    contact_tolerance_mm: float = CONTACT_TOLERANCE_MM
 
     def digest(self) -> str:
         """SHA-256 of the geometry, media, textures and camera (the scene hash of outputs)."""
@@ -122,7 +138,20 @@ class RenderScene:
                 h.update(np.asarray(v, float).tobytes())
             h.update(json.dumps([q.extinction]).encode())
         h.update(json.dumps(self.camera.to_dict(), sort_keys=True).encode())
+        if self.contact_tolerance_mm != CONTACT_TOLERANCE_MM:
+            h.update(json.dumps({"contact_tolerance_mm": self.contact_tolerance_mm}).encode())
         return h.hexdigest()
+
+    def contacts(self) -> "Contacts":
+        """The crystal-crystal contacts of this scene (:func:`find_contacts`), cached
+        against the crystals' geometry."""
+        key = (self.contact_tolerance_mm,
+               tuple((id(c), c.vertices.tobytes(), c.triangles.tobytes()) for c in self.crystals))
+        cached = getattr(self, "_contacts_cache", None)
+        if cached is None or cached[0] != key:
+            cached = (key, find_contacts(self.crystals, self.contact_tolerance_mm))
+            self._contacts_cache = cached
+        return cached[1]
 
     # effects the tracer needs to know about
     @property
@@ -137,6 +166,153 @@ class RenderScene:
     @property
     def absorbing(self) -> bool:
         return any(c.medium.material.absorbing for c in self.crystals)
+
+
+# ----------------------------------------------------------------------------- contacts
+
+@dataclass
+class Contacts:
+    """Crystal-crystal contacts of a scene.
+
+    ``neighbour[i]``: (T_i,) uint32 per triangle of crystal ``i`` (0-based list index):
+    index + 1 of the crystal on its other side, 0 for the ambient medium.
+    ``pairs``: sorted (i + 1, j + 1) crystal codes in contact, i < j.
+    ``area_mm2``: contact area per pair (as seen from the first crystal).
+    """
+
+    neighbour: list
+    pairs: list
+    area_mm2: dict
+    tolerance_mm: float
+
+    @property
+    def any(self) -> bool:
+        return bool(self.pairs)
+
+
+def _triangle_frames(V, T):
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    n = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(n, axis=1)
+    n = n / np.maximum(area2, 1e-300)[:, None]
+    return a, b, c, n, 0.5 * area2
+
+
+def _clip_convex(poly, edges_a, edges_b):
+    """Sutherland-Hodgman: the 2D polygon ``poly`` clipped by the half-planes left of the
+    edges ``edges_a[k] -> edges_b[k]`` (``(b - a) x (p - a) >= 0``) of a counter-clockwise
+    convex polygon."""
+    out = poly
+    for a, b in zip(edges_a, edges_b):
+        if len(out) == 0:
+            break
+        e = b - a
+        side = e[0] * (out[:, 1] - a[1]) - e[1] * (out[:, 0] - a[0])  # >= 0: inside (left)
+        res = []
+        m = len(out)
+        for i in range(m):
+            p, q = out[i], out[(i + 1) % m]
+            sp_, sq = side[i], side[(i + 1) % m]
+            if sp_ >= 0:
+                res.append(p)
+            if (sp_ >= 0) != (sq >= 0):
+                t = sp_ / (sp_ - sq)
+                res.append(p + t * (q - p))
+        out = np.asarray(res) if res else np.zeros((0, 2))
+    return out
+
+
+def _polygon_area(p):
+    if len(p) < 3:
+        return 0.0
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def find_contacts(crystals, tolerance_mm: float = CONTACT_TOLERANCE_MM) -> Contacts:
+    """Faces shared by two crystals (the interfaces of twins and intergrowths).
+
+    A triangle ``t`` of crystal A is in contact with crystal B when B has triangles whose
+    vertices lie within ``tolerance_mm`` of ``t``'s plane, whose outward normals are
+    opposite to ``t``'s (``n_A . n_B < -0.9999``), and whose overlap with ``t`` (2D
+    polygon clipping in the plane) covers ``t`` completely. A triangle only partly covered
+    by another crystal's faces is refused (:class:`UserError`): the tracer decides the
+    medium per triangle, so the meshes must be split along the contact's outline.
+    Cost: a bounding-box test per crystal pair; plane and overlap tests only for pairs
+    whose boxes touch.
+    """
+    K = len(crystals)
+    neighbour = [np.zeros(len(c.triangles), np.uint32) for c in crystals]
+    pairs, areas = [], {}
+    frames = [None] * K
+    boxes = [(c.vertices.min(0) - tolerance_mm, c.vertices.max(0) + tolerance_mm) for c in crystals]
+    for i in range(K):
+        for j in range(i + 1, K):
+            lo = np.maximum(boxes[i][0], boxes[j][0])
+            hi = np.minimum(boxes[i][1], boxes[j][1])
+            if np.any(lo > hi):
+                continue
+            for k in (i, j):
+                if frames[k] is None:
+                    frames[k] = _triangle_frames(crystals[k].vertices, crystals[k].triangles)
+            found = False
+            for x, y in ((i, j), (j, i)):
+                covered = _covered_triangles(frames[x], frames[y], tolerance_mm,
+                                             crystals[x].name, crystals[y].name)
+                if covered.size:
+                    found = True
+                    if np.any(neighbour[x][covered] != 0):
+                        raise UserError(f"a face of crystal {crystals[x].name!r} touches two "
+                                        "other crystals", field=f"crystals.{crystals[x].name}")
+                    neighbour[x][covered] = y + 1
+                    areas[(x + 1, y + 1)] = float(frames[x][4][covered].sum())
+            if found:
+                pairs.append((i + 1, j + 1))
+    return Contacts(neighbour, pairs, areas, float(tolerance_mm))
+
+
+def _covered_triangles(fa, fb, tol, name_a, name_b):
+    """Indices of A's triangles completely covered by B's opposite coplanar triangles."""
+    a0, a1, a2, na, area_a = fa
+    b0, b1, b2, nb, _ = fb
+    out = []
+    chunk = max(1, 2_000_000 // max(1, len(b0)))
+    for s in range(0, len(a0), chunk):
+        sl = slice(s, s + chunk)
+        opposite = (na[sl] @ nb.T) < -0.9999
+        # B's vertices from A's plane and A's vertices from B's plane (mm)
+        off_a = np.einsum("ij,ij->i", na[sl], a0[sl])[:, None]
+        off_b = np.einsum("ij,ij->i", nb, b0)[None, :]
+        dist = np.zeros(opposite.shape)
+        for v in (b0, b1, b2):
+            dist = np.maximum(dist, np.abs(na[sl] @ v.T - off_a))
+        for v in (a0, a1, a2):
+            dist = np.maximum(dist, np.abs(v[sl] @ nb.T - off_b))
+        cand = opposite & (dist <= tol)
+        for ia_loc in np.unique(np.nonzero(cand)[0]):
+            ia = s + ia_loc
+            n = na[ia]
+            u = a1[ia] - a0[ia]
+            u /= np.linalg.norm(u)
+            w = np.cross(n, u)
+            to2 = lambda p: np.stack([(p - a0[ia]) @ u, (p - a0[ia]) @ w], -1)  # noqa: E731
+            tri = to2(np.stack([a0[ia], a1[ia], a2[ia]]))
+            got = 0.0
+            for ib in np.nonzero(cand[ia_loc])[0]:
+                # B's triangle, counter-clockwise about n_B = -n: clockwise in (u, w)
+                q = to2(np.stack([b0[ib], b2[ib], b1[ib]]))
+                piece = _clip_convex(tri, q, np.roll(q, -1, axis=0))
+                got += _polygon_area(piece)
+            frac = got / area_a[ia]
+            if frac >= 1.0 - 1e-6:
+                out.append(ia)
+            elif frac > 1e-6:
+                raise UserError(
+                    f"crystal {name_a!r} touches crystal {name_b!r} over part of a face "
+                    f"({100 * frac:.1f} % of a triangle of {area_a[ia]:.4g} mm^2): the tracer "
+                    "needs whole triangles in contact; split the meshes along the contact's "
+                    "outline", field=f"crystals.{name_a}")
+    return np.asarray(out, np.int64)
 
 
 def _rect_transform(mi, s: Surface):
@@ -170,8 +346,9 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
     ``twin_path=True`` gives every crystal Mitsuba's ``dielectric`` with its index at
     ``twin_wavelength_nm`` (isotropic crystals only) so Mitsuba's ``path`` can render it.
     Returns ``(scene, info)`` with ``info['crystal_of_id']``: registry id -> crystal
-    index + 1 (0: not a crystal), and ``info['polarizer_of_id']``: registry id ->
-    polarizer index + 1.
+    index + 1 (0: not a crystal), ``info['polarizer_of_id']``: registry id ->
+    polarizer index + 1, and ``info['contacts']``: the scene's :class:`Contacts` (the
+    triangle order of each crystal mesh is kept, so ``prim_index`` indexes them).
     """
     import drjit as dr
 
@@ -231,7 +408,7 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
         elif s.id().startswith("polarizer_"):
             polarizer_of_id[sid] = int(s.id().split("_")[1]) + 1
     return scene, {"crystal_of_id": crystal_of_id, "polarizer_of_id": polarizer_of_id,
-                   "keepalive": keep}
+                   "contacts": rs.contacts(), "keepalive": keep}
 
 
 # ----------------------------------------------------------------------------- from the scene format
