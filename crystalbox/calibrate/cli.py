@@ -29,8 +29,25 @@ def _simulate(args) -> int:
         overrides["noise"] = "false"
     st = PhotoSettings().with_overrides(overrides)
     st.validate()
+    from ..scenes.loader import resolve_scene_path
+
+    args.scene = str(resolve_scene_path(args.scene))
     scene = photo_scene_from(args.scene, width=st.width, height=st.height)
-    shots = simulate_shots(scene, seed=args.seed, settings=st)
+    hook = None
+    if not args.no_crystal:
+        from ..scenes import load_scene
+
+        if load_scene(args.scene).crystals:
+            # the crystal shot: the scene's crystals rendered by the crystal tracer at the
+            # simulated camera (crystalbox.compare.crystal_shot)
+            from ..compare.crystal_shot import make_crystal_radiance
+
+            from ..compare.demo import DEFAULT_DEFECT
+
+            defect = dict(DEFAULT_DEFECT) if args.twin_defect else None
+            hook = make_crystal_radiance(args.scene, st, spp=args.crystal_spp, defect=defect,
+                                         progress=True)
+    shots = simulate_shots(scene, seed=args.seed, settings=st, crystal_radiance=hook)
     truth = write_shots(shots, args.output, scene_file=args.scene)
     print(f"wrote {', '.join(sorted(v['path'] for v in truth['files'].values()))} and "
           f"truth.json to {args.output}")
@@ -40,8 +57,10 @@ def _simulate(args) -> int:
 
 
 def _calibrate(args) -> int:
+    from ..scenes.loader import resolve_scene_path
     from .core import calibrate, write_calibration
 
+    args.scene = str(resolve_scene_path(args.scene))
     res = calibrate(args.white, args.bare, args.scene, decode=args.decode,
                     inner_fraction=args.inner_fraction)
     out = write_calibration(res, args.output, px_per_mm=args.px_per_mm, force=args.force)
@@ -60,8 +79,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate-photo",
         help="simulate the white-sheet, bare-texture and crystal RAW shots of a scene",
-        description="Write white.dng, bare.dng (and crystal.dng when a crystal renderer is "
-                    "available) and truth.json: a simulated camera (real spectral "
+        description="Write white.dng, bare.dng, crystal.dng (the crystals rendered by the "
+                    "crystal tracer) and truth.json: a simulated camera (real spectral "
                     "sensitivities, lamp, printed inks, Bayer mosaic, noise, vignetting, "
                     "distortion, defocus, a pose near the scene's). See docs/calibrate.md.")
     p.add_argument("scene", help="scene file (TOML) with a [texture] table")
@@ -76,6 +95,14 @@ def register(subparsers) -> None:
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="any simulator setting (repeatable), e.g. --set vignetting=0.2 "
                         "--set distortion=-0.05,0.01,0,0,0; names in docs/calibrate.md")
+    p.add_argument("--crystal-spp", type=int, default=None,
+                   help="samples per pixel of the crystal shot's tracer renders (default: the "
+                        "supersampling squared)")
+    p.add_argument("--no-crystal", action="store_true",
+                   help="write only the white-sheet and bare-texture shots")
+    p.add_argument("--twin-defect", action="store_true",
+                   help="give the photographed crystal a defect the scene lacks (a twinned slab), "
+                        "as the paper suspects of its own crystal")
     p.set_defaults(func=_simulate)
 
     c = subparsers.add_parser(

@@ -698,17 +698,24 @@ def loads_scene(text: str, path: str | Path = "<string>") -> M.Scene:
     return scene
 
 
+def resolve_scene_path(path: str | Path) -> Path:
+    """The file a scene argument names: a path, or a bare bundled name (``"calcite_box"``)
+    that is not an existing file, meaning ``data/scenes/<name>.toml``."""
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and len(p.parts) == 1:
+        bundled = data_dir() / "scenes" / f"{p.name}.toml"
+        if bundled.is_file():
+            p = bundled
+    return p
+
+
 def load_scene(path: str | Path) -> M.Scene:
     """Load and check a TOML scene file (see ``docs/scene-format.md``).
 
     A bare name without a suffix that is not an existing file (``"calcite_box"``) loads
     the bundled scene ``data/scenes/<name>.toml``.
     """
-    p = Path(path)
-    if not p.exists() and p.suffix == "" and len(p.parts) == 1:
-        bundled = data_dir() / "scenes" / f"{p.name}.toml"
-        if bundled.is_file():
-            p = bundled
+    p = resolve_scene_path(path)
     if not p.is_file():
         raise UserError(f"scene file not found (bundled scenes: {', '.join(bundled_scenes())})",
                         file=str(p))
