@@ -29,9 +29,12 @@ callable from a scene with a crystal:
   position of every distorted pixel.
 * **Defect.** ``defect={"kind": "twin_plane", ...}`` splits the crystal by a plane into
   two parts, the second with its optic axis turned by ``angle_deg`` (the paper suspects
-  its own crystal of such a twin, section 5). The tracer has no crystal-crystal
-  interface yet, so the two parts are separated by a thin air gap ``gap_mm`` (a cleavage
-  crack); see :func:`split_crystal`.
+  its own crystal of such a twin, section 5: "an intergrowth of three crystals"). With
+  ``"interface": "contact"`` (the default) the parts share the twin plane and the tracer
+  solves the calcite-calcite interface there (:func:`crystalbox.renderer.world.find_contacts`);
+  ``"interface": "air_gap"`` separates them by an air gap ``gap_mm`` (default 0.05 mm, a
+  cleavage crack) instead. ``gap_mm`` is used only with the air gap. See
+  :func:`split_crystal`.
 """
 from __future__ import annotations
 
@@ -58,13 +61,15 @@ def dual_basis(sens: np.ndarray) -> np.ndarray:
     return sens @ np.linalg.inv(G).T
 
 
-def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm: float = 0.05,
+def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm: float = 0.0,
                   axis_turn=(0.0, 0.0, 1.0)):
     """Split a convex renderer crystal by the plane ``normal . x = offset`` into two parts.
 
     Part A: ``normal . x <= offset - gap/2`` (the original medium); part B:
     ``normal . x >= offset + gap/2``, its medium's axes turned by ``angle_deg`` about
-    ``axis_turn`` (world). Returns two :class:`crystalbox.renderer.world.Crystal`.
+    ``axis_turn`` (world). With ``gap_mm = 0`` the parts share the cut face (a twin plane
+    the tracer treats as a crystal-crystal interface). Returns two
+    :class:`crystalbox.renderer.world.Crystal`.
     ``crystal`` must carry ``planes`` (normals, offsets) in ``crystal.source_planes``
     or be given as ``(planes, medium, name)``.
     """
@@ -221,6 +226,7 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
 
         rs0 = from_scene(sc, px_per_mm=px_per_mm)
         crystals = list(rs0.crystals)
+        applied_defect = None
         if defect is not None:
             c0 = sc.crystals[0]
             planes = c0.planes()
@@ -237,11 +243,18 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
             n = N[fi] / np.linalg.norm(N[fi])
             off = d[fi] / np.linalg.norm(N[fi]) - depth
             # part A keeps the bulk (n . x <= off), part B is the slab under the face
+            interface = defect.get("interface", "contact")
+            if interface not in ("contact", "air_gap"):
+                raise UserError(f"unknown twin-plane interface {interface!r}; expected "
+                                "'contact' or 'air_gap'", field="defect.interface")
+            gap = float(defect.get("gap_mm", 0.05)) if interface == "air_gap" else 0.0
+            if interface == "air_gap" and not gap > 0:
+                raise UserError(f"an air gap needs gap_mm > 0, got {gap}", field="defect.gap_mm")
             partA, partB = split_crystal(((N, d), c0.medium, c0.name), normal=n, offset_mm=off,
                                          angle_deg=float(defect.get("angle_deg", 8.0)),
-                                         gap_mm=float(defect.get("gap_mm", 0.05)),
-                                         axis_turn=defect.get("axis_turn", n))
+                                         gap_mm=gap, axis_turn=defect.get("axis_turn", n))
             crystals = [partA, partB] + crystals[1:]
+            applied_defect = dict(defect, interface=interface, gap_mm=gap)
 
         # undistorted canvas holding the distorted frame
         H, W = cam.height, cam.width
@@ -319,8 +332,10 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
                 "method": "one tracer render per camera channel at its centroid wavelength; "
                           "spectrum = camera dual basis (crystalbox.compare.crystal_shot)",
                 "channel_wavelengths_nm": lam_k.tolist(), "spp": n_spp,
-                "canvas": [Wc, Hc, x0, y0], "defect": defect,
+                "canvas": [Wc, Hc, x0, y0], "defect": applied_defect,
                 "crystals": [c.name for c in crystals],
+                "contacts": [[crystals[i - 1].name, crystals[j - 1].name]
+                             for i, j in RenderScene(crystals, [], rcam).contacts().pairs],
                 "seconds": time.perf_counter() - t_start})
         return signal.astype(np.float64) @ D.T
 
