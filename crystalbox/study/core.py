@@ -31,7 +31,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
+import os
 import platform
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -50,8 +50,9 @@ REFERENCE_DEPTH = 25
 #: the paper's reported render (Debelov & Kozlov, section 4.3, Fig. 17)
 PAPER = {"resolution": [480, 435], "depth": 15, "spectral_samples": 21,
          "time_s": 14.5 * 3600.0, "cores": 8,
-         "source": "Debelov & Kozlov, section 4.3: 480 x 435, depth 15, 21 spectral samples, "
-                   "14.5 h on 8 cores"}
+         "source": "Debelov & Kozlov, section 4.3, Fig. 17: 480 x 435, depth 15, 21 spectral "
+                   "samples, backward tracing, 14.5 h on 8 cores of an Intel Xeon X7350 "
+                   "(2.93 GHz)"}
 
 
 @dataclass
@@ -59,17 +60,18 @@ class Plan:
     """What a study varies. ``full()`` for the real study, ``quick()`` for tests."""
 
     resolution: tuple = (96, 87)
-    baseline_spp: int = 64
-    reference_spp: int = 8192
-    spp_values: tuple = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+    baseline_spp: int = 256
+    reference_spp: int = 32768
+    spp_values: tuple = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048)
     spectral_counts: tuple = (3, 5, 7, 11, 21, 31, 41)
     depths: tuple = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15)
     precisions: tuple = ("float32", "float64")
-    grid_spp: tuple = (4, 16, 64, 256)
+    grid_spp: tuple = (16, 64, 256, 1024)
     grid_spectral: tuple = (3, 11, 21, "continuous")
     grid_depths: tuple = (3, 8, 15)
     effects_off: bool = True
     precision_lanes: int = 1 << 18
+    timing_repeats: int = 3       # best of this many runs (the machine may be shared)
 
     @classmethod
     def full(cls, resolution=(96, 87)):
@@ -81,7 +83,7 @@ class Plan:
                    spp_values=(1, 4, 16, 64), spectral_counts=(3, 21),
                    depths=(1, 3, 15), precisions=("float32", "float64"), grid_spp=(4, 16),
                    grid_spectral=(3, "continuous"), grid_depths=(3, 15),
-                   precision_lanes=1 << 14)
+                   precision_lanes=1 << 14, timing_repeats=1)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -214,7 +216,7 @@ def effect_switch(name: str, rs, settings):
 HALF_SEED_OFFSET = 500_009
 
 
-def _timed_render(rs, settings, spp, seed, effects=None):
+def _timed_render(rs, settings, spp, seed, effects=None, repeats: int = 1):
     """(image, metadata list, trace seconds, warm-up seconds, noise image or None).
 
     A 1-spp warm-up render first (kernel compilation and cache lookups, its time
@@ -222,26 +224,33 @@ def _timed_render(rs, settings, spp, seed, effects=None):
     ``seed + HALF_SEED_OFFSET``) whose mean is the image: an estimator of the same
     distribution as one ``spp`` render, whose two halves give its noise,
     ``var(mean) = (a - b)^2 / 4`` per pixel and channel. ``spp = 1`` is one render
-    (noise None).
+    (noise None). With ``repeats > 1`` the same renders are run again for the clock only
+    and the best (least disturbed) time is returned; the image is the first run's.
     """
     from ..renderer.render import render
 
     t = time.perf_counter()
     render(rs, settings, spp=1, seed=seed + 7919)
     warm = time.perf_counter() - t
-    if spp < 2:
-        image, meta = render(rs, settings, spp=spp, seed=seed, effects=effects)
-        return image, [meta], float(meta["timings_s"]["elapsed_total"]), warm, None
-    h1 = spp // 2
-    a, ma = render(rs, settings, spp=h1, seed=seed, effects=effects)
-    b, mb = render(rs, settings, spp=spp - h1, seed=seed + HALF_SEED_OFFSET, effects=effects)
-    w = h1 / spp
-    image = w * a + (1 - w) * b
-    # E (a - b)^2 = s^2 (1/h1 + 1/h2) and var(image) = s^2 / spp, so
-    # var(image) = (a - b)^2 h1 h2 / spp^2 (one degree of freedom per pixel and channel)
-    var = (a - b) ** 2 * (h1 * (spp - h1)) / spp**2
-    t_s = float(ma["timings_s"]["elapsed_total"] + mb["timings_s"]["elapsed_total"])
-    return image, [ma, mb], t_s, warm, var
+    def once():
+        if spp < 2:
+            image, meta = render(rs, settings, spp=spp, seed=seed, effects=effects)
+            return image, [meta], float(meta["timings_s"]["elapsed_total"]), None
+        h1 = spp // 2
+        a, ma = render(rs, settings, spp=h1, seed=seed, effects=effects)
+        b, mb = render(rs, settings, spp=spp - h1, seed=seed + HALF_SEED_OFFSET,
+                       effects=effects)
+        w = h1 / spp
+        # E (a - b)^2 = s^2 (1/h1 + 1/h2) and var(image) = s^2 / spp, so
+        # var(image) = (a - b)^2 h1 h2 / spp^2 (one degree of freedom per pixel and channel)
+        var = (a - b) ** 2 * (h1 * (spp - h1)) / spp**2
+        t_s = float(ma["timings_s"]["elapsed_total"] + mb["timings_s"]["elapsed_total"])
+        return w * a + (1 - w) * b, [ma, mb], t_s, var
+
+    image, metas, t_s, var = once()
+    for _ in range(max(0, repeats - 1)):
+        t_s = min(t_s, once()[2])
+    return image, metas, t_s, warm, var
 
 
 def _effects_meta(effect_set, off=()):
@@ -310,9 +319,10 @@ def converged_reference(rs, settings, spp, seed, out_dir: Path, *, progress=None
 
 # ----------------------------------------------------------------------------- the study
 
-def _measure(point, rs, settings, spp, seed, reference, ref_var, ref_noise, effects=None):
+def _measure(point, rs, settings, spp, seed, reference, ref_var, ref_noise, effects=None,
+             repeats: int = 1):
     W, H = rs.camera.width, rs.camera.height
-    image, _, t, warm, var = _timed_render(rs, settings, spp, seed, effects)
+    image, _, t, warm, var = _timed_render(rs, settings, spp, seed, effects, repeats)
     err = metrics.all_errors(image, reference)
     point.time_s, point.compile_s = t, warm
     point.paths_per_s = W * H * spp / t if t > 0 else None
@@ -409,6 +419,7 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
     seed = scene_seed if seed is None else int(seed)
     W, H = rs.camera.width, rs.camera.height
     t_start = time.perf_counter()
+    load0 = os.getloadavg()[0]
     reference, ref_var, ref_info = converged_reference(rs, settings, plan.reference_spp, seed, out_dir,
                                               progress=progress)
     points = []
@@ -461,7 +472,7 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
             continue
         try:
             _measure(pt, the_rs, st, spp, seed, reference, ref_var, ref_info['relative_noise'],
-                     eff)
+                     eff, plan.timing_repeats)
             measured[key] = pt
         except UserError as exc:
             pt.status, pt.note = "unavailable", f"renderer: {exc}"
@@ -485,8 +496,10 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
         "metrics": {"rel_rmse": "sqrt(mean (x - r)^2) / mean(r), linear sRGB",
                     "delta_e_2000": "mean CIEDE2000, exposure: reference's 99th-percentile Y = 1",
                     "flip": "mean FLIP (LDR, 67 ppd), same exposure"},
-        "timing": "time_s: trace wall time with warm kernels (a 1-spp warm-up render first, "
-                  "its time in compile_s); machine: " + _machine(),
+        "timing": f"time_s: trace wall time with warm kernels, best of {plan.timing_repeats} "
+                  "(a 1-spp warm-up render first, its time in compile_s); machine: "
+                  f"{_machine()}; load average {load0:.2f} at the start, "
+                  f"{os.getloadavg()[0]:.2f} at the end",
         "paper": PAPER,
         "precision_local_model": local_precision,
         "study_seconds": time.perf_counter() - t_start,
@@ -519,6 +532,4 @@ def scale_points(points, resolution):
 
 
 def _machine() -> str:
-    import os
-
     return f"{platform.machine()}, {os.cpu_count()} logical CPUs, {platform.python_version()}"

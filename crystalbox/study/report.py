@@ -66,8 +66,7 @@ def plot_error_vs_time(doc):
                 for r in sel:
                     ax.annotate(r["label"], (r["time_s"], r[key]), fontsize=6.5,
                                 xytext=(3, 2), textcoords="offset points", color=colour)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
+        _log_axes(ax)
         ax.set_xlabel("trace time (s, warm kernels)")
         ax.set_ylabel(name + " vs reference")
         ax.grid(True, which="both", alpha=0.3)
@@ -102,8 +101,7 @@ def plot_pareto(doc):
         for r in front:
             ax.annotate(f"{r['knob']}: {r['value']}", (r["time_s"], r["rel_rmse"]),
                         fontsize=7, xytext=(4, 3), textcoords="offset points")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    _log_axes(ax)
     ax.set_xlabel("trace time (s, warm kernels)")
     ax.set_ylabel("relative RMSE vs reference")
     ax.grid(True, which="both", alpha=0.3)
@@ -111,6 +109,15 @@ def plot_pareto(doc):
     ax.set_title(f"{doc['scene']}: the Pareto front of accuracy against time")
     fig.tight_layout()
     return fig
+
+
+def _log_axes(ax):
+    from matplotlib.ticker import NullFormatter
+
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def _png_bytes(fig) -> bytes:

@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import replace
 
 import numpy as np
 
 import crystalbox  # noqa: F401  (sets DRJIT_LIBLLVM_PATH before Dr.Jit loads)
+from crystalbox.study.variants import (as_degenerate_uniaxial, constant_index,  # noqa: F401
+                                       with_material, zero_absorption)
 
 
 def bundled(name: str, width: int, height: int, zoom: float | None = None):
@@ -32,36 +33,6 @@ def zoomed(rs, zoom: float):
     out.camera = Camera(W, H, cam.fx * zoom, cam.fy * zoom, W / 2 - zoom * (u0 - cam.cx),
                         H / 2 - zoom * (v0 - cam.cy), cam.rotation, cam.position, kind=cam.kind)
     return out
-
-
-def with_material(rs, material):
-    """A copy of ``rs`` whose crystals are all of ``material`` (same axes)."""
-    from crystalbox.renderer.media import Medium
-
-    out = copy.copy(rs)
-    out.crystals = [replace(c, medium=Medium(material, c.medium.axes)) for c in rs.crystals]
-    return out
-
-
-def as_degenerate_uniaxial(material):
-    """``material`` (isotropic) as a *uniaxial* material with n_o = n_e = its index formula:
-    the same optics, but the tracer takes the anisotropic branch of the local model (two
-    eigenwaves per wave normal, mode bookkeeping) instead of the isotropic one."""
-    from crystalbox.renderer.media import Material
-
-    assert material.kind == "isotropic"
-    f = material.indices[0]
-    return Material(name=material.name + " (as uniaxial, n_o = n_e)", kind="uniaxial",
-                    indices=(f, f), source=material.source, valid_nm=material.valid_nm)
-
-
-def constant_index(material, wl_nm: float = 589.3):
-    """``material`` with every index formula frozen at its value at ``wl_nm`` (no dispersion)."""
-    from crystalbox.renderer.media import IndexFormula, Material
-
-    return Material(name=f"{material.name} (n at {wl_nm} nm)", kind=material.kind,
-                    indices=tuple(IndexFormula(n=float(f(wl_nm))) for f in material.indices),
-                    source=material.source)
 
 
 def furnace(material_name: str = "bk7", *, W: int = 24, H: int = 24, emission: float = 1.0):

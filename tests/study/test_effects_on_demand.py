@@ -36,7 +36,7 @@ import pytest
 from scipy import stats
 
 from study_scenes import (as_degenerate_uniaxial, bundled, constant_index, furnace,
-                          with_material)
+                          with_material, zero_absorption)
 
 W, H, SPP, DEPTH = 48, 44, 192, 8
 FAMILY_ALPHA = 1e-3
@@ -115,15 +115,11 @@ def test_scalar_powers_match_stokes_in_a_furnace():
 
 @pytest.mark.slow
 def test_lossless_kernel_matches_zero_absorption(glass):
-    from crystalbox.renderer.media import Absorption, load_material
+    from crystalbox.renderer.media import load_material
 
     rs, st = glass
-    if "absorption" not in st.to_dict():
-        pytest.skip("the renderer has no absorption switch")
     bk7 = load_material("bk7")
-    zero = replace(bk7, name="bk7 (absorption table of zeros)",
-                   absorption=Absorption((360.0, 830.0), ((0.0, 0.0),)))
-    full, _ = _render(with_material(rs, zero), st, seed=41)
+    full, _ = _render(with_material(rs, zero_absorption(bk7)), st, seed=41)
     reduced, _ = _render(with_material(rs, bk7), st, seed=42)
     assert_same_image(full, reduced, "zero absorption vs lossless")
 
@@ -136,8 +132,8 @@ def test_block_test_detects_a_real_effect():
 
     rs, st = bundled("calcite_box", W, H, zoom=2.5)
     st = replace(st, max_depth=DEPTH)
-    a, _ = _render(rs, st, seed=51)
-    b, _ = _render(without_birefringence(rs), st, seed=52)
+    a, _ = _render(rs, st, seed=51, spp=4 * SPP)
+    b, _ = _render(without_birefringence(rs), st, seed=52, spp=4 * SPP)
     tmax, bound, _ = same_image_statistics(a, b)
     assert tmax > bound, f"birefringence not detected: max |t| {tmax:.2f} < {bound:.2f}"
 
