@@ -1,8 +1,8 @@
 """The visual tests of Debelov & Kozlov §4 as measurements (``crystalbox verify --visual``).
 
 Each test renders a bundled scene (conoscopy by the thin-plate coherent model,
-:mod:`crystalbox.renderer.thinplate`; internal conical refraction by the crystal
-tracer), measures the image (:mod:`crystalbox.verify.visual_measure`) and
+:mod:`crystalbox.renderer.thinplate`; internal conical refraction by the forward light
+tracer, :mod:`crystalbox.renderer.lighttrace`), measures the image (:mod:`crystalbox.verify.visual_measure`) and
 compares with an independent value: a closed form of physics-facts.md or a
 direct computation from the transmission formula. Every result carries the
 measured and the expected value, the tolerance and a verdict: ``pass``,
@@ -35,8 +35,9 @@ class Config:
     zoom: int = 8                # sub-pixel zoom factor for the melatope re-render
     wedge_steps: int = 48
     wedge_wl_step_nm: float = 5.0
-    conical_px: int = 128
-    conical_spp: int = 64
+    conical_px: int = 128        # screen image of the light tracer (8 mm: 62.5 um pixels)
+    conical_rays: int = 2_000_000
+    conical_seed: int = 0
 
     @staticmethod
     def ci() -> "Config":
@@ -46,7 +47,7 @@ class Config:
     def full() -> "Config":
         return Config(rings_px=400, colour_px=400, rotation_px=400, rotation_wl=21, melatope_px=400,
                       melatope_wl=21, wedge_steps=96, wedge_wl_step_nm=1.0, conical_px=256,
-                      conical_spp=256)
+                      conical_rays=16_000_000)
 
 
 @dataclass
@@ -367,44 +368,189 @@ def test_michel_levy(cfg: Config) -> Result:
 
 # ----------------------------------------------------------------------------- conical refraction
 
-def test_conical(cfg: Config) -> list[Result]:
-    """Internal conical refraction with the crystal tracer (section 4.1)."""
-    from ..errors import UserError
+def conical_expected(scene) -> dict:
+    """Closed-form ring of the bench scene (independent of the tracer: the eta tensor directly).
 
-    t0 = time.perf_counter()
-    sc = _scene("conical_refraction")
-    layer = sc.plates[0].layers[0]
-    mat = layer.medium
-    n = sorted(float(x) for x in mat.principal_indices(589.3))
-    b1 = mat.optic_axes(589.3)
-    binormal = b1[np.argmax(np.abs(b1 @ sc.plates[0].normal))]
-    ring = vm.conical_ring_expected(*n, _sorted_axes(mat), binormal, layer.thickness_mm)
+    The light crosses the plate against its normal, so the wave normal along the binormal is
+    ``s = -normal`` (the ray cone for ``-s`` is the cone for ``s`` reversed: the ring on the
+    lower face lies on the other side of the pinhole from the one the binormal's upper half
+    suggests; see docs/visual-tests.md). Also the second binormal's projection on the plate:
+    its half on the side the light comes from.
+    """
     from ..renderer.media import conical_refraction_angle
 
+    plate = scene.plates[0]
+    layer = plate.layers[0]
+    mat = layer.medium
+    n = sorted(float(x) for x in mat.principal_indices(589.3))
+    N = np.asarray(plate.normal, float)
+    ax = mat.optic_axes(589.3)
+    k1 = int(np.argmax(np.abs(ax @ N)))
+    s = -N  # the light's wave normal: down the binormal, through the plate
+    ring = vm.conical_ring_expected(*n, _sorted_axes(mat), s, layer.thickness_mm)
+    b2 = ax[1 - k1]
+    b2_up = b2 if b2 @ N > 0 else -b2
+    b2_proj = b2_up - (b2_up @ N) * N
     chi = conical_refraction_angle(*n)
-    expected = {"diameter_mm": ring["diameter"], "d_tan_chi_mm": layer.thickness_mm * math.tan(chi),
-                "offset_mm": ring["centre"][:2], "offset_azimuth_deg":
-                    math.degrees(math.atan2(ring["centre"][1], ring["centre"][0]))}
-    try:
-        from ..renderer import world
+    c = ring["centre"]
+    return {"diameter_mm": ring["diameter"], "d_tan_chi_mm": layer.thickness_mm * math.tan(chi),
+            "chi_deg": math.degrees(chi), "offset_mm": [float(c[0]), float(c[1])],
+            "offset_azimuth_deg": math.degrees(math.atan2(c[1], c[0])),
+            "second_binormal_upper_half_azimuth_deg": math.degrees(math.atan2(b2_proj[1], b2_proj[0])),
+            "reflectance_normal": ((n[1] - 1) / (n[1] + 1)) ** 2, "n_beta": n[1]}
 
-        world.from_scene(sc)
-        reason = None
-    except UserError as exc:
-        reason = f"the crystal tracer cannot render this scene yet: {exc}"
-    except Exception as exc:  # noqa: BLE001 - recorded, not hidden
-        reason = f"the crystal tracer failed on this scene: {type(exc).__name__}: {exc}"
-    ids = [("conical.ring_diameter", "ring diameter = d tan chi (the cone of internal conical refraction)"),
-           ("conical.offset", "ring offset from the pinhole axis towards the second binormal"),
-           ("conical.double_ring", "two bright rings with a dark ring between"),
-           ("conical.rotation_30", "the _30 plate turns the pattern by 30 deg"),
-           ("conical.energy", "energy on the screen = light through the pinhole less the faces' reflection")]
-    if reason is None:
-        reason = ("the tracer builds the scene, but the screen camera's render path is not wired into "
-                  "this suite yet")
-    return [Result(i, "4.1", st, None, expected if i in ("conical.ring_diameter", "conical.offset") else None,
-                   "0.5 deg (rotation); 2 % (diameter)", "blocked", {"reason": reason},
-                   {}, time.perf_counter() - t0) for i, st in ids]
+
+def conical_measure(image, pixel_mm: float, nsector: int = 12) -> dict:
+    """Ring measurements of a screen image (visual_measure.measure_ring) plus the ring's
+    azimuthal evenness: the power in ``nsector`` sectors of the annulus between the two bright
+    radii, min / max (1 for the unpolarized conical ring, small for two spots)."""
+    image = np.asarray(image, float)
+    m = vm.measure_ring(image, pixel_mm=pixel_mm)
+    H, W = image.shape
+    c = np.asarray(m["centre"]) / pixel_mm
+    r, phi = vm._polar_about(image.shape, c)
+    r = r * pixel_mm
+    lo, hi = m["bright_radii"]
+    pad = 0.5 * (hi - lo)
+    ann = (r >= max(lo - pad, 0)) & (r <= hi + pad)
+    k = np.floor((phi + math.pi) / (2 * math.pi) * nsector).astype(int) % nsector
+    sec = np.bincount(k[ann], weights=image[ann], minlength=nsector)
+    m["sector_evenness"] = float(sec.min() / sec.max()) if sec.max() > 0 else 0.0
+    # the power centroid: the pattern is symmetric about the ring's centre, so the centroid
+    # is the centre, with far less noise than the profile-sharpness centre of measure_ring
+    x = (np.arange(W) + 0.5 - W / 2) * pixel_mm
+    y = (H / 2 - (np.arange(H) + 0.5)) * pixel_mm
+    tot = float(image.sum())
+    cen = [float(image.sum(0) @ x / tot), float(image.sum(1) @ y / tot)]
+    m["centroid"] = cen
+    m["centroid_azimuth_deg"] = math.degrees(math.atan2(cen[1], cen[0]))
+    m["bright_radii"] = [float(x) for x in m["bright_radii"]]
+    m["dark_radius"] = float(m["dark_radius"])
+    m["diameter"] = float(m["diameter"])
+    return m
+
+
+# tolerances of the conical checks (see docs/visual-tests.md)
+CONICAL_DIAMETER_TOL = 0.02     # relative
+CONICAL_AZIMUTH_TOL_DEG = 0.5   # offset direction (power centroid)
+CONICAL_OFFSET_TOL = 0.02       # relative, offset magnitude
+CONICAL_CONTRAST_MAX = 0.5      # dark ring / mean of the bright rings
+CONICAL_EVENNESS_MIN = 0.7      # sector power min / max
+CONICAL_TURN_TOL_DEG = 0.5
+
+
+def conical_verdicts(meas: dict, exp: dict) -> dict:
+    """Pass/fail of the ring checks for one image (a dict of bools with the compared numbers)."""
+    rel = meas["diameter"] / exp["diameter_mm"] - 1
+    daz = (meas["centroid_azimuth_deg"] - exp["offset_azimuth_deg"] + 180) % 360 - 180
+    rel_off = float(np.hypot(*meas["centroid"]) / np.hypot(*exp["offset_mm"]) - 1)
+    lo, hi = meas["bright_radii"]
+    double = (meas["contrast"] <= CONICAL_CONTRAST_MAX and lo < meas["dark_radius"] < hi
+              and meas["sector_evenness"] >= CONICAL_EVENNESS_MIN)
+    return {"diameter_rel_error": rel, "diameter_ok": abs(rel) <= CONICAL_DIAMETER_TOL,
+            "azimuth_error_deg": daz, "offset_rel_error": rel_off,
+            "azimuth_ok": abs(daz) <= CONICAL_AZIMUTH_TOL_DEG and abs(rel_off) <= CONICAL_OFFSET_TOL,
+            "double_ring_ok": bool(double)}
+
+
+def conical_energy(tallies: dict, exp: dict, rays: int, radiance: float = 1.0) -> dict:
+    """Screen power against light through the hole less the faces' reflection.
+
+    Independent value: the hole's étendue in closed form (two coaxial disks) times the lamp
+    radiance, times the incoherent slab transmittance ``(1 - R)² / (1 - R²)`` with the
+    normal-incidence Fresnel reflectance along the binormal, ``R = ((n_β − 1)/(n_β + 1))²``
+    (both eigenwaves have the index n_β there). Tolerance: 4 σ of the binomial noise of the
+    per-sample choice plus 1e-4 for the beam's obliquity (|R(2.9°) − R(0)| < 1e-4).
+    """
+    R = exp["reflectance_normal"]
+    T_slab = (1 - R) ** 2 / (1 - R * R)
+    through = tallies["through_hole"]
+    expected_through = tallies["etendue_mm2_sr"] * radiance  # the lamp fills the hole's view
+    frac = tallies["screen_plane"] / through
+    sigma = math.sqrt(T_slab * (1 - T_slab) / rays)
+    tol = 4 * sigma + 1e-4
+    books = (through - tallies["reflected_entry"] - tallies["escaped_top"] - tallies["edges"]
+             - tallies["depth_cut"] - tallies["missed_plate"] - tallies["missed_screen"])
+    return {"screen_over_hole": frac, "expected": T_slab, "tolerance": tol,
+            "ok": abs(frac - T_slab) <= tol,
+            "hole_power": through, "hole_power_closed_form": expected_through,
+            "hole_power_rel_error": through / expected_through - 1,
+            "reflected_entry_fraction": tallies["reflected_entry"] / through, "R_normal": R,
+            "escaped_top_fraction": tallies["escaped_top"] / through,
+            "on_screen_rectangle_fraction": tallies["screen_image"] / through,
+            "bookkeeping_residual": (books - tallies["screen_plane"]) / through}
+
+
+def _conical_render(name, cfg: Config, mutate=None):
+    from ..renderer import lighttrace as lt
+
+    sc = _scene(name)
+    bench = lt.bench_from_scene(sc, resolution=(cfg.conical_px, cfg.conical_px))
+    if mutate is not None:
+        bench = mutate(bench)
+    return sc, lt.trace(bench, cfg.conical_rays, seed=cfg.conical_seed)
+
+
+def test_conical(cfg: Config) -> list[Result]:
+    """Internal conical refraction by the forward light tracer (section 4.1)."""
+    t0 = time.perf_counter()
+    sc, res0 = _conical_render("conical_refraction", cfg)
+    sc30, res30 = _conical_render("conical_refraction_30", cfg)
+    exp0, exp30 = conical_expected(sc), conical_expected(sc30)
+    px = res0.pixel_mm[0]
+    m0, m30 = conical_measure(res0.image, px), conical_measure(res30.image, px)
+    v0, v30 = conical_verdicts(m0, exp0), conical_verdicts(m30, exp30)
+    en = conical_energy(res0.tallies, exp0, cfg.conical_rays, float(sc.lamps[0].scale))
+    turn_offset = (m30["centroid_azimuth_deg"] - m0["centroid_azimuth_deg"] + 180) % 360 - 180
+    turn_reg = vm.rotation_between(res0.image, res30.image, r_max_frac=0.99)
+    turn_exp = 30.0 * vm.image_turn_sign([1, 0, 0], [0, 1, 0], [0, 0, 1])
+    dt = time.perf_counter() - t0
+    common = {"rays": cfg.conical_rays, "resolution_px": cfg.conical_px, "pixel_mm": px,
+              "render_seconds": [round(res0.seconds, 2), round(res30.seconds, 2)],
+              "renderer": "crystalbox.renderer.lighttrace (forward, local model at every face)"}
+    imgs = {"screen": res0.image / max(res0.image.max(), 1e-300),
+            "screen_30": res30.image / max(res30.image.max(), 1e-300)}
+    out = [
+        Result("conical.ring_diameter", "4.1", "ring diameter (2 x dark-ring radius) = d tan chi",
+               {"diameter_mm": m0["diameter"], "diameter_30_mm": m30["diameter"]},
+               {"diameter_mm": exp0["diameter_mm"], "d_tan_chi_mm": exp0["d_tan_chi_mm"]},
+               f"{CONICAL_DIAMETER_TOL:.0%} (both scenes)",
+               _verdict(v0["diameter_ok"] and v30["diameter_ok"]),
+               {**common, "rel_error": v0["diameter_rel_error"], "rel_error_30": v30["diameter_rel_error"],
+                "chi_deg": exp0["chi_deg"]}, imgs, dt),
+        Result("conical.offset", "4.1",
+               "ring centre (power centroid) offset from the pinhole axis = the closed-form cone's "
+               "(light travelling down the binormal): towards the second binormal's upper half",
+               {"offset_mm": m0["centroid"], "offset_azimuth_deg": m0["centroid_azimuth_deg"],
+                "offset_30_mm": m30["centroid"], "offset_azimuth_30_deg": m30["centroid_azimuth_deg"]},
+               {"offset_mm": exp0["offset_mm"], "offset_azimuth_deg": exp0["offset_azimuth_deg"],
+                "second_binormal_upper_half_azimuth_deg": exp0["second_binormal_upper_half_azimuth_deg"]},
+               f"{CONICAL_AZIMUTH_TOL_DEG} deg (direction), {CONICAL_OFFSET_TOL:.0%} (magnitude), both scenes",
+               _verdict(v0["azimuth_ok"] and v30["azimuth_ok"]),
+               {**common, "azimuth_error_deg": v0["azimuth_error_deg"],
+                "azimuth_error_30_deg": v30["azimuth_error_deg"],
+                "offset_rel_error": v0["offset_rel_error"], "offset_rel_error_30": v30["offset_rel_error"],
+                "expected_30": exp30["offset_mm"],
+                "profile_centre_mm": m0["centre"], "profile_centre_30_mm": m30["centre"]}, {}, 0.0),
+        Result("conical.double_ring", "4.1", "two bright rings with a dark ring between, even in azimuth",
+               {"bright_radii_mm": m0["bright_radii"], "dark_radius_mm": m0["dark_radius"],
+                "contrast": m0["contrast"], "sector_evenness": m0["sector_evenness"]},
+               {"contrast_max": CONICAL_CONTRAST_MAX, "sector_evenness_min": CONICAL_EVENNESS_MIN,
+                "dark_radius_mm": exp0["diameter_mm"] / 2},
+               f"contrast <= {CONICAL_CONTRAST_MAX}, bright < dark < bright, sector min/max >= "
+               f"{CONICAL_EVENNESS_MIN}", _verdict(v0["double_ring_ok"] and v30["double_ring_ok"]),
+               {**common, "contrast_30": m30["contrast"], "sector_evenness_30": m30["sector_evenness"]}, {}, 0.0),
+        Result("conical.rotation_30", "4.1", "the _30 plate turns the pattern by 30 deg",
+               {"offset_azimuth_turn_deg": turn_offset, "registration_turn_deg": turn_reg},
+               turn_exp, f"{CONICAL_TURN_TOL_DEG} deg (both measures)",
+               _verdict(abs(turn_offset - turn_exp) <= CONICAL_TURN_TOL_DEG
+                        and abs(turn_reg - turn_exp) <= CONICAL_TURN_TOL_DEG), common, {}, 0.0),
+        Result("conical.energy", "4.1",
+               "power on the screen = power through the pinhole less what the two faces reflect",
+               en["screen_over_hole"], en["expected"], f"{en['tolerance']:.2e} (4 sigma + 1e-4)",
+               _verdict(en["ok"]), {**common, **en, "tallies": res0.tallies}, {}, 0.0),
+    ]
+    return out
 
 
 def _sorted_axes(medium):
