@@ -40,6 +40,16 @@ Backward tracing with a forward local model (derivation in docs/renderer.md):
   Inside an anisotropic medium only column 0 of ``M`` is non-zero: the state
   is the mode with a scalar intensity. Emitters are unpolarized: a path
   that reaches one with radiance ``L`` adds ``L M[:, 0]`` to the pixel.
+* **Crystals in contact** (twin planes, intergrowths). A face shared by two crystals
+  (:func:`crystalbox.renderer.world.find_contacts`, once per scene) is an interface
+  between their media: a hit on it, on either of the two coincident triangles, is the
+  pair (crystal the path is in, crystal on the other side), solved by the same local
+  model with both sides anisotropic (mode incidence; transfer ``X = P e0 e0^T``), so a
+  path can cross into the other crystal in either of its modes, or be reflected (total
+  internal reflection at the twin plane included). The new origin is nudged off the face
+  along the normal by ``max(2e-5 (1 + |x|), 2 tol)`` mm, beyond both triangles (``tol``
+  the contact tolerance, 1e-4 mm by default). Scenes without contacts run the same
+  kernels as before.
 * **Dispersion.** Indices come from the Sellmeier formulas at the path's hero
   wavelength (lane 0); where anything disperses, lanes 1-3 are switched off
   and lane 0 is weighted by 4.
@@ -226,12 +236,16 @@ class Tracer:
         # well spread for any number of samples and passes; unbiased (each u is uniform)
         if sample_offset is None:
             sample_offset = pass_index * spp
-        px_rng = mi.PCG32(n, (int(seed) * 0x632BE5AB + 0x1B873593) & 0xFFFFFFFFFFFF, pix)
+        # one rotation per pixel, from a hash of (seed, pixel): a PCG32 seeded with the pixel as
+        # its sequence still gives every lane its own stream, which made renders at different
+        # seeds correlated (found by the study's noise estimates)
+        px_rot = mi.sample_tea_float32(mi.UInt32((int(seed) * 0x632BE5AB + 0x1B873593) & 0xFFFFFFFF)
+                                       + 0 * pix, pix, 8)
         # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
         # would lose the fraction at large sample indices)
         s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
         weyl = s_index * 0x9E3779B9  # wraps mod 2^32
-        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + px_rng.next_float32()
+        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + px_rot
         u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
         rng.next_float32()  # keep the per-lane stream's layout
         wl, wlw = self.spectral.sample(u_wl)
@@ -611,6 +625,9 @@ class Tracer:
                 new_alpha = dr.select(sel, alpha_j, new_alpha)
         new_dir = dr.normalize(new_dir)
         eps = 2e-5 * (1.0 + dr.max(dr.abs(pos)))
+        if a > 0 and b > 0:
+            # a twin plane: off both coincident faces, which may differ by the tolerance
+            eps = dr.maximum(eps, 2.0 * self.contacts.tolerance_mm)
         new_o = pos + N * (side_sign * eps)
         # scatter back
         s = lambda arr, v: _scatter(arr, v, ids)  # noqa: E731
