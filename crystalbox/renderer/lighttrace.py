@@ -276,13 +276,11 @@ def trace(bench: Bench, rays: int, *, seed: int | None = None, depth: int | None
     G = np.array([disk_pair_etendue(r, float(np.linalg.norm(t - b))) for t, b, r in bench.holes])
     counts = np.floor(rays * G / G.sum()).astype(int)
     counts[0] += rays - counts.sum()
-    done = 0
     for (top_c, bot_c, radius), n_hole in zip(bench.holes, counts):
         for c0 in range(0, n_hole, chunk):
             n = min(chunk, n_hole - c0)
             _trace_chunk(bench, rng, n, n_hole, top_c, bot_c, radius, f_axis, depth, precision, img, tal,
                          bounces_hist)
-            done += n
     pw = bench.screen_size_mm[0] / W
     ph = bench.screen_size_mm[1] / H
     image = (img / (pw * ph)).reshape(H, W)
