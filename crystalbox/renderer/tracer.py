@@ -231,23 +231,18 @@ class Tracer:
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
-        # wavelengths: a rank-1 lattice over the pixel's samples (golden-ratio sequence of
-        # the global sample index, Cranley-Patterson rotated by one random offset per pixel),
-        # well spread for any number of samples and passes; unbiased (each u is uniform)
+        # wavelengths: the golden-ratio sequence of the pixel's sample index, rotated per lane
         if sample_offset is None:
             sample_offset = pass_index * spp
-        # one rotation per pixel, from a hash of (seed, pixel): a PCG32 seeded with the pixel as
-        # its sequence still gives every lane its own stream, which made renders at different
-        # seeds correlated (found by the study's noise estimates)
-        px_rot = mi.sample_tea_float32(mi.UInt32((int(seed) * 0x632BE5AB + 0x1B873593) & 0xFFFFFFFF)
-                                       + 0 * pix, pix, 8)
         # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
-        # would lose the fraction at large sample indices)
+        # would lose the fraction at large sample indices), rotated by a uniform draw from
+        # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
+        # independent across seeds. (A PCG32 seeded with the pixel as its sequence, meant as
+        # one rotation per pixel, made renders at different seeds correlated.)
         s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
         weyl = s_index * 0x9E3779B9  # wraps mod 2^32
-        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + px_rot
+        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()
         u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
-        rng.next_float32()  # keep the per-lane stream's layout
         wl, wlw = self.spectral.sample(u_wl)
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
         # one slot per path: a path adds its light once (when it reaches an emitter), so a
