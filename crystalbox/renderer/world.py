@@ -413,6 +413,12 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
 
 # ----------------------------------------------------------------------------- from the scene format
 
+def _seen_from_outside(surf: Surface, camera) -> bool:
+    """The camera's centre lies on the back (outer) side of this wall's plane."""
+    n = np.cross(surf.edge_u, surf.edge_v)  # the emitting, inward side
+    return float(np.dot(np.asarray(camera.position, float) - surf.origin, n)) < 0
+
+
 def _wall_surface(wall, placement, px_per_mm: float) -> Surface:
     """A box wall as a :class:`Surface`, its texture rasterised at ``px_per_mm``."""
     from ..scenes.texture import read_image_linear
@@ -491,11 +497,23 @@ def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
         V, T, _ = c.mesh()
         crystals.append(Crystal(c.name, V, T, c.medium))
     surfaces = []
+    camera = camera_from_scene(scene.camera)
     if scene.box is not None:
         for wall in scene.box.walls.values():
             placement = scene.texture if (scene.texture is not None and
                                           scene.texture.wall == wall.name) else None
-            surfaces.append(_wall_surface(wall, placement, px_per_mm))
+            surf = _wall_surface(wall, placement, px_per_mm)
+            if _seen_from_outside(surf, camera):
+                # The paper's walls are one-sided: transparent from outside, opaque inside
+                # (section 4.3.1). Only camera rays can meet a wall from outside (rays leaving
+                # the convex box never come back), so a black wall between the camera and the
+                # box is left out; an emitting one would have to be crossed, not removed.
+                if surf.emitting:
+                    raise UserError(f"the camera looks through the emitting {wall.name} wall from "
+                                    "outside the box; put the camera inside the box or on the side "
+                                    "of a black wall", file=where, field=f"box.walls.{wall.name}")
+                continue
+            surfaces.append(surf)
     for lamp in scene.lamps:
         surfaces.append(_lamp_surface(lamp, where))
     polarizers = []
@@ -506,7 +524,7 @@ def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
         polarizers.append(PolarizerSheet(q.name, c[0], c[1] - c[0], c[2] - c[0],
                                          np.asarray(q.transmission_axis, float),
                                          float(q.extinction)))
-    return RenderScene(crystals, surfaces, camera_from_scene(scene.camera), polarizers=polarizers,
+    return RenderScene(crystals, surfaces, camera, polarizers=polarizers,
                        ambient=Medium(scene.ambient), name=scene.name, source_hash=scene.sha256)
 
 

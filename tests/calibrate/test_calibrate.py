@@ -107,9 +107,20 @@ def test_cli_end_to_end(tmp_path, photo_scene_file, capsys):
     from crystalbox.cli import main
 
     assert main(["simulate-photo", str(photo_scene_file), "-o", str(tmp_path / "sim"),
-                 "--seed", "4", "--size", "600x400", "--set", "vignetting=0.3"]) == 0
+                 "--seed", "4", "--size", "600x400", "--set", "vignetting=0.3",
+                 "--crystal-spp", "4"]) == 0
     truth = json.loads((tmp_path / "sim" / "truth.json").read_text())
     assert truth["settings"]["vignetting"] == 0.3 and "white" in truth["files"]
+    # the crystal shot is the tracer's render of the scene's rhomb: it differs from the bare shot
+    assert "crystal" in truth["files"]
+    import rawpy
+
+    raw = {k: rawpy.imread(str(tmp_path / "sim" / f"{k}.dng")).raw_image_visible.astype(float)
+           for k in ("bare", "crystal")}
+    h, w = (s // 16 * 16 for s in raw["bare"].shape)
+    blocks = {k: v[:h, :w].reshape(h // 16, 16, w // 16, 16).mean((1, 3)) for k, v in raw.items()}
+    diff = np.abs(blocks["crystal"] - blocks["bare"]) > 0.1 * blocks["bare"].mean()
+    assert 0.01 < diff.mean() < 0.5   # the rhomb covers a part of the view, not all of it
     assert main(["calibrate", "--white", str(tmp_path / "sim" / "white.dng"), "--bare",
                  str(tmp_path / "sim" / "bare.dng"), "--scene", str(photo_scene_file), "-o",
                  str(tmp_path / "cal")]) == 0
