@@ -31,7 +31,7 @@ pose = { look_at = { origin_mm = [0.0, -70.0, 330.0], target_mm = [0.0, 4.0, 0.0
 #: the default defect of the simulated crystal: a slab under the face towards the camera (side-3),
 #: 5 mm thick, its optic axis turned by 8 degrees about the plane's normal
 DEFAULT_DEFECT = {"kind": "twin_plane", "parallel_to": "side-3", "depth_mm": 5.0,
-                  "angle_deg": 8.0, "gap_mm": 0.05}
+                  "angle_deg": 8.0, "interface": "contact"}
 
 
 def demo_scene_text() -> str:

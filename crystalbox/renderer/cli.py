@@ -121,12 +121,14 @@ def run(args) -> int:
     from .render import render
 
     scene = load_scene(args.scene)
-    rs, settings, spp, seed = settings_from_scene(scene, args)
     out = Path(args.output)
     if out.suffix.lower() != ".exr":
         raise UserError("the output must be an OpenEXR file (.exr)", field="--output")
     if not out.parent.exists():
         raise UserError("the output folder does not exist", file=str(out.parent))
+    if getattr(scene.camera, "kind", "") == "screen":
+        return _run_bench(scene, args, out)
+    rs, settings, spp, seed = settings_from_scene(scene, args)
     effects = _effects(scene, settings, args)
     try:
         image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
@@ -140,4 +142,34 @@ def run(args) -> int:
     print(f"wrote {out} ({meta['resolution'][0]}x{meta['resolution'][1]}, {meta['spp']} spp, "
           f"stopped by {meta['stop_reason']}, {t['elapsed_total']:.1f} s; "
           f"est. rel. RMSE {meta['estimated_relative_rmse']})")
+    return 0
+
+
+def _run_bench(scene, args, out: Path) -> int:
+    """Screen-camera scenes (the optical bench of section 4.1): the forward light tracer.
+
+    A backward path from the screen would almost never find the pinhole, so the light is traced
+    from the lamp through the hole and the plate onto the screen (crystalbox.renderer.lighttrace);
+    ``--spp`` is read as rays per screen pixel."""
+    import numpy as np
+
+    from . import lighttrace, output
+
+    res = tuple(args.resolution) if args.resolution else None
+    bench = lighttrace.bench_from_scene(scene, resolution=res)
+    H, W = bench.resolution[1], bench.resolution[0]
+    per_px = args.spp or scene.render.spp
+    result = lighttrace.trace(bench, int(per_px) * W * H, seed=args.seed if args.seed is not None
+                              else scene.render.seed)
+    E = result.image / max(float(result.image.max()), 1e-300)
+    img = np.zeros(E.shape + (7,), np.float32)
+    img[..., 0] = img[..., 1] = img[..., 2] = img[..., 3] = E
+    meta = result.metadata()
+    meta.update({"scene": scene.name, "scene_sha256": scene.sha256, "resolution": [W, H],
+                 "pixel_mm": list(result.pixel_mm), "normalised_to_peak": True})
+    output.write_exr(out, img, ("R", "G", "B", "S0", "S1", "S2", "S3"), meta)
+    output.write_png(out.with_suffix(".png"), img[..., :3])
+    output.write_json(out.with_suffix(".json"), meta)
+    print(f"wrote {out} ({W}x{H} screen irradiance, {result.settings.get('rays', per_px * W * H)} rays, "
+          f"{result.seconds:.1f} s; forward light tracer)")
     return 0

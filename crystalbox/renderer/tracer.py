@@ -201,7 +201,8 @@ class Tracer:
             n3 = [float(x) for x in med.principal_indices(589.3)]
             n = [n3[i] for i in perm]
         ax = tuple(tuple(float(x) for x in axes[i]) for i in range(3))
-        return itf.medium(self.P, n, ax, isotropic=(mat.kind == "isotropic"))
+        return itf.medium(self.P, n, ax, isotropic=(mat.kind == "isotropic"),
+                          uniaxial=(mat.kind == "uniaxial"))
 
     # ------------------------------------------------------------------ one pass
     def render_pass(self, pass_index: int, spp: int, seed: int = 0, sample_offset: int | None = None):
