@@ -41,6 +41,9 @@ def register(subparsers) -> None:
                    help="override the scene's effect analysis (crystalbox scene info); "
                         "the tracer honours polarization, dispersion and absorption; an effect "
                         "forced off is recorded as an approximation")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float32",
+                   help="precision of the local model at every interface (the kernels stay "
+                        "float32; float64 costs about 2x per interface)")
     p.add_argument("--pass-spp", type=int, help="samples per pixel per pass (memory bound)")
     p.add_argument("--target-error", type=float,
                    help="stop when the estimated relative RMSE of the luminance falls below this")
@@ -85,7 +88,8 @@ def settings_from_scene(scene, args=None):
                 raise UserError("total internal reflection follows from the indices and "
                                 "cannot be switched off", field="--force")
     settings = TraceSettings(max_depth=depth, spectral=ss, polarization=polarization,
-                             dispersion=dispersion, absorption=absorption)
+                             dispersion=dispersion, absorption=absorption,
+                             precision=getattr(args, "precision", None) or "float32")
     res = getattr(args, "resolution", None)
     if res:
         rs.camera = rs.camera.resized(*res)

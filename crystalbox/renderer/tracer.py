@@ -133,10 +133,9 @@ class Tracer:
         if not settings.variant.startswith("llvm_ad_spectral") and not settings.variant.startswith("cuda_ad_spectral"):
             raise UserError(f"the crystal tracer needs a spectral variant, got {settings.variant!r}",
                             field="render.variant")
+        # the local model's precision: the kernels' own float32, or float64 (the solve runs on
+        # Float64 copies of its inputs; its outputs are rounded back to the variant's float32)
         self.P = precision(settings.precision)
-        if self.P.name != "float32":
-            raise UserError("the renderer's kernels run in float32 (Mitsuba's variant); "
-                            "use float64 through the verification suite", field="render.precision")
         self.scene, info = build_mitsuba(mi, rs)
         self.crystal_of_id = info["crystal_of_id"]
         self._keepalive = info["keepalive"]
@@ -188,6 +187,7 @@ class Tracer:
         perm, axes = self.sorted_media[m]
         mat = med.material
         if self.dispersive and mat.dispersive:
+            lam = self.P.Float(lam) if self.P.name == "float64" else lam
             vals = [f.dr(lam, self.P.Float) for f in mat.indices]
             if mat.kind == "isotropic":
                 n3 = [vals[0]] * 3
@@ -524,7 +524,13 @@ class Tracer:
         B = self._medium_arrays(b, lam)
         iso_a = A.isotropic is True
         iso_b = B.isotropic is True
-        tup = lambda v: (v.x, v.y, v.z)  # noqa: E731
+        if P.name == "float64":
+            F64 = P.Float
+            tup = lambda v: (F64(v.x), F64(v.y), F64(v.z))  # noqa: E731
+        else:
+            tup = lambda v: (v.x, v.y, v.z)  # noqa: E731
+        f32 = mi.Float if P.name == "float64" else (lambda x: x)
+        v3 = lambda c: mi.Vector3f(f32(c[0]), f32(c[1]), f32(c[2]))  # noqa: E731
         if iso_a:
             k_in = d  # in an isotropic medium the wave normal is the ray direction
             sol = itf.solve(P, A, B, tup(N), tup(k_in), e1=tup(e1))
@@ -565,7 +571,7 @@ class Tracer:
                     Xj = [[Pu if (r == 0 and c == 0) else None for c in range(4)] for r in range(4)]
             Pu = dr.select(prop, dr.maximum(Pu, 0.0), 0.0)
             powers.append(mi.Float(Pu))
-            X.append(Xj)
+            X.append([[None if x is None else f32(x) for x in row] for row in Xj])
         total = powers[0]
         for q in powers[1:]:
             total = total + q
@@ -607,13 +613,16 @@ class Tracer:
                     if acc_rc is not None:
                         newM[r][c] = dr.select(sel, acc_rc * inv, newM[r][c])
             wave = sol.wave(side, slot or "fast")
-            wdir = mi.Vector3f(*wave.ray) if slot is not None else mi.Vector3f(*wave.wave_normal)
+            wdir = v3(wave.ray) if slot is not None else v3(wave.wave_normal)
             new_dir = dr.select(sel, wdir, new_dir)
-            new_wn = dr.select(sel, mi.Vector3f(*wave.wave_normal), new_wn)
+            new_wn = dr.select(sel, v3(wave.wave_normal), new_wn)
             if slot is None:
-                new_e1 = dr.select(sel, mi.Vector3f(*sol.s_direction), new_e1)
+                new_e1 = dr.select(sel, v3(sol.s_direction), new_e1)
             else:
-                new_mode = dr.select(sel, 1 if slot == "fast" else -1, new_mode)
+                # the sheet the wave lies on (differs from the slot where a line crosses one
+                # sheet four times: the local model's 'flipped' waves)
+                sheet = wave.sheet if isinstance(wave.sheet, int) else mi.Int32(wave.sheet)
+                new_mode = dr.select(sel, sheet, new_mode)
             new_med = dr.select(sel, a if side == "reflected" else b, new_med)
             side_sign = dr.select(sel, 1.0 if side == "reflected" else -1.0, side_sign)
             if "alpha" in st:
