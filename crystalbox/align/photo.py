@@ -18,12 +18,12 @@ Focal length in pixels, first of:
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..calibrate.rawio import sha256_file  # noqa: F401  (re-exported for align's users)
 from ..errors import UserError
 
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
@@ -39,14 +39,6 @@ class Photo:
     exif: dict = field(default_factory=dict)
     focal_px: float | None = None
     focal_source: str = "none"
-
-
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _srgb_decode(e):

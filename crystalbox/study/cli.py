@@ -11,10 +11,9 @@ from ..errors import UserError
 def _resolution(text: str):
     import argparse
 
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH (e.g. 96x87), got {text!r}") from None
+    from ..renderer.cli import _resolution as parse
+
+    w, h = parse(text)
     if w < 4 or h < 4:
         raise argparse.ArgumentTypeError("width and height must be >= 4 (4x4 FLIP/CIEDE blocks)")
     return w, h
