@@ -232,7 +232,7 @@ def read_linear(path, *, decode: str = "superpixel", what: str = "photo") -> Lin
         scale, offset = 1.0, 0.0
     else:
         raise ValueError(f"decode must be 'superpixel' or 'libraw', got {decode!r}")
-    return LinearImage(rgb=rgb, path=str(path), kind="raw", decode=decode, scale=scale,
+    return LinearImage(rgb=rgb, path=str(Path(path).resolve()), kind="raw", decode=decode, scale=scale,
                        offset=offset, clipped=clipped,
                        color_matrices=tags.get("color_matrices", []),
                        as_shot_neutral=tags.get("as_shot_neutral"),
@@ -256,7 +256,7 @@ def _read_tiff(path: Path, digest: str, what: str) -> LinearImage:
                         "16-bit (uint16)", file=str(path))
     rgb = img[..., :3].astype(np.float32) / 65535.0
     tags = _dng_tags(path)
-    return LinearImage(rgb=rgb, path=str(path), kind="tiff", decode="tiff", scale=1.0,
+    return LinearImage(rgb=rgb, path=str(Path(path).resolve()), kind="tiff", decode="tiff", scale=1.0,
                        offset=0.0, clipped=(img[..., :3] >= 65535).any(axis=-1),
                        color_matrices=tags.get("color_matrices", []),
                        as_shot_neutral=tags.get("as_shot_neutral"), black_level=[0, 0, 0],

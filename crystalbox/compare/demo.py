@@ -64,7 +64,7 @@ def run_demo(out_dir, *, quick: bool = False, defect: dict | None = DEFAULT_DEFE
         if progress:
             print(f"[{time.perf_counter() - t_all:6.1f} s] {s}", flush=True)
 
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     scene = out / "scene.toml"
     scene.write_text(demo_scene_text())
