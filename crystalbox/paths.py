@@ -5,6 +5,9 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -17,3 +20,26 @@ def data_dir() -> Path:
 
 def data_path(*parts: str) -> Path:
     return data_dir().joinpath(*parts)
+
+
+@contextmanager
+def staged_output_dir(out_dir: Path, *, prefix: str, replace: bool):
+    """Write an output folder all or nothing: yield a temporary folder beside ``out_dir``; when the
+    block succeeds, move it into place (``replace``: the old folder goes; otherwise its files are
+    replaced one by one and the rest kept); when it fails, remove it and leave ``out_dir`` untouched."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=out_dir.parent))
+    try:
+        yield tmp
+        if out_dir.exists() and replace:
+            shutil.rmtree(out_dir)
+        if out_dir.exists():
+            for p in tmp.iterdir():
+                os.replace(p, out_dir / p.name)
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -35,14 +35,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
+from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
 from .rawio import LinearImage, read_linear, sha256_file
@@ -472,9 +471,7 @@ def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: b
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise UserError("output directory exists (use --force to replace it)", file=str(out_dir))
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".calibrate-", dir=out_dir.parent))
-    try:
+    with staged_output_dir(out_dir, prefix=".calibrate-", replace=True) as tmp:
         layout: TextureLayout = result["layout"]
         c = result["cells"]
         srgb = np.clip(c["linear_srgb"], 0.0, 1.0)
@@ -529,10 +526,4 @@ def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: b
                 ": the scene with its texture recoloured from the photos\n" +
                 tomli_w.dumps(scene_out))
         (tmp / "scene.toml").write_text(text)
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out_dir

@@ -20,16 +20,14 @@ Steps (each recorded in metrics.json):
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
+from ..paths import staged_output_dir
 
 
 def _sha256(path) -> str:
@@ -324,21 +322,10 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise UserError("output directory exists", file=str(out_dir))
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".compare-", dir=out_dir.parent))
-    try:
+    with staged_output_dir(out_dir, prefix=".compare-", replace=False) as tmp:
         write_report(tmp, record, photo=reg, render=ren, maps=maps, labels=labels,
                      regions=regions, valid=ok, title=title)
         (tmp / "metrics.json").write_text(json.dumps(record, indent=1, default=_json_default))
-        if out_dir.exists():
-            for p in tmp.iterdir():
-                os.replace(p, out_dir / p.name)
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return record
 
 
