@@ -284,6 +284,10 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         curv = a + 0.5 * sigma * med.split * cm.norm(cm.cross(N, med.b1)) * cm.norm(cm.cross(N, med.b2))
         _, dv = _sheet(med, kt, N, q1, sigma, kt2)
         q1 = q1 - dv / (2 * curv)
+        # exact (to rounding) for a quadratic: take it, not whichever point's F rounds lowest (F is
+        # flat there, and the vertex's q is the real part of an evanescent root)
+        F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
+        return q1, F1, curv
     F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
     better = F1 < best_F
     best_q = dr.select(better, q1, best_q)
@@ -390,9 +394,10 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     q_v, F_v, curv = vertex
     propagating = F_v < 0
     q = q_v + side * dr.sqrt(dr.maximum(-F_v / curv, 0))
-    R = 2.0 * dr.rsqrt(med.eta[2]) + 1.0
-    lo = q_v if side > 0 else q_v - R
-    hi = q_v + R if side > 0 else q_v
+    # the index surface lies inside the sphere |k| <= n_gamma: |q| <= sqrt(n_gamma^2 - |k_t|^2)
+    R = dr.sqrt(dr.maximum(1.0 / med.eta[2] - kt2, 0)) * (1 + 1e-3) + 1e-6
+    lo = q_v if side > 0 else dr.minimum(-R, q_v)
+    hi = dr.maximum(R, q_v) if side > 0 else q_v
     deflate = None
     if known is not None:
         # The incident wave's own sheet: F(q_in) = 0 with F'(q_in) < 0, so the reflected root is
@@ -403,27 +408,27 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         q = dr.select(mask, mirror, q)
         propagating = propagating | mask
         lo = dr.select(mask, known, lo)
-        hi = dr.select(mask, known + R, hi)
+        hi = dr.select(mask, dr.maximum(R, known), hi)
         deflate = (mask, known)
     if med.isotropic is True:
         return q, propagating
     if deflate is not None:
         mask, q_known = deflate
-        G_prev = _sheet_quotient(med, kt, N, q_known, q_known, sigma)  # = F'(q_in) < 0
-        q_prev = q_known
+    # safeguarded Newton: a step that leaves the bracket, or one from a slope of the wrong sign,
+    # bisects the bracket instead (near a conical point the slow sheet is not convex and G is not
+    # monotone: Newton with a substitute slope would crawl there for many steps)
     for _ in range(2 if med.uniaxial else settings.newton_iterations):
         F, dF = _sheet(med, kt, N, q, sigma, kt2)
         if deflate is not None:
             # the incident sheet: secant steps on the quotient G (root above q_in)
             G = _sheet_quotient(med, kt, N, q, q_known, sigma)
-            dq = q - q_prev
-            # secant slope where the step is large enough to measure one; else the curvature
-            # estimate (G is linear with slope a_σ for quadratic sheets)
-            sec_ok = dr.abs(dq) > 1e-3 * (dr.abs(q) + 1e-3)
-            dG = dr.select(sec_ok, (G - G_prev) / dr.select(sec_ok, dq, 1), curv)
-            dG = dr.select(dG > 0.1 * curv, dG, curv)
-            G_prev = dr.select(sec_ok, G, G_prev)
-            q_prev = dr.select(sec_ok, q, q_prev)
+            # G' = (F' − G) / (q − q_in), exact; it loses digits only where q − q_in is small
+            # against the scale of q, and there the curvature estimate serves (G is linear with
+            # slope a_σ for quadratic sheets)
+            dq = q - q_known
+            d_ok = dr.abs(dq) > 1e-4 * (dr.abs(q) + dr.abs(q_known) + 1e-3)
+            dG = dr.select(d_ok, (dF - G) / dr.select(d_ok, dq, 1), curv)
+            dG = dr.select(mask & d_ok & (dG <= 0.1 * curv), 0, dr.select(dG > 0.1 * curv, dG, curv))
             F = dr.select(mask, G, F)
             dF = dr.select(mask, dG, dF)
         below = F < 0  # inside the sheet
@@ -434,7 +439,8 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
             hi = dr.select(below, q, hi)
             lo = dr.select(below, lo, q)
         ok = dF != 0
-        q_new = q - F / dr.select(ok, dF, 1)
+        step = F / dr.select(ok, dF, 1)
+        q_new = q - step
         inside = ok & (q_new >= lo) & (q_new <= hi)
         q = dr.select(inside, q_new, 0.5 * (lo + hi))
     return q, propagating
@@ -508,6 +514,15 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
                     q = side * root
                 q_ev = C(0 * root, side * root)
             out[sg] = (C(dr.select(prop, q, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, None)
+        return out
+    if med.uniaxial:
+        # both sheets are quadratics in q (sphere and ellipsoid), which the vertex gives exactly:
+        # an evanescent root is q_v ± i sqrt(F_v / a_σ), and no line crosses a sheet four times
+        for sg in (+1, -1):
+            q_v, F_v, curv = vert[sg]
+            q_r, prop = real[sg]
+            im = side * dr.sqrt(dr.maximum(F_v / curv, 0))
+            out[sg] = (C(dr.select(prop, q_r, q_v), dr.select(prop, 0, im)), prop, None)
         return out
     coef = _quartic(med, kt, N)
     other_side = {}
