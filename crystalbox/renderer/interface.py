@@ -395,7 +395,9 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     propagating = F_v < 0
     q = q_v + side * dr.sqrt(dr.maximum(-F_v / curv, 0))
     # the index surface lies inside the sphere |k| <= n_gamma: |q| <= sqrt(n_gamma^2 - |k_t|^2)
-    R = dr.sqrt(dr.maximum(1.0 / med.eta[2] - kt2, 0)) * (1 + 1e-3) + 1e-6
+    # (with a margin well above the rounding of n_gamma^2 - |k_t|^2, which cancels near grazing)
+    ng2 = 1.0 / med.eta[2]
+    R = dr.sqrt(dr.maximum(ng2 - kt2, 0) + 1e3 * _eps(ng2) * ng2) * (1 + 1e-3)
     lo = q_v if side > 0 else dr.minimum(-R, q_v)
     hi = dr.maximum(R, q_v) if side > 0 else q_v
     deflate = None
@@ -408,7 +410,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         q = dr.select(mask, mirror, q)
         propagating = propagating | mask
         lo = dr.select(mask, known, lo)
-        hi = dr.select(mask, dr.maximum(R, known), hi)
+        hi = dr.select(mask, dr.maximum(R, dr.abs(known) * (1 + 1e-3)), hi)
         deflate = (mask, known)
     if med.isotropic is True:
         return q, propagating
@@ -771,6 +773,11 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     F = P.Float
     N = tuple(x if isinstance(x, F) else F(x) for x in normal)
     s_in = tuple(x if isinstance(x, F) else F(x) for x in wave_normal)
+    # unit vectors to working precision: the sheet formulas assume |s| = 1; an input off by δ puts
+    # the incident wave off its sheet by ~δ, which a partner wave near its cut-off amplifies
+    # ~2000-fold (measured: float64, calcite, |s| - 1 = 6e-8 gave |sum - 1| = 5e-5)
+    s_in = cm.normalize(s_in)
+    N = cm.normalize(N)
     iso_in = incident.isotropic is True
     if not iso_in and mode is None:
         raise ValueError("an anisotropic incident medium needs mode=+1 (fast) or -1 (slow)")
