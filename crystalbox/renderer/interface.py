@@ -428,7 +428,9 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
             # against the scale of q, and there the curvature estimate serves (G is linear with
             # slope a_σ for quadratic sheets)
             dq = q - q_known
-            d_ok = dr.abs(dq) > 1e-4 * (dr.abs(q) + dr.abs(q_known) + 1e-3)
+            # (float64: from 1e-8 of the scale, where the quotient still has ~8 digits; a partner
+            # across a conical point can lie that close to q_in)
+            d_ok = dr.abs(dq) > (1e-8 if _is_f64(q) else 1e-4) * (dr.abs(q) + dr.abs(q_known) + 1e-3)
             dG = dr.select(d_ok, (dF - G) / dr.select(d_ok, dq, 1), curv)
             dG = dr.select(mask & d_ok & (dG <= 0.1 * curv), 0, dr.select(dG > 0.1 * curv, dG, curv))
             F = dr.select(mask, G, F)
@@ -444,7 +446,15 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         step = F / dr.select(ok, dF, 1)
         q_new = q - step
         inside = ok & (q_new >= lo) & (q_new <= hi)
-        q = dr.select(inside, q_new, 0.5 * (lo + hi))
+        mid = 0.5 * (lo + hi)
+        if deflate is not None:
+            # the partner across a conical point can lie within 1e-7 of q_in, where G is flat until
+            # very close: bisect geometrically in q − q_in while the bracket spans decades
+            d_lo = dr.maximum(lo - q_known, 64 * _eps(q) * (dr.abs(q_known) + 1))
+            d_hi = hi - q_known
+            geo = mask & (d_hi > 1e3 * d_lo)
+            mid = dr.select(geo, q_known + dr.sqrt(d_lo * d_hi), mid)
+        q = dr.select(inside, q_new, mid)
     return q, propagating
 
 
@@ -584,7 +594,8 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         (r1, own1, up1), (r2, own2, up2) = cand
         if known:
             q_known = next(iter(known.values()))[0]
-            tol = 1e-6 * (dr.abs(q_known) + 1)
+            # (a partner across a conical point can lie within ~1e-8 of q_in: the bar is rounding)
+            tol = (1e-12 if _is_f64(q_known) else 1e-6) * (dr.abs(q_known) + 1)
             up1 = up1 & (dr.abs(r1 - q_known) > tol)
             up2 = up2 & (dr.abs(r2 - q_known) > tol)
         r = dr.select(up1, r1, r2)

@@ -53,12 +53,12 @@ def test_energy_float64(name, a, b, mode):
 
 
 XFAIL_F64 = [
-    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "aragonite's nearly touching sheets: up to 1.2e-10"),
+    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "~8e-6 of cases at grazing rays: up to 1.3e-12"),
     ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1, "a few cases near grazing reach 5e-12"),
     ("biaxial-air slow", BIAXIAL, AIR, -1,
-     "(1.3,1.4,1.5) slow waves at grazing ray incidence near a conical point: ~5e-6 of cases off by up to 5e-3"),
+     "~3e-5 of cases near a cut-off or at grazing rays (ray cos ~1e-5): up to 2.6e-12"),
     ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
-     "aragonite's sheets nearly touch over a wide band: 0.35% of cases between 1e-12 and 2e-10"),
+     "~5e-5 of cases near a cut-off (ray cos ~0.02): up to 5.6e-12"),
 ]
 
 

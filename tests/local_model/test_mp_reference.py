@@ -33,6 +33,26 @@ REGRESSIONS = [
      [[0.8156390361572465, 0.4486565787929585, -0.3652947262174416],
       [0.4869599113723643, -0.1914227883299382, 0.8521897446133757],
       [0.3124148002459181, -0.8729631094231813, -0.3746096664176106]], I3),
+    # crystalbox verify's energy-0004869 (strong biaxial slow wave into a uniaxial crystal): the line
+    # crosses the slow sheet four times, the reflected partner lies 1.7e-8 from q_in across a conical
+    # point, and a 1e-6 exclusion window around q_in discarded it (R + T was 2.58)
+    ("verify energy-0004869, R + T was 2.58", (1.3221929704906341, 1.409843493958835, 1.7789477652390566),
+     (1.964225034771621, 2.0369860451824677, 2.0369860451824677), -1,
+     [-0.7586351170722868, -0.6431538688687194, -0.10404739354695867],
+     [[0.9134661776814682, -0.31289874343345647, 0.26014211229589945],
+      [-0.2337940215798054, 0.11967552399775302, 0.9648928046313767],
+      [-0.33304638972003564, -0.9422166127348993, 0.036165687893678924]],
+     [[-0.6154652709800749, -0.7843102895583765, 0.0778451662614881],
+      [-0.32405642464529166, 0.3418467507032709, 0.8821157705651375],
+      [-0.7184635925803989, 0.5176853955120537, -0.46455559130204765]]),
+    # verify's energy-0000846 (tensor medium, fast wave, TIR): the partner on the incident's own sheet
+    # lies 5e-7 from q_in, G is flat until there, and 16 plain bisections stopped short (R was -0.21
+    # for one wave)
+    ("verify energy-0000846, a power was -0.21", (1.404661356914653, 1.7832729015542303, 2.166125422462089),
+     AIR, +1, [0.7306535559819675, 0.6624103741540687, -0.1654021684984139],
+     [[0.9712969714686914, 0.09605321071320104, -0.21761427785748605],
+      [0.21835913291207756, 0.002815792439117116, 0.9758644170102895],
+      [0.09434766711283742, -0.9953722178284017, -0.018239125136356706]], I3),
     # calcite's evanescent pair came from the Booker quartic (q off by 3e-10) instead of the
     # exact quadratic sheets
     ("aragonite slow -> calcite, R was 1 + 3e-10", ARAGONITE, CALCITE_589, -1,
@@ -75,8 +95,12 @@ def _check(name, n_a, Ra, n_b, Rb, s, mode, tol_power, tol_q, ours=None):
 @pytest.mark.parametrize("case", REGRESSIONS, ids=[c[0] for c in REGRESSIONS])
 def test_regressions(case):
     name, n_a, n_b, mode, s, Ra, Rb = case
-    # near a cut-off (these are) float64 rounding is amplified ~1e3-fold: 1e-11, far from the old errors
-    _check(name, n_a, np.array(Ra), n_b, np.array(Rb), np.array(s), mode, 1e-11, 1e-12)
+    # near a cut-off float64 rounding is amplified ~1e3-fold: 1e-11, far from the old errors; the two
+    # conical-point cases are conditioned by their root separation (1.7e-8, 5e-7: a rounding eps in the
+    # sheet moves q by ~eps/separation), so they get 1e-6 in power and 1e-10 in q
+    conical = name.startswith("verify")
+    _check(name, n_a, np.array(Ra), n_b, np.array(Rb), np.array(s), mode, 1e-6 if conical else 1e-11,
+           1e-10 if conical else 1e-12)
 
 
 @pytest.mark.parametrize("name,n_a,n_b,mode", PAIRS, ids=[p[0] for p in PAIRS])
