@@ -87,10 +87,14 @@ def test_bundled_model_full_suite(tmp_path):
     assert doc["crystalbox_version"] and doc["suite_sha256"] and doc["settings"]["cases"] == 2000
     failing = {k: (v["worst_error"], v["worst_case"]) for k, v in tests.items() if v["verdict"] != "pass"}
     # Known open limits of the bundled model (issue 2 stays open on them): random media of extreme
-    # birefringence (up to 0.5) where a line crosses one index-surface sheet four times, and grazing
-    # incidence inside a crystal (errors ~1e-10). Anything else failing is a regression.
-    known = {"energy.random", "all.energy", "all.eigenwave", "all.sanity", "hard.grazing_energy"}
+    # birefringence (up to 0.5) near conical points and cut-offs, and grazing incidence inside a
+    # crystal, all at ~1e-10 (before the root-finding fixes one case summed to 2.58: hence the bound).
+    # Anything else failing is a regression.
+    known = {"energy.random", "all.energy", "all.eigenwave", "hard.grazing_energy"}
     assert set(failing) <= known, {k: v for k, v in failing.items() if k not in known}
+    for k in ("energy.random", "all.energy", "hard.grazing_energy"):
+        assert tests[k]["worst_error"] < 1e-8, (k, tests[k]["worst_error"])
+    assert tests["all.eigenwave"]["worst_error"] < 1e-7
     # every section-3 test of the paper passes
     for k, v in tests.items():
         if k not in known and v["section"].split()[0] in ("3.1", "3.2", "3.3"):
