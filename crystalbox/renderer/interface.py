@@ -292,7 +292,7 @@ def _vertex(med, kt, N, sigma, kt2, settings):
     better = F1 < best_F
     best_q = dr.select(better, q1, best_q)
     best_F = dr.select(better, F1, best_F)
-    if med.isotropic is not True and not med.uniaxial:  # uniaxial sheets are smooth: no kink
+    if med.isotropic is not True:  # (uniaxial sheets returned above: smooth, no kink)
         for bn in (med.b1, med.b2):
             nb = cm.cross(N, bn)
             nb2 = cm.norm2(nb)
@@ -422,7 +422,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     for _ in range(2 if med.uniaxial else settings.newton_iterations):
         F, dF = _sheet(med, kt, N, q, sigma, kt2)
         if deflate is not None:
-            # the incident sheet: secant steps on the quotient G (root above q_in)
+            # the incident sheet: Newton steps on the quotient G (root above q_in)
             G = _sheet_quotient(med, kt, N, q, q_known, sigma)
             # G' = (F' − G) / (q − q_in), exact; it loses digits only where q − q_in is small
             # against the scale of q, and there the curvature estimate serves (G is linear with
@@ -432,7 +432,8 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
             # across a conical point can lie that close to q_in)
             d_ok = dr.abs(dq) > (1e-8 if _is_f64(q) else 1e-4) * (dr.abs(q) + dr.abs(q_known) + 1e-3)
             dG = dr.select(d_ok, (dF - G) / dr.select(d_ok, dq, 1), curv)
-            dG = dr.select(mask & d_ok & (dG <= 0.1 * curv), 0, dr.select(dG > 0.1 * curv, dG, curv))
+            # a measured slope of the wrong sign (G not monotone) gives 0: bisect below
+            dG = dr.select(dG > 0.1 * curv, dG, dr.select(d_ok, 0, curv))
             F = dr.select(mask, G, F)
             dF = dr.select(mask, dG, dF)
         below = F < 0  # inside the sheet
@@ -443,8 +444,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
             hi = dr.select(below, q, hi)
             lo = dr.select(below, lo, q)
         ok = dF != 0
-        step = F / dr.select(ok, dF, 1)
-        q_new = q - step
+        q_new = q - F / dr.select(ok, dF, 1)
         inside = ok & (q_new >= lo) & (q_new <= hi)
         mid = 0.5 * (lo + hi)
         if deflate is not None:
