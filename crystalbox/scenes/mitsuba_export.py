@@ -256,23 +256,11 @@ def to_mitsuba_xml(scene: M.Scene, out_xml: str | Path) -> list[str]:
         x.append('    <bsdf type="diffuse"><rgb name="reflectance" value="0, 0, 0"/></bsdf>')
         x.append("  </shape>")
     for s in scene.screens:
-        w_, d_ = s.size_mm
-        R, t = s.pose.rotation, s.pose.translation
-        T, _ = _rect_to_world(t, R[:, 0], R[:, 1], w_ / 2, d_ / 2)
-        x.append(f'  <shape type="rectangle" id={quoteattr("screen-" + s.name)}>')
-        x.append(f'    <transform name="to_world"><matrix value="{_matrix(T)}"/></transform>')
-        x.append(f'    <bsdf type="diffuse"><rgb name="reflectance" value="{_vec(s.reflectance)}"/>'
-                 "</bsdf>")
-        x.append("  </shape>")
+        x += _rect_shape("screen-" + s.name, s.size_mm, s.pose,
+                         f'<bsdf type="diffuse"><rgb name="reflectance" value="{_vec(s.reflectance)}"/></bsdf>')
     for pz in scene.polarizers:
-        w_, d_ = pz.size_mm
-        R, t = pz.pose.rotation, pz.pose.translation
-        T, _ = _rect_to_world(t, R[:, 0], R[:, 1], w_ / 2, d_ / 2)
-        x.append(f'  <shape type="rectangle" id={quoteattr("polarizer-" + pz.name)}>')
-        x.append(f'    <transform name="to_world"><matrix value="{_matrix(T)}"/></transform>')
-        x.append(f'    <bsdf type="polarizer"><float name="theta" value="{_fmt(pz.angle_deg)}"/>'
-                 "</bsdf>")
-        x.append("  </shape>")
+        x += _rect_shape("polarizer-" + pz.name, pz.size_mm, pz.pose,
+                         f'<bsdf type="polarizer"><float name="theta" value="{_fmt(pz.angle_deg)}"/></bsdf>')
     if scene.polarizers:
         warnings.append("polarizers act only in Mitsuba's *_polarized variants")
 
@@ -386,6 +374,16 @@ def _spectrum(name, spectrum, scale, warnings, label) -> str:
                     "(spectral variants only)")
     return (f'<spectrum type="blackbody" name="{name}"><float name="temperature" value="2856"/>'
             f'<float name="scale" value="{_fmt(scale)}"/></spectrum>')
+
+
+def _rect_shape(shape_id: str, size_mm, pose, bsdf: str) -> list[str]:
+    """A Mitsuba rectangle of ``size_mm`` (width, depth) placed by ``pose`` (its x, y axes span it)."""
+    R, t = pose.rotation, pose.translation
+    T, _ = _rect_to_world(t, R[:, 0], R[:, 1], size_mm[0] / 2, size_mm[1] / 2)
+    return [f'  <shape type="rectangle" id={quoteattr(shape_id)}>',
+            f'    <transform name="to_world"><matrix value="{_matrix(T)}"/></transform>',
+            f"    {bsdf}",
+            "  </shape>"]
 
 
 def _lamp(lamp: M.Lamp, warnings) -> list[str]:
