@@ -83,8 +83,11 @@ def make_inputs(rng, n):
     return dict(R=random_rotations(rng, n), s=random_incidence(rng, n), mode=rng.integers(0, 2, n) * 2 - 1)
 
 
-def local_call(P, case, inp):
+def local_call(P, case, inp, checked=False, report=None):
     """One timed unit of work: build media, solve, powers of all four waves, eval + sync.
+
+    ``checked``: through ``interface.solve_checked`` (float32 with the lanes that fail the energy
+    check re-solved in float64; ``report`` receives how many).
 
     Returns (trace seconds, eval seconds, kernel-history records).
     """
@@ -103,13 +106,15 @@ def local_call(P, case, inp):
 
     A, B = med(case["incident"]), med(case["transmitted"])
     normal = (F(0.0), F(0.0), F(1.0))
-    if A.isotropic is True:
-        sol = lm.solve(P, A, B, normal, inp["s_dr"])
-        stokes = (F(1.0), F(0.0), F(0.0), F(0.0))
+    iso = A.isotropic is True
+    stokes = (F(1.0), F(0.0), F(0.0), F(0.0)) if iso else None
+    kw = {} if iso else dict(mode=inp["mode_dr"])
+    if checked:
+        powers = lm.solve_checked(P, A, B, normal, inp["s_dr"], report=report, **kw,
+                                  outputs=lambda sol: [lm.power(sol, w, stokes) for w in sol.waves])
     else:
-        sol = lm.solve(P, A, B, normal, inp["s_dr"], mode=inp["mode_dr"])
-        stokes = None
-    powers = [lm.power(sol, w, stokes) for w in sol.waves]
+        sol = lm.solve(P, A, B, normal, inp["s_dr"], **kw)
+        powers = [lm.power(sol, w, stokes) for w in sol.waves]
     t1 = time.perf_counter()
     dr.kernel_history_clear()
     dr.eval(*powers)
@@ -132,12 +137,13 @@ def to_dr(P, inp):
     return out
 
 
-def bench_local(P, case, inp, repeats):
+def bench_local(P, case, inp, repeats, checked=False):
     import drjit as dr
 
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     inp = {**inp, **to_dr(P, inp)}
-    tr, ev, hist, powers = local_call(P, case, inp)
+    report = {}
+    tr, ev, hist, powers = local_call(P, case, inp, checked, report)
     first = dict(trace=tr, eval=ev,
                  codegen_ms=sum(h.get("codegen_time", 0) for h in hist),
                  backend_ms=sum(h.get("backend_time", 0) for h in hist),
@@ -148,13 +154,14 @@ def bench_local(P, case, inp, repeats):
     best = None
     totals = []
     for _ in range(repeats):
-        tr, ev, hist, _ = local_call(P, case, inp)
+        tr, ev, hist, _ = local_call(P, case, inp, checked)
         totals.append(tr + ev)
         if best is None or tr + ev < best[0] + best[1]:
             best = (tr, ev, hist)
     tr, ev, hist = best
     steady = dict(trace=tr, eval=ev, kernels=len(hist), median=float(np.median(totals)),
-                  all_cached=all(h.get("cache_hit", 0) for h in hist) if hist else True)
+                  all_cached=all(h.get("cache_hit", 0) for h in hist) if hist else True,
+                  resolved=report.get("resolved_in_float64", 0))
     return first, steady, finite
 
 
@@ -271,16 +278,18 @@ def main(argv=None) -> int:
     for name in args.cases:
         case = CASES[name]
         row = dict(case=name)
-        for prec in ("float32", "float64"):
-            P = precision(prec)
-            first, steady, finite = bench_local(P, case, inp, args.repeats)
+        for prec in ("float32", "float64", "float32 checked"):
+            P = precision(prec.split()[0])
+            first, steady, finite = bench_local(P, case, inp, args.repeats, checked=prec.endswith("checked"))
             row[prec] = (first, steady, finite)
+            extra = (f"; {steady['resolved']} lanes ({steady['resolved'] / n:.2%}) re-solved in float64"
+                     if prec.endswith("checked") else "")
             print(f"  {name:12s} {prec}: first call {first['trace'] + first['eval']:.2f} s (trace "
                   f"{first['trace']:.2f} s, eval {first['eval']:.2f} s; {first['kernels']} kernel(s), codegen "
                   f"{first['codegen_ms']:.0f} ms, LLVM compile {first['backend_ms']:.0f} ms"
                   f"{', from disk cache' if first['disk_cache'] else ''}); best call: trace {steady['trace']*1e3:.0f} ms"
                   f" + eval {steady['eval']*1e3:.0f} ms, median {steady['median']*1e3:.0f} ms (kernel cache hit: {steady['all_cached']}); "
-                  f"finite powers in {100*finite:.2f}% of lanes", flush=True)
+                  f"finite powers in {100*finite:.2f}% of lanes{extra}", flush=True)
         row["pyelli_public"] = bench_pyelli_public(case, inp, args.pyelli_cases)
         row["pyelli_batched"] = bench_pyelli_batched(case, inp, 1 << args.pyelli_batch_log2)
         rows.append(row)
@@ -292,7 +301,7 @@ def main(argv=None) -> int:
           "solve + 4 wave powers, evaluated, per lane")
     hdr = (f"{'case':12s} | {'f32 best':>11s} {'f32 median':>11s} | {'f64 best':>11s} {'f64 median':>11s} | "
            f"{'pyElli API*':>11s} {'pyElli batch':>12s} | {'f32/API':>8s} {'f64/API':>8s} | "
-           f"{'f32/batch':>9s} {'f64/batch':>9s}")
+           f"{'f32/batch':>9s} {'f64/batch':>9s} | {'f32 checked':>11s} {'chk/f32':>7s}")
     print(hdr)
     print("-" * len(hdr))
     for row in rows:
@@ -309,14 +318,17 @@ def main(argv=None) -> int:
         def ratio(a, b, w=8):
             return f"{a / b:{w}.0f}x" if b else f"{'n/a':>{w + 1}s}"
 
+        ec = n / row["float32 checked"][1]["median"]
         print(f"{row['case']:12s} | {f(r32)} {f(e32)} | {f(r64)} {f(e64)} | {f(pa)} {f(pb, 12)} | "
-              f"{ratio(e32, pa, 7)} {ratio(e64, pa, 7)} | {ratio(e32, pb)} {ratio(e64, pb)}")
+              f"{ratio(e32, pa, 7)} {ratio(e64, pa, 7)} | {ratio(e32, pb)} {ratio(e64, pb)} | {f(ec)} {ec / e32:7.2f}")
     print(f"\nColumns: 'best' / 'median' = lanes / (Python trace + eval + sync) of one call, best and median of the "
           f"{args.repeats} calls after the first (the machine is shared: the spread is load, not the code).")
     print(f"* pyElli API: Structure.evaluate, one case per call, per-solve time measured on {args.pyelli_cases} cases "
           f"and extrapolated to a rate; pyElli batch: its Solver4x4 building blocks over "
           f"2^{args.pyelli_batch_log2} lanes with NumPy. pyElli needs an isotropic front medium: no anisotropic "
           "incidence (n/a). Ratios: the local model's median rate over pyElli's rate.")
+    print("f32 checked: interface.solve_checked (float32; lanes whose powers miss 1 by > 2e-6 re-solved in float64), "
+          "median rate; chk/f32: its ratio to plain float32 (medians of this run).")
     print("First-call (trace + JIT compile) times are listed above the table and are not in the rates.")
     try:
         load = os.getloadavg()

@@ -81,19 +81,80 @@ def test_energy_float32_isotropic_incidence(name, a, b, mode):
     assert err.max() <= 1e-5, f"{name}: max |sum - 1| = {err.max():.3g}"
 
 
-@pytest.mark.parametrize("name,a,b,mode", [p for p in PAIRS_F64 if p[3] is not None],
-                         ids=[p[0] for p in PAIRS_F64 if p[3] is not None])
+ANISO_F32 = [p for p in PAIRS_F64 if p[3] is not None] + [
+    ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1), ("biaxial-air slow", BIAXIAL, AIR, -1),
+    ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1)]
+
+
+@pytest.mark.parametrize("name,a,b,mode", ANISO_F32, ids=[p[0] for p in ANISO_F32])
 def test_energy_float32_anisotropic_incidence(name, a, b, mode):
-    """float32 inside a crystal: measured, not yet at the 1e-5 bar everywhere (grazing rays)."""
+    """float32 inside a crystal, through solve_checked: the bar (1e-5) in every lane, over 2^18 cases
+    per pair (7 pairs: 1.8e6 cases). Lanes failing the check are re-solved in float64; their share
+    is bounded too, so the float32 kernel itself cannot silently get worse."""
+    rep = {}
+    rng = np.random.default_rng(zlib.crc32(name.encode()) + 32)
+    m = 2 * M
+    s = downward_directions(rng, m)
+    sol, pw, tot = solve_np(f32(), a, random_rotations(rng, m), b, random_rotations(rng, m), s, mode=mode,
+                            checked=True, report=rep)
+    valid = np.asarray(sol.valid)
+    assert np.all(np.isfinite(tot))
+    err = np.abs(tot - 1)[valid]
+    assert err.max() <= 1e-5, f"{name}: max |sum - 1| = {err.max():.3g}"
+    # measured 2026-12-14: 0.15 % (fast modes) .. 2.4 % (aragonite -> calcite slow) re-solved
+    assert 0 < rep["resolved_in_float64"] < 0.04 * m, rep
+
+
+@pytest.mark.parametrize("name,a,b,mode", ANISO_F32[:3], ids=[p[0] for p in ANISO_F32[:3]])
+def test_energy_float32_unchecked_level(name, a, b, mode):
+    """The plain float32 kernel (no float64 re-solve): the measured level, as a regression bound.
+    Near a partner's cut-off and at grazing incident rays its rounding is amplified past 1e-5 in
+    2e-4..2e-3 of random cases (docs/local-model.md); 99.5 % of cases must stay within 1e-5."""
     tot, valid, sol = run(f32(), a, b, mode, M // 4, zlib.crc32(name.encode()))
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
-    ray_cos = -np.asarray(sol.incident_ray[2])[valid]
-    ok = ray_cos > 0.05
-    assert np.mean(err[ok] > 1e-5) < 2e-3
-    if err.max() > 1e-5:
-        pytest.xfail(f"{name}: float32 max |sum - 1| = {err.max():.2g} "
-                     f"({np.mean(err > 1e-5):.1e} of cases above 1e-5, mostly at grazing rays)")
+    assert np.mean(err > 1e-5) < 5e-3
+    assert np.mean(err > 1e-4) < 5e-4
+
+
+def test_checked_lanes_are_the_float64_solution():
+    """solve_checked's re-solved lanes carry the float64 answer for the same float32 inputs (axes
+    re-orthonormalised), and its other lanes the float32 answer, unchanged."""
+    from crystalbox.jit import precision
+    from lm_cases import lanes, medium_lanes
+    from crystalbox.renderer import interface as lm
+
+    P, P64 = f32(), precision("float64")
+    rng = np.random.default_rng(77)
+    m = 2**14
+    s = downward_directions(rng, m)
+    Ra, Rb = random_rotations(rng, m), random_rotations(rng, m)
+    N = (P.Float(np.zeros(m)), P.Float(np.zeros(m)), P.Float(np.ones(m)))
+    A, B = medium_lanes(P, CALCITE_589, Ra), medium_lanes(P, CALCITE_589, Rb)
+    rep = {}
+    out = lm.solve_checked(P, A, B, N, lanes(P, s), mode=-1, report=rep,
+                           outputs=lambda so: [lm.power(so, w) for w in so.waves])
+    plain = lm.solve(P, A, B, N, lanes(P, s), mode=-1)
+    p32 = np.array([np.asarray(lm.power(plain, w)) for w in plain.waves], dtype=np.float64)
+    pc = np.array([np.asarray(x) for x in out], dtype=np.float64)
+    changed = np.any(pc != p32, axis=0)
+    assert 0 < changed.sum() == rep["resolved_in_float64"] < m // 10
+    # float64 on the float32-rounded inputs, axes orthonormalised in float64
+    r32 = lambda x: np.asarray(x, np.float32).astype(np.float64)  # noqa: E731
+
+    def orth(R):
+        u, _, vt = np.linalg.svd(R)
+        return u @ vt
+
+    i = np.nonzero(changed)[0]
+    Ra64 = np.array([orth(r32(R)) for R in Ra[i]])
+    Rb64 = np.array([orth(r32(R)) for R in Rb[i]])
+    eta = lambda n: tuple(float(np.float32(1.0) / (np.float32(x) * np.float32(x))) for x in n)  # noqa: E731
+    n32 = tuple(float(np.float32(e) ** -0.5) for e in eta(CALCITE_589))
+    _, p64, tot64 = solve_np(P64, n32, Ra64, n32, Rb64, r32(s[i]), mode=-1)
+    np.testing.assert_allclose(pc[:, i], p64, atol=2e-6)
+    assert np.max(np.abs(pc[:, i].sum(0) - 1)) < 1e-6
+    np.testing.assert_array_equal(pc[:, ~changed], p32[:, ~changed])
 
 
 # ----------------------------------------------------------------------------- hard cases
