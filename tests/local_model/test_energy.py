@@ -142,9 +142,14 @@ def test_checked_lanes_are_the_float64_solution():
     # float64 on the float32-rounded inputs, axes orthonormalised in float64
     r32 = lambda x: np.asarray(x, np.float32).astype(np.float64)  # noqa: E731
 
-    def orth(R):
-        u, _, vt = np.linalg.svd(R)
-        return u @ vt
+    def orth(R):  # Gram-Schmidt in row order, as solve_checked does (another orthonormal frame
+        # within 1e-7 of the rows would be a different problem: ill-conditioned lanes move by 1e-6)
+        a = R[0] / np.linalg.norm(R[0])
+        b = R[1] - (R[1] @ a) * a
+        b /= np.linalg.norm(b)
+        c = R[2] - (R[2] @ a) * a
+        c -= (c @ b) * b
+        return np.array([a, b, c / np.linalg.norm(c)])
 
     i = np.nonzero(changed)[0]
     Ra64 = np.array([orth(r32(R)) for R in Ra[i]])
@@ -152,7 +157,7 @@ def test_checked_lanes_are_the_float64_solution():
     eta = lambda n: tuple(float(np.float32(1.0) / (np.float32(x) * np.float32(x))) for x in n)  # noqa: E731
     n32 = tuple(float(np.float32(e) ** -0.5) for e in eta(CALCITE_589))
     _, p64, tot64 = solve_np(P64, n32, Ra64, n32, Rb64, r32(s[i]), mode=-1)
-    np.testing.assert_allclose(pc[:, i], p64, atol=2e-6)
+    np.testing.assert_allclose(pc[:, i], p64, atol=1e-6)
     assert np.max(np.abs(pc[:, i].sum(0) - 1)) < 1e-6
     np.testing.assert_array_equal(pc[:, ~changed], p32[:, ~changed])
 
