@@ -210,11 +210,23 @@ class Solution:
         return self.waves[SIDES.index(side) * 2 + SLOTS.index(slot)]
 
 
+def _o_sheet(med: MediumArrays, sigma: int):
+    """Uniaxial media: Bool per lane, sheet σ is the ordinary sphere λ = η_o (η_o = eta[1] always:
+    the slow sheet of a negative crystal, eta = (η_e, η_o, η_o), the fast one of a positive one)."""
+    return (med.eta[1] == med.eta[2]) if sigma < 0 else (med.eta[0] == med.eta[1])
+
+
 def sheet_eigenvalue(med: MediumArrays, s, sigma: int):
     """λ_σ(s) = 1/n_σ² for a unit wave normal ``s`` on sheet σ (+1 fast, −1 slow)."""
     es = med.apply_eta(s)
     g = cm.norm(cm.cross(s, med.b1)) * cm.norm(cm.cross(s, med.b2))
-    return 0.5 * (med.trace - cm.dot(s, es) + sigma * med.split * g)
+    lam = 0.5 * (med.trace - cm.dot(s, es) + sigma * med.split * g)
+    if med.uniaxial:
+        # the ordinary sheet exactly (the general formula returns η_o only to rounding, which an
+        # o-wave at grazing incidence onto the same crystal would turn into a transmitted q of
+        # sqrt(eps) instead of q_in)
+        lam = dr.select(_o_sheet(med, sigma), med.eta[1], lam)
+    return lam
 
 
 def phase_index(med: MediumArrays, s, sigma: int):
@@ -241,6 +253,10 @@ def _sheet(med, kt, N, q, sigma, kt2):
     dg2 = dr.select(g2 > 0, cm.dot(x2, y2) / dr.select(g2 > 0, g2, 1), 0)
     F = 0.5 * (T + sigma * med.split * g1 * g2) - 1
     dF = 0.5 * (dT + sigma * med.split * (dg1 * g2 + g1 * dg2))
+    if med.uniaxial:
+        o = _o_sheet(med, sigma)
+        F = dr.select(o, dr.fma(med.eta[1], k2, -1), F)
+        dF = dr.select(o, 2 * med.eta[1] * q, dF)
     return F, dF
 
 
@@ -286,6 +302,10 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         q1 = q1 - dv / (2 * curv)
         # exact (to rounding) for a quadratic: take it, not whichever point's F rounds lowest (F is
         # flat there, and the vertex's q is the real part of an evanescent root)
+        # the ordinary sphere: vertex at q = 0 and curvature η_o, exactly
+        o = _o_sheet(med, sigma)
+        q1 = dr.select(o, 0, q1)
+        curv = dr.select(o, med.eta[1], curv)
         F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
         return q1, F1, curv
     F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
@@ -536,7 +556,23 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
             q_v, F_v, curv = vert[sg]
             q_r, prop = real[sg]
             im = side * dr.sqrt(dr.maximum(F_v / curv, 0))
-            out[sg] = (C(dr.select(prop, q_r, q_v), dr.select(prop, 0, im)), prop, None)
+            if line is not None:
+                # the ordinary sphere as an isotropic medium: q² = (n_o − n_in)(n_o + n_in) + q_in²,
+                # no cancellation near its cut-off, and q_r = −q_in exactly for an o-wave's partner
+                o = _o_sheet(med, sg)
+                n_in, q_in = line
+                n_o = dr.rsqrt(med.eta[1])
+                q2 = dr.fma(n_o - n_in, n_o + n_in, q_in * q_in)
+                root = dr.sqrt(dr.abs(q2))
+                if known and sg in known:
+                    km = known[sg][1]
+                    o_prop = (q2 > 0) | (True if km is None else km)
+                else:
+                    o_prop = q2 > 0
+                prop = dr.select(o, o_prop, prop)
+                q_r = dr.select(o, side * root, q_r)
+                im = dr.select(o, side * root, im)
+            out[sg] = (C(dr.select(prop, q_r, q_v), dr.select(prop, 0, im)), prop, None, (q_v, curv))
         return out
     coef = _quartic(med, kt, N)
     other_side = {}
@@ -702,7 +738,7 @@ def _tangential(E, H, t1, t2):
     return [cm.cv_dot_real(E, t1), cm.cv_dot_real(E, t2), cm.cv_dot_real(H, t1), cm.cv_dot_real(H, t2)]
 
 
-def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
+def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None):
     k_re = cm.madd(kt, N, q.re)
     k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
     E_r, D_r, resolved = _mode_field_real(med, k_re, sigma, u_ref, flipped, with_info=True)
@@ -718,6 +754,14 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
         flux_n = dr.abs(q.re)
     elif med.isotropic is not False:
         flux_n = dr.select(med.isotropic, dr.abs(q.re), flux_n)
+    elif vertex is not None:
+        # quadratic sheets (uniaxial): S = ½|k × E|² ∇_k F, so the normal flux is ½|k × E|² |F'(q)|
+        # with F'(q) = 2 a_σ (q − q_v) exactly: relative precision as q → q_v (grazing rays), where
+        # Re(E × H*)·N keeps only an absolute one
+        # (used for grazing rays only, and only where the splitting resolves the polarization: near an
+        # optic axis E may be a mix of the two sheets' modes, for which the Poynting flux is the one)
+        use = _as_bool(resolved, prop) & _grazing(vertex, q.re, cm.norm(k_re))
+        flux_n = dr.select(use, _quadratic_flux(k_re, E_r, q.re, vertex), flux_n)
     flux = dr.select(prop, flux_n, 0)
     return Wave(
         side="reflected" if side > 0 else "transmitted",
@@ -735,6 +779,25 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None):
         D=D_r,
         resolved=resolved,
     )
+
+
+#: ray-cos below which a wave on a quadratic sheet takes its normal flux from the sheet's slope
+GRAZING_RAY_COS = 1e-2
+
+
+def _grazing(vertex, q, n, delta=None):
+    """Bool: the ray of a wave at q on a quadratic sheet is within ~GRAZING_RAY_COS of the interface
+    (|F'(q)| = 2a|q − q_v| against |∇F| ≈ 2/n)."""
+    q_v, curv = vertex
+    d = dr.abs(q - q_v) if delta is None else delta
+    return curv * d * n < GRAZING_RAY_COS
+
+
+def _quadratic_flux(k, E, q, vertex, delta=None):
+    """½|k × E|² |F'(q)| on a quadratic sheet with vertex (q_v, a): F'(q) = 2a (q − q_v)."""
+    q_v, curv = vertex
+    d = dr.abs(q - q_v) if delta is None else delta
+    return cm.norm2(cm.cross(k, E)) * curv * d
 
 
 def _join_unresolved_pair(med, N, wf: Wave, ws: Wave):
@@ -835,9 +898,10 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         E_inc = [cm.cv(b1), cm.cv(b2)]
     else:
         if isinstance(mode, int):
-            E_inc = [cm.cv(_mode_field_real(incident, k_in, mode, u_ref))]
+            Ei, _, res_in = _mode_field_real(incident, k_in, mode, u_ref, with_info=True)
+            E_inc = [cm.cv(Ei)]
         else:
-            Ef = _mode_field_real(incident, k_in, +1, u_ref)
+            Ef, _, res_in = _mode_field_real(incident, k_in, +1, u_ref, with_info=True)
             Es = _mode_field_real(incident, k_in, -1, u_ref)
             E_inc = [cm.cv(cm.vselect(mode > 0, Ef, Es))]
         b1 = b2 = None
@@ -852,6 +916,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
 
     # outgoing waves
     waves = []
+    graze_in = None
     q_in = cm.dot(k_in, N)
     known = {}
     for sigma in (+1, -1):
@@ -862,6 +927,28 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
         qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
         pair = [_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
+        if side > 0 and incident.uniaxial and not iso_in:
+            # grazing incidence on a quadratic sheet: the incident wave and its mirror partner share
+            # |q − q_v| exactly, so their fluxes from the sheet's slope keep their ratio to full
+            # precision (from Re(E × H*)·N each would carry ~eps / ray-cos)
+            verts = {sg: qs[sg][3] for sg in (+1, -1)}
+            if isinstance(mode, int):
+                vin = verts[mode]
+            else:
+                vin = tuple(dr.select(mode > 0, a, b) for a, b in zip(verts[+1], verts[-1]))
+            delta = dr.abs(q_in - vin[0])
+            graze_in = _grazing(vin, q_in, n_in, delta) & _as_bool(res_in, delta > -1)
+            for sg, w in zip((+1, -1), pair):
+                if isinstance(mode, int) and mode != sg:
+                    continue
+                on = w.propagating if isinstance(mode, int) else (w.propagating & (mode == sg))
+                ok = graze_in & on & _as_bool(w.resolved, on)
+                w.flux = dr.select(ok, _quadratic_flux(cm.cv_re(w.k), cm.cv_re(w.E), w.q.re, vin, delta), w.flux)
+                # (a lane whose partner cannot take it keeps the Poynting fluxes for both)
+                graze_in = ok if isinstance(mode, int) else dr.select(mode == sg, ok, graze_in)
+            qf = dr.maximum(_quadratic_flux(k_in, cm.cv_re(E_inc[0]), q_in, vin, delta),
+                            1e-300 if P.name == "float64" else 1e-37)
+            inc_flux = dr.select(graze_in, qf, inc_flux)
         if med.isotropic is not True:
             _join_unresolved_pair(med, N, *pair)
         waves.extend(pair)
@@ -894,10 +981,20 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
 
     # cross terms of each reflected wave with the incident wave (zero for exact eigenmodes of
     # distinct q; they matter near grazing incidence, where the two q approach each other)
-    # (isotropic incident media: exactly zero, so skipped; evaluating it would only add rounding)
+    # (isotropic incident media: exactly zero, so skipped; evaluating it would only add rounding.
+    # Grazing incidence on a quadratic sheet (graze_in): skipped too, as the incident wave, its mirror
+    # partner and their fluxes are exact there, and the cross term of the two nearly equal fields is
+    # rounding divided by q_in − q_r: measured, it was the whole error, e.g. verify cases 1e-6 from
+    # grazing went from 1e-11..1e-10 to ~1e-15. For biaxial media it stays: without it their float64
+    # sums get 10x worse.)
     for w in waves[:2] if not iso_in else ():
         w.incident_cross = []
         use = w.propagating & ~_as_bool(incident.isotropic, w.propagating)
+        if graze_in is not None:  # the mirror partner's only (the other sheet's stays)
+            partner = (w.slot == "fast") == (mode > 0) if isinstance(mode, int) else (
+                (mode > 0) if w.slot == "fast" else (mode < 0))
+            if partner is not False:
+                use = use & ~(graze_in & partner) if partner is not True else use & ~graze_in
         for E, H in zip(E_inc, H_inc):
             Xi = cm.cross_flux(w.E, w.H, E, H, N)
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))

@@ -54,7 +54,7 @@ def test_energy_float64(name, a, b, mode):
 
 XFAIL_F64 = [
     ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "~8e-6 of cases at grazing rays: up to 1.3e-12"),
-    ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1, "a few cases near grazing reach 5e-12"),
+    ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1, "~8e-6 of cases near a cut-off: up to 1.3e-12"),
     ("biaxial-air slow", BIAXIAL, AIR, -1,
      "~3e-5 of cases near a cut-off or at grazing rays (ray cos ~1e-5): up to 2.6e-12"),
     ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
@@ -222,6 +222,30 @@ def test_grazing_incidence_isotropic(n1, n2):
         _, pw, tot = solve_np(precision(prec), (n1,) * 3, I, (n2,) * 3, I, s)
         assert np.all(np.isfinite(tot))
         assert np.max(np.abs(tot - 1)) <= tol
+
+
+@pytest.mark.parametrize("b", [AIR, CALCITE_589, BIAXIAL], ids=["to-air", "to-calcite", "to-biaxial"])
+def test_grazing_incidence_inside_uniaxial(b):
+    """Wave normals 1e-9..1e-3 rad from the interface inside calcite (random orientations), o and e
+    waves: the energy bar holds (float64 at 1e-12). Before the incident wave and its mirror partner
+    took their fluxes from the sheet's slope, these reached 1e-11..1e-10 (eps / ray-cos)."""
+    rng = np.random.default_rng(18)
+    m = 4000
+    eps = 10 ** rng.uniform(-9, -3, m)
+    phi = rng.uniform(0, 2 * math.pi, m)
+    th = math.pi / 2 - eps
+    s = np.stack([np.sin(th) * np.cos(phi), np.sin(th) * np.sin(phi), -np.cos(th)], 1)
+    for mode in (+1, -1):
+        sol, _, tot = solve_np(f64(), CALCITE_589, random_rotations(rng, m), b, random_rotations(rng, m), s,
+                               mode=mode)
+        valid = np.asarray(sol.valid)
+        assert np.all(np.isfinite(tot)) and valid.sum() > m // 4
+        err = np.abs(tot - 1)[valid]
+        # into calcite again (another orientation), the o-wave is index-matched: the transmitted
+        # o-wave grazes too, and its field's rounding (E.k ~ eps against q ~ 1e-9) leaves eps / q:
+        # measured <= 2.8e-9 there (6.2e-8 before the ordinary sheet was exact); bounded, not at 1e-12
+        limit = 1e-8 if (b is CALCITE_589 and mode == -1) else 1e-12
+        assert err.max() <= limit, f"mode {mode}: max |sum - 1| = {err.max():.3g}"
 
 
 def test_critical_angle_neighbourhood():

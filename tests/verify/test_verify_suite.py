@@ -86,15 +86,12 @@ def test_bundled_model_full_suite(tmp_path):
     p, tests, doc = run_json(tmp_path, "--cases", "2000")
     assert doc["crystalbox_version"] and doc["suite_sha256"] and doc["settings"]["cases"] == 2000
     failing = {k: (v["worst_error"], v["worst_case"]) for k, v in tests.items() if v["verdict"] != "pass"}
-    # Known open limits of the bundled model (issue 2 stays open on them): grazing incidence inside a
-    # crystal (wave normal 1e-6..1e-4 from the interface) at ~1e-10, and eigenwave residuals of
-    # ~1.5e-12 (was 1.6e-9 before the incident-sheet quotient took |k x b|^2 from cross products;
-    # one case summed to 2.58 before the root-finding fixes: hence the bounds).
-    # Anything else failing is a regression.
-    known = {"energy.random", "all.energy", "all.eigenwave", "hard.grazing_energy"}
+    # Known open limit of the bundled model (issue 2 stays open on it): eigenwave residuals of ~1.5e-12
+    # on a few random cases (was 1.6e-9 before the incident-sheet quotient took |k x b|^2 from cross
+    # products; the energy tests pass since grazing uniaxial incidence takes its fluxes from the
+    # sheet's slope). Anything else failing is a regression.
+    known = {"all.eigenwave"}
     assert set(failing) <= known, {k: v for k, v in failing.items() if k not in known}
-    for k in ("energy.random", "all.energy", "hard.grazing_energy"):
-        assert tests[k]["worst_error"] < 1e-8, (k, tests[k]["worst_error"])
     assert tests["all.eigenwave"]["worst_error"] < 1e-11
     # every section-3 test of the paper passes
     for k, v in tests.items():
