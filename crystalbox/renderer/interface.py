@@ -671,13 +671,30 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
         Auu = cm.dot(u, eu)
         Avv = cm.dot(v, ev)
         Auv = cm.dot(u, ev)
-        phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
         # how well the splitting resolves the pair, in units of the rounding of A's entries
         split = dr.sqrt(dr.square(Auu - Avv) + 4 * dr.square(Auv))
         resolved = split > (1e5 if _is_f64(split) else 3e2) * _eps(split) * med.trace
+        phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
         sn, cs = dr.sincos(phi)
         D_fast = cm.add(cm.scale(u, cs), cm.scale(v, sn))
         D_slow = cm.sub(cm.scale(v, cs), cm.scale(u, sn))
+        if med.uniaxial:
+            # uniaxial: D_e along the optic axis' projection onto the wavefront, D_o = k̂ × D_e, in
+            # closed form (error ~eps / |k̂ × c|, where the eigenvector of the restricted η carries
+            # eps / splitting and the splitting vanishes as |k̂ × c|²: at 3e-6 rad from the axis
+            # that left wave-equation residuals of 1.5e-12)
+            c_ax = med.b1
+            pe = cm.madd(c_ax, khat, -cm.dot(c_ax, khat))
+            # (a second pass: near the axis the first leaves a k̂ component of ~eps / |k̂ × c|)
+            pe = cm.madd(pe, khat, -cm.dot(pe, khat))
+            ok_e = cm.norm2(pe) > 0
+            De = cm.vselect(ok_e, cm.normalize(pe), u)
+            Do = cm.cross(khat, De)
+            o_fast = _o_sheet(med, +1)
+            D_fast = cm.vselect(o_fast, Do, De)
+            D_slow = cm.vselect(o_fast, De, Do)
+            # resolved where the projection's direction is known to ~1e-3 relative or better
+            resolved = resolved | (cm.norm2(pe) > dr.square(1e3 * _eps(pe[0])))
         D = D_fast if sigma > 0 else D_slow
         if flipped is not None:
             D = cm.vselect(flipped, D_slow if sigma > 0 else D_fast, D)

@@ -263,7 +263,13 @@ def solve_request(req: dict) -> dict:
                 "coherency": _coherency_json(np.outer(E, E.conj())),
                 "_w": w,
             })
-        if len(entries) == 2 and abs(float(wf.q.re[0]) - float(ws.q.re[0])) <= 1e-12 * max(1.0, float(wf.n[0])):
+        # degenerate: the two q agree and the model cannot tell the two eigen-polarizations apart
+        # (a pair that is merely close, e.g. 3e-6 rad from an optic axis, keeps its own eigenwaves:
+        # any mix of them would miss the wave equation by the splitting, ~1e-12 there)
+        resolved = all(bool(np.asarray(w.resolved)[0]) if not isinstance(w.resolved, bool) else w.resolved
+                       for w in (wf, ws))
+        if (len(entries) == 2 and not resolved
+                and abs(float(wf.q.re[0]) - float(ws.q.re[0])) <= 1e-12 * max(1.0, float(wf.n[0]))):
             entries = lm.degenerate_rebasis(sol, wf, ws, S_in, entries, scale)
         for e in entries:
             e.pop("_w", None)

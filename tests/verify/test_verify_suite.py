@@ -86,15 +86,7 @@ def test_bundled_model_full_suite(tmp_path):
     p, tests, doc = run_json(tmp_path, "--cases", "2000")
     assert doc["crystalbox_version"] and doc["suite_sha256"] and doc["settings"]["cases"] == 2000
     failing = {k: (v["worst_error"], v["worst_case"]) for k, v in tests.items() if v["verdict"] != "pass"}
-    # Known open limit of the bundled model (issue 2 stays open on it): eigenwave residuals of ~1.5e-12
-    # on a few random cases (was 1.6e-9 before the incident-sheet quotient took |k x b|^2 from cross
-    # products; the energy tests pass since grazing uniaxial incidence takes its fluxes from the
-    # sheet's slope). Anything else failing is a regression.
-    known = {"all.eigenwave"}
-    assert set(failing) <= known, {k: v for k, v in failing.items() if k not in known}
-    assert tests["all.eigenwave"]["worst_error"] < 1e-11
-    # every section-3 test of the paper passes
-    for k, v in tests.items():
-        if k not in known and v["section"].split()[0] in ("3.1", "3.2", "3.3"):
-            assert v["verdict"] == "pass", (k, v)
-    assert (p.returncode == 0) == (not failing)
+    # the bundled model passes every test (before this session's fixes: 39 of 43, one case summing
+    # to 2.58 before the root-finding fixes of the session before)
+    assert not failing, failing
+    assert p.returncode == 0
