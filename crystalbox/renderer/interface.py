@@ -404,6 +404,61 @@ def _sheet_quotient(med, kt, N, q, q0, sigma):
     return G + 0.5 * sigma * med.split * split
 
 
+def _sheet_poly(med, kt, N, kt2):
+    """Real coefficients of sheet σ on the line: F_σ(q) = a q² + b q + c + ½σ(η_α−η_γ) sqrt(G₁(q) G₂(q)),
+    with G_i(q) = |k × b_i|² = A0_i + A1_i q + A2_i q² (A0_i from the cross product itself)."""
+    eN = med.apply_eta(N)
+    a = 0.5 * (med.trace - cm.dot(N, eN))
+    ekt = med.apply_eta(kt)
+    b = -cm.dot(N, ekt)
+    c = 0.5 * (med.trace * kt2 - cm.dot(kt, ekt)) - 1
+    G = []
+    for bn in (med.b1, med.b2):
+        nb = cm.cross(N, bn)
+        tb = cm.cross(kt, bn)
+        G.append((cm.norm2(tb), 2 * cm.dot(tb, nb), cm.norm2(nb)))
+    return a, b, c, G
+
+
+def _sheet_complex(med, poly, q: C, sigma: int):
+    """F_σ(q) and F_σ'(q) continued to complex q (principal square root of G₁G₂)."""
+    a, b, c, ((p0, p1, p2), (r0, r1, r2)) = poly
+    g1 = (q * p2 + p1) * q + p0
+    g2 = (q * r2 + r1) * q + r0
+    d1 = q * (2 * p2) + p1
+    d2 = q * (2 * r2) + r1
+    prod = g1 * g2
+    sq = cm.csqrt(prod)
+    F = (q * a + b) * q + c + sq * (0.5 * sigma * med.split)
+    dprod = d1 * g2 + g1 * d2
+    dF = q * (2 * a) + b + (dprod / cm.cselect(sq.abs2() > 0, sq, C(1 + 0 * q.re))) * (0.25 * sigma * med.split)
+    return F, dF
+
+
+def _polish_evanescent(med, poly, q: C, side, iterations=2):
+    """Newton steps for an evanescent root on the sheet function itself (not the Booker quartic, whose
+    evaluation near a close pair q_v ± iκ cancels ~100x more: biaxial roots were off by ~200 ulp).
+    The root lies on whichever branch vanishes there; a step is kept only if it lowers |F| and keeps
+    the root decaying to its side."""
+    Fp, _ = _sheet_complex(med, poly, q, +1)
+    Fm, _ = _sheet_complex(med, poly, q, -1)
+    plus = Fp.abs2() <= Fm.abs2()
+    for _ in range(iterations):
+        Fp, dFp = _sheet_complex(med, poly, q, +1)
+        Fm, dFm = _sheet_complex(med, poly, q, -1)
+        F = cm.cselect(plus, Fp, Fm)
+        dF = cm.cselect(plus, dFp, dFm)
+        step = F / dF
+        qn = q - step
+        Fnp, _ = _sheet_complex(med, poly, qn, +1)
+        Fnm, _ = _sheet_complex(med, poly, qn, -1)
+        Fn = cm.cselect(plus, Fnp, Fnm)
+        ok = (dF.abs2() > 0) & (Fn.abs2() < F.abs2()) & (qn.im * side > 0) & (
+            step.abs2() < 1e-12 * (1 + q.abs2()))
+        q = cm.cselect(ok, qn, q)
+    return q
+
+
 def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known_mask=None):
     """Real root q of sheet σ on one side (+1: flux along +N, reflected; −1: along −N, transmitted).
 
@@ -654,6 +709,11 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         prop = prop | fix
         flipped = fix & ~own
         out[sg] = (C(dr.select(prop, q_r, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, flipped)
+    poly = _sheet_poly(med, kt, N, kt2)
+    for sg in (+1, -1):
+        q, prop, flipped = out[sg]
+        qp = _polish_evanescent(med, poly, q, side)
+        out[sg] = (cm.cselect(prop, q, qp), prop, flipped)
     return out
 
 

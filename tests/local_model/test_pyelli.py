@@ -59,7 +59,7 @@ n = 1.5: at gap 0.08 the local model is off by 3e-13, the reference by 2e-15; at
 gap 0.003, 1.9e-12 and 3.4e-13). The per-lane tolerance is ``64 eps (1 + gap^-2)``
 (1.8e-14 on a well-conditioned lane), about twice the worst ratio to
 ``eps (1 + gap^-2)`` seen over 240 000 random lanes (outside the both-evanescent
-set, see the xfail below).
+set; that set is tested on its own below).
 """
 from __future__ import annotations
 
@@ -302,16 +302,10 @@ def test_reflection_matches_pyelli(n_ambient, substrate):
     assert not failures, "\n".join(failures) + f"\nworst differences: {worst}"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "local model precision shortfall (at 1e8bf29): total internal reflection off a biaxial "
-    "crystal with BOTH transmitted waves evanescent. The evanescent q are accurate to only "
-    "3e-14 .. 5e-14 (about 200 ulp; field residual |M E| ~ 2e-14, against ~1e-16 for the "
-    "propagating roots), so r is off by up to 1.1e-12 (3.1x the tolerance) on 98 of these 1364 "
-    "lanes, e.g. Euler (97.65, 52.21, 233.77) deg, theta 78.35 deg: |r - r_ref| = 1.8e-13 where a "
-    "40-digit Berreman solution agrees with r_ref to 1e-15. (The gross failures of ef2c54f and "
-    "before, wrong roots, are fixed: test_tir_regressions.)"))
 def test_total_internal_reflection_both_evanescent():
-    """Ambient n = 1.5 over the (1.3, 1.4, 1.5) crystal, only the lanes where both transmitted waves are evanescent."""
+    """Ambient n = 1.5 over the (1.3, 1.4, 1.5) crystal, only the lanes where both transmitted waves are
+    evanescent. (An xfail until the evanescent roots of biaxial media were polished on the sheet
+    function: from the Booker quartic alone they were ~200 ulp off and r missed by up to 1.1e-12.)"""
     sub = BIAXIAL
     rng = np.random.default_rng(7)
     ang = rng.uniform(0, [360, 180, 360], size=(6000, 3))
