@@ -87,11 +87,15 @@ class Settings:
     newton_iterations: int = 16
     split_iterations: int = 4
     complex_newton_iterations: int = 14
+    #: Newton steps on the sheet function for biaxial evanescent roots (float64: they take the roots
+    #: from ~200 ulp to a few; float32 shows no gain, and they cost ~15 % of a biaxial solve)
+    evanescent_polish: int = 2
 
     @staticmethod
     def for_precision(P) -> "Settings":
         if P.name == "float32":
-            return Settings(newton_iterations=6, split_iterations=2, complex_newton_iterations=10)
+            return Settings(newton_iterations=6, split_iterations=2, complex_newton_iterations=10,
+                            evanescent_polish=0)
         return Settings()
 
 
@@ -709,11 +713,12 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         prop = prop | fix
         flipped = fix & ~own
         out[sg] = (C(dr.select(prop, q_r, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, flipped)
-    poly = _sheet_poly(med, kt, N, kt2)
-    for sg in (+1, -1):
-        q, prop, flipped = out[sg]
-        qp = _polish_evanescent(med, poly, q, side)
-        out[sg] = (cm.cselect(prop, q, qp), prop, flipped)
+    if settings.evanescent_polish:
+        poly = _sheet_poly(med, kt, N, kt2)
+        for sg in (+1, -1):
+            q, prop, flipped = out[sg]
+            qp = _polish_evanescent(med, poly, q, side, settings.evanescent_polish)
+            out[sg] = (cm.cselect(prop, q, qp), prop, flipped)
     return out
 
 
