@@ -3,7 +3,9 @@
 The issue's bar: lossless powers sum to 1 within 1e-12 (float64) and 1e-5 (float32) over >= 1e6
 random cases, near-degenerate ones included, with no NaN or Inf. CI runs 2^20 float64 cases in total
 over the media pairs below plus the hard sets; cases where the bar is not (yet) met are kept as
-strict xfails that state the measured level, so an improvement or a regression both show.
+strict xfails that state the measured level, so an improvement or a regression both show. Float32
+inside crystals meets its bar through interface.solve_checked (lanes failing the energy check are
+re-solved in float64); the plain float32 kernel's level is bounded as a regression guard.
 """
 from __future__ import annotations
 
@@ -45,20 +47,18 @@ def test_energy_float64(name, a, b, mode):
     tot, valid, _ = run(f64(), a, b, mode, M, zlib.crc32(name.encode()))
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
-    # isotropic incidence: every case; anisotropic incidence: a few cases at grazing ray incidence,
-    # measured at <= 1e-11, are allowed 1e-10 (see the xfails below for the strict bar)
-    limit = 1e-12 if mode is None else 1e-10
-    assert err.max() <= limit, f"{name}: max |sum - 1| = {err.max():.3g}"
-    assert np.mean(err > 1e-12) < 1e-4
+    # the bar in every case (anisotropic incidence here: calcite and (1.3, 1.4, 1.5) into air, calcite
+    # into calcite, fast modes; measured 4e-14 .. 7e-13)
+    assert err.max() <= 1e-12, f"{name}: max |sum - 1| = {err.max():.3g}"
 
 
 XFAIL_F64 = [
-    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "~8e-6 of cases at grazing rays: up to 1.3e-12"),
-    ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1, "~8e-6 of cases near a cut-off: up to 1.3e-12"),
-    ("biaxial-air slow", BIAXIAL, AIR, -1,
-     "~3e-5 of cases near a cut-off or at grazing rays (ray cos ~1e-5): up to 2.6e-12"),
+    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "1 case of 2^17 at a grazing ray: 1.3e-12"),
+    ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1,
+     "1 case of 2^17 near a cut-off (evanescent kappa 0.04, ray cos 0.03): 1.05e-12"),
+    ("biaxial-air slow", BIAXIAL, AIR, -1, "2 cases of 2^17 near a cut-off or at grazing rays: up to 1.3e-12"),
     ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
-     "~5e-5 of cases near a cut-off (ray cos ~0.02): up to 5.6e-12"),
+     "2 cases of 2^17, a grazing ray (ray cos 3e-5) on the non-quadratic biaxial sheet: up to 2.6e-12"),
 ]
 
 
