@@ -258,10 +258,23 @@ def _sheet(med, kt, N, q, sigma, kt2):
     F = 0.5 * (T + sigma * med.split * g1 * g2) - 1
     dF = 0.5 * (dT + sigma * med.split * (dg1 * g2 + g1 * dg2))
     if med.uniaxial:
+        # both sheets in closed form, with fewer and smaller terms than the general expression: the
+        # ordinary sphere η_o|k|² − 1 and the extraordinary ellipsoid η_e|k|² − (η_e − η_o)(k·c)² − 1
         o = _o_sheet(med, sigma)
-        F = dr.select(o, dr.fma(med.eta[1], k2, -1), F)
-        dF = dr.select(o, 2 * med.eta[1] * q, dF)
+        eta_e, d_eta = _extraordinary(med)
+        kc = cm.dot(k, med.b1)
+        Fe = dr.fma(eta_e, k2, -1) - d_eta * kc * kc
+        dFe = 2 * (eta_e * q - d_eta * kc * cm.dot(N, med.b1))
+        F = dr.select(o, dr.fma(med.eta[1], k2, -1), Fe)
+        dF = dr.select(o, 2 * med.eta[1] * q, dFe)
     return F, dF
+
+
+def _extraordinary(med):
+    """Uniaxial media: (η_e, η_e − η_o) per lane (η_e = eta[0] for a negative crystal, eta[2] for a positive)."""
+    neg = med.eta[1] == med.eta[2]
+    eta_e = dr.select(neg, med.eta[0], med.eta[2])
+    return eta_e, eta_e - med.eta[1]
 
 
 def _vertex(med, kt, N, sigma, kt2, settings):
@@ -306,11 +319,19 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         q1 = q1 - dv / (2 * curv)
         # exact (to rounding) for a quadratic: take it, not whichever point's F rounds lowest (F is
         # flat there, and the vertex's q is the real part of an evanescent root)
-        # the ordinary sphere: vertex at q = 0 and curvature η_o, exactly
+        # closed forms: the ordinary sphere has its vertex at q = 0 (curvature η_o, F_v = η_o k_t² − 1);
+        # the ellipsoid F = A q² + B q + C with A = η_e − Δ(N·c)², B = −2Δ(k_t·c)(N·c) has its vertex at
+        # −B / 2A, where F_v = η_e k_t² − 1 − Δ η_e (k_t·c)² / A (Δ = η_e − η_o)
         o = _o_sheet(med, sigma)
-        q1 = dr.select(o, 0, q1)
-        curv = dr.select(o, med.eta[1], curv)
-        F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
+        eta_e, d_eta = _extraordinary(med)
+        nc = cm.dot(N, med.b1)
+        tc = cm.dot(kt, med.b1)
+        A = eta_e - d_eta * nc * nc
+        q_e = d_eta * tc * nc / A
+        F_e = dr.fma(eta_e, kt2, -1) - d_eta * eta_e * tc * tc / A
+        q1 = dr.select(o, 0, q_e)
+        curv = dr.select(o, med.eta[1], A)
+        F1 = dr.select(o, dr.fma(med.eta[1], kt2, -1), F_e)
         return q1, F1, curv
     F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
     better = F1 < best_F

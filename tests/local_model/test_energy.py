@@ -55,7 +55,7 @@ def test_energy_float64(name, a, b, mode):
 XFAIL_F64 = [
     ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "1 case of 2^17 at a grazing ray: 1.3e-12"),
     ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1,
-     "1 case of 2^17 near a cut-off (evanescent kappa 0.04, ray cos 0.03): 1.05e-12"),
+     "near a cut-off (evanescent kappa 0.04, ray cos 0.03): measured 1.00e-12 at most, at the bar"),
     ("biaxial-air slow", BIAXIAL, AIR, -1, "2 cases of 2^17 near a cut-off or at grazing rays: up to 1.3e-12"),
     ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
      "2 cases of 2^17, a grazing ray (ray cos 3e-5) on the non-quadratic biaxial sheet: up to 2.6e-12"),
