@@ -896,6 +896,37 @@ def _grazing(vertex, q, n, delta=None):
     return curv * d * n < GRAZING_RAY_COS
 
 
+def _dd2(med, kt, N, x0, x1, sigma):
+    """Second divided difference F_σ[x0, x0, x1] of a sheet on the line, in closed form.
+
+    F = a q² + b q + c + h S with S = sqrt(X Y), X, Y = |k × b_i|² quadratics in q. With the Leibniz
+    rule for divided differences of X Y and S[x0, x1] = P[x0, x1] / (S1 + S0) (P = X Y),
+    S[x0, x0, x1] = (2 S0 P[x0, x0, x1] − P[x0, x1] P'(x0) / (S1 + S0)) / (2 S0 (S1 + S0)): nothing in it
+    cancels as x1 → x0.
+    """
+    eN = med.apply_eta(N)
+    a = 0.5 * (med.trace - cm.dot(N, eN))
+    vals = []
+    for bn in (med.b1, med.b2):
+        nb = cm.cross(N, bn)
+        tb = cm.cross(kt, bn)
+        A1 = 2 * cm.dot(tb, nb)
+        A2 = cm.norm2(nb)
+        X0 = cm.norm2(cm.cross(cm.madd(kt, N, x0), bn))
+        X1 = cm.norm2(cm.cross(cm.madd(kt, N, x1), bn))
+        vals.append((X0, X1, A1 + A2 * (x0 + x1), A1 + 2 * A2 * x0, A2))
+    (X0, X1, X01, X00, X2), (Y0, Y1, Y01, Y00, Y2) = vals
+    S0 = dr.sqrt(X0 * Y0)
+    S1 = dr.sqrt(X1 * Y1)
+    P01 = X0 * Y01 + X01 * Y1
+    P00 = X00 * Y0 + X0 * Y00
+    P001 = X0 * Y2 + X00 * Y01 + X2 * Y1
+    den = 2 * S0 * (S1 + S0)
+    ok = den > 0
+    Sdd = (2 * S0 * P001 - P01 * P00 / dr.select(ok, S1 + S0, 1)) / dr.select(ok, den, 1)
+    return a + 0.5 * sigma * med.split * dr.select(ok, Sdd, 0)
+
+
 def _quadratic_flux(k, E, q, vertex, delta=None):
     """½|k × E|² |F'(q)| on a quadratic sheet with vertex (q_v, a): F'(q) = 2a (q − q_v)."""
     q_v, curv = vertex
@@ -1052,6 +1083,49 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             qf = dr.maximum(_quadratic_flux(k_in, cm.cv_re(E_inc[0]), q_in, vin, delta),
                             1e-300 if P.name == "float64" else 1e-37)
             inc_flux = dr.select(graze_in, qf, inc_flux)
+        elif side > 0 and not iso_in and incident.isotropic is False:
+            # the same for a biaxial sheet, which is not a quadratic: with D = q_r − q_in (the root of
+            # the exact quotient G, precise as q_r → q_in) and F(q_in) = F(q_r), the slopes are
+            # F'(q_in) = −D F[q_in, q_in, q_r] and F'(q_r) = D F[q_in, q_r, q_r], second divided
+            # differences in closed form: D cancels from the fluxes' ratio
+            part = {sg: w for sg, w in zip((+1, -1), pair)}
+            if isinstance(mode, int):
+                w_r = part[mode]
+                q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
+                res_r, prop_r = w_r.resolved, w_r.propagating
+                sig = mode
+                dd_in = _dd2(incident, kt, N, q_in, q_r, mode)
+                dd_r = _dd2(incident, kt, N, q_r, q_in, mode)
+            else:
+                f, sl = part[+1], part[-1]
+                pick = mode > 0
+                q_r = dr.select(pick, f.q.re, sl.q.re)
+                E_r = cm.vselect(pick, cm.cv_re(f.E), cm.cv_re(sl.E))
+                k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
+                res_r = _as_bool(f.resolved, pick) & _as_bool(sl.resolved, pick)
+                prop_r = dr.select(pick, f.propagating, sl.propagating)
+                dd_in = dr.select(pick, _dd2(incident, kt, N, q_in, q_r, +1), _dd2(incident, kt, N, q_in, q_r, -1))
+                dd_r = dr.select(pick, _dd2(incident, kt, N, q_r, q_in, +1), _dd2(incident, kt, N, q_r, q_in, -1))
+            D = dr.abs(q_r - q_in)
+            slope_in = D * dr.abs(dd_in)
+            # (only where the sheet is smooth between the two roots: near a conical point S'' is
+            # large, the divided differences are sums of large terms, and the Poynting fluxes serve)
+            a_n = 0.5 * (incident.trace - cm.dot(N, incident.apply_eta(N)))
+            tame = (dd_in * dd_r > 0) & (dr.abs(dd_in) < 8 * a_n) & (dr.abs(dd_r) < 8 * a_n)
+            # (and only where both rays graze: a grazing incident ray whose partner lies far off, on a
+            # non-grazing ray, gains nothing, as dd_in is then a small difference itself)
+            graze_in = (prop_r & _as_bool(res_in, prop_r) & _as_bool(res_r, prop_r)
+                        & (slope_in * n_in < 2 * GRAZING_RAY_COS)
+                        & (D * dr.abs(dd_r) * n_in < 2 * GRAZING_RAY_COS) & tame)
+            flux_in = dr.maximum(0.5 * cm.norm2(cm.cross(k_in, cm.cv_re(E_inc[0]))) * slope_in,
+                                 1e-300 if P.name == "float64" else 1e-37)
+            flux_r = 0.5 * cm.norm2(cm.cross(k_r, E_r)) * D * dr.abs(dd_r)
+            inc_flux = dr.select(graze_in, flux_in, inc_flux)
+            for sg, w in part.items():
+                if isinstance(mode, int) and mode != sg:
+                    continue
+                m = graze_in if isinstance(mode, int) else (graze_in & (mode == sg))
+                w.flux = dr.select(m, flux_r, w.flux)
         if med.isotropic is not True:
             _join_unresolved_pair(med, N, *pair)
         waves.extend(pair)

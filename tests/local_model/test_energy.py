@@ -39,6 +39,7 @@ PAIRS_F64 = [
     ("calcite-air fast", CALCITE_589, AIR, +1), ("calcite-air slow", CALCITE_589, AIR, -1),
     ("biaxial-air fast", BIAXIAL, AIR, +1),
     ("calcite-calcite fast", CALCITE_589, CALCITE_589, +1),
+    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1),
 ]
 
 
@@ -48,17 +49,15 @@ def test_energy_float64(name, a, b, mode):
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
     # the bar in every case (anisotropic incidence here: calcite and (1.3, 1.4, 1.5) into air, calcite
-    # into calcite, fast modes; measured 4e-14 .. 7e-13)
+    # and aragonite into calcite, fast modes; measured 2e-14 .. 3e-13)
     assert err.max() <= 1e-12, f"{name}: max |sum - 1| = {err.max():.3g}"
 
 
 XFAIL_F64 = [
-    ("aragonite-calcite fast", ARAGONITE, CALCITE_589, +1, "1 case of 2^17 at a grazing ray: 1.3e-12"),
     ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1,
      "near a cut-off (evanescent kappa 0.04, ray cos 0.03): measured 1.00e-12 at most, at the bar"),
-    ("biaxial-air slow", BIAXIAL, AIR, -1, "2 cases of 2^17 near a cut-off or at grazing rays: up to 1.3e-12"),
-    ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
-     "2 cases of 2^17, a grazing ray (ray cos 3e-5) on the non-quadratic biaxial sheet: up to 2.6e-12"),
+    ("biaxial-air slow", BIAXIAL, AIR, -1, "1 case of 2^17 near a cut-off: 1.1e-12"),
+    ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1, "1 case of 2^17 near a cut-off: 1.4e-12"),
 ]
 
 
@@ -89,7 +88,7 @@ ANISO_F32 = [p for p in PAIRS_F64 if p[3] is not None] + [
 @pytest.mark.parametrize("name,a,b,mode", ANISO_F32, ids=[p[0] for p in ANISO_F32])
 def test_energy_float32_anisotropic_incidence(name, a, b, mode):
     """float32 inside a crystal, through solve_checked: the bar (1e-5) in every lane, over 2^18 cases
-    per pair (7 pairs: 1.8e6 cases). Lanes failing the check are re-solved in float64; their share
+    per pair (8 pairs: 2.1e6 cases). Lanes failing the check are re-solved in float64; their share
     is bounded too, so the float32 kernel itself cannot silently get worse."""
     rep = {}
     rng = np.random.default_rng(zlib.crc32(name.encode()) + 32)

@@ -90,3 +90,43 @@ def test_bundled_model_full_suite(tmp_path):
     # to 2.58 before the root-finding fixes of the session before)
     assert not failing, failing
     assert p.returncode == 0
+
+
+#: energy-set cases of the default suite that failed before session 3's fixes (what each was)
+ENERGY_REGRESSIONS = {
+    "energy-0000777": "grazing wave normal (1e-6) inside a near-uniaxial tensor medium: 1.9e-10",
+    "energy-0002643": "grazing o-wave inside a uniaxial crystal: 2.4e-11",
+    "energy-0004854": "incident 1e-9 from a binormal: reflected partner off by 6e-10, residual 1.6e-9",
+    "energy-0003099": "3e-6 rad from an optic axis, mixed by the protocol's rebasis: residual 1.5e-12",
+    "energy-0004480": "grazing ray next to a conical point (sheet-slope fluxes must not apply): 1e-8",
+    "energy-0002289": "grazing incident ray, partner far off (sheet-slope fluxes must not apply): 1.5e-11",
+}
+
+
+def test_energy_regressions_through_the_protocol():
+    """Each regression case of the default energy set, through the protocol's solver: powers sum to 1
+    within 1e-12 and every wave solves its wave equation to 1e-12 (the suite's bars)."""
+    import numpy as np
+
+    from crystalbox.verify import closed_forms as cf
+    from crystalbox.verify import numerical as nm
+    from crystalbox.verify import server
+
+    cfg = nm.Config()
+    n_set = nm.CASE_SETS.index(nm.ENERGY)
+    byid = {}
+    for chunk in range(nm.energy_chunks(cfg)):
+        reqs, _ = nm.build_energy(np.random.default_rng([cfg.seed, n_set, chunk]), cfg, chunk)
+        byid.update({r["id"]: r for r in reqs})
+    for rid, what in ENERGY_REGRESSIONS.items():
+        req = byid[rid]
+        ans = server.solve_request(req)
+        tot = sum(w["power"] for w in ans["waves"])
+        assert abs(tot - 1) <= 1e-12, (rid, what, tot - 1)
+        for w in ans["waves"]:
+            med = server.parse_medium(req["media"]["incident" if w["kind"] == "reflected" else "transmitted"],
+                                      "medium")
+            eps = sum(n ** 2 * np.outer(a, a) for n, a in zip(med["n"], np.asarray(med["axes"], float)))
+            C = np.array([[complex(*x) for x in row] for row in w["coherency"]])
+            r = cf.eigenwave_residual(np.asarray(eps), w["n"], np.array(w["wave_normal"]), C)
+            assert r <= 1e-12, (rid, what, w["kind"], w["mode"], r)
