@@ -927,6 +927,66 @@ def _dd2(med, kt, N, x0, x1, sigma):
     return a + 0.5 * sigma * med.split * dr.select(ok, Sdd, 0)
 
 
+def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
+    """Normal fluxes of the incident wave and its mirror partner (the reflected wave on the incident
+    sheet) where both rays graze, from the sheet's slope: S = ½|k × E|² ∇F, so the flux is
+    ½|k × E|² |F'(q)|, and both slopes are taken from one difference so that their ratio keeps full
+    precision (from Re(E × H*)·N each carries ~eps / ray-cos, which R = |r|² F_r / F_in would inherit).
+
+    Quadratic sheets (uniaxial): F'(q) = 2a(q − q_v), with the incident wave's |q − q_v| for both.
+    Biaxial sheets: with D = q_r − q_in (the root of the exact quotient G, precise as q_r → q_in) and
+    F(q_in) = F(q_r), F'(q_in) = −D F[q_in, q_in, q_r] and F'(q_r) = D F[q_in, q_r, q_r] (second
+    divided differences in closed form, :func:`_dd2`); used only where the sheet is smooth between the
+    roots (not next to a conical point) and both rays graze (a far partner would gain nothing).
+    Sets the partner's flux in place; returns (lanes where this applies, the incident flux).
+    """
+    floor = 1e-300 if P.name == "float64" else 1e-37
+    part = dict(zip((+1, -1), pair))
+    if isinstance(mode, int):
+        w_r = part[mode]
+        q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
+        ok = w_r.propagating & _as_bool(w_r.resolved, w_r.propagating)
+        ok = ok & (w_r.sheet == mode) if not isinstance(w_r.sheet, int) else ok
+    else:
+        f, sl = part[+1], part[-1]
+        pick = mode > 0
+        q_r = dr.select(pick, f.q.re, sl.q.re)
+        E_r = cm.vselect(pick, cm.cv_re(f.E), cm.cv_re(sl.E))
+        k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
+        ok = dr.select(pick, f.propagating & _as_bool(f.resolved, pick) & (f.sheet == 1),
+                       sl.propagating & _as_bool(sl.resolved, pick) & (sl.sheet == -1))
+    ok = ok & _as_bool(res_in, ok)
+    if incident.uniaxial:
+        verts = {sg: qs[sg][3] for sg in (+1, -1)}
+        vin = verts[mode] if isinstance(mode, int) else tuple(
+            dr.select(mode > 0, a, b) for a, b in zip(verts[+1], verts[-1]))
+        delta = dr.abs(q_in - vin[0])
+        graze = ok & _grazing(vin, q_in, n_in, delta)
+        flux_in = _quadratic_flux(k_in, E_in, q_in, vin, delta)
+        flux_r = _quadratic_flux(k_r, E_r, q_r, vin, delta)
+    else:
+        sig_in = mode if isinstance(mode, int) else None
+        if sig_in is not None:
+            dd_in = _dd2(incident, kt, N, q_in, q_r, sig_in)
+            dd_r = _dd2(incident, kt, N, q_r, q_in, sig_in)
+        else:
+            dd_in = dr.select(mode > 0, _dd2(incident, kt, N, q_in, q_r, +1), _dd2(incident, kt, N, q_in, q_r, -1))
+            dd_r = dr.select(mode > 0, _dd2(incident, kt, N, q_r, q_in, +1), _dd2(incident, kt, N, q_r, q_in, -1))
+        D = dr.abs(q_r - q_in)
+        a_n = 0.5 * (incident.trace - cm.dot(N, incident.apply_eta(N)))
+        tame = (dd_in * dd_r > 0) & (dr.abs(dd_in) < 8 * a_n) & (dr.abs(dd_r) < 8 * a_n)
+        graze = (ok & tame & (D * dr.abs(dd_in) * n_in < 2 * GRAZING_RAY_COS)
+                 & (D * dr.abs(dd_r) * n_in < 2 * GRAZING_RAY_COS))
+        flux_in = 0.5 * cm.norm2(cm.cross(k_in, E_in)) * D * dr.abs(dd_in)
+        flux_r = 0.5 * cm.norm2(cm.cross(k_r, E_r)) * D * dr.abs(dd_r)
+    for sg, w in part.items():
+        if isinstance(mode, int) and mode != sg:
+            continue
+        m = graze if isinstance(mode, int) else (graze & (mode == sg))
+        w.flux = dr.select(m, flux_r, w.flux)
+    return graze, dr.select(graze, dr.maximum(flux_in, floor), inc_flux)
+
+
 def _quadratic_flux(k, E, q, vertex, delta=None):
     """½|k × E|² |F'(q)| on a quadratic sheet with vertex (q_v, a): F'(q) = 2a (q − q_v)."""
     q_v, curv = vertex
@@ -1061,71 +1121,9 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
         qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
         pair = [_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
-        if side > 0 and incident.uniaxial and not iso_in:
-            # grazing incidence on a quadratic sheet: the incident wave and its mirror partner share
-            # |q − q_v| exactly, so their fluxes from the sheet's slope keep their ratio to full
-            # precision (from Re(E × H*)·N each would carry ~eps / ray-cos)
-            verts = {sg: qs[sg][3] for sg in (+1, -1)}
-            if isinstance(mode, int):
-                vin = verts[mode]
-            else:
-                vin = tuple(dr.select(mode > 0, a, b) for a, b in zip(verts[+1], verts[-1]))
-            delta = dr.abs(q_in - vin[0])
-            graze_in = _grazing(vin, q_in, n_in, delta) & _as_bool(res_in, delta > -1)
-            for sg, w in zip((+1, -1), pair):
-                if isinstance(mode, int) and mode != sg:
-                    continue
-                on = w.propagating if isinstance(mode, int) else (w.propagating & (mode == sg))
-                ok = graze_in & on & _as_bool(w.resolved, on)
-                w.flux = dr.select(ok, _quadratic_flux(cm.cv_re(w.k), cm.cv_re(w.E), w.q.re, vin, delta), w.flux)
-                # (a lane whose partner cannot take it keeps the Poynting fluxes for both)
-                graze_in = ok if isinstance(mode, int) else dr.select(mode == sg, ok, graze_in)
-            qf = dr.maximum(_quadratic_flux(k_in, cm.cv_re(E_inc[0]), q_in, vin, delta),
-                            1e-300 if P.name == "float64" else 1e-37)
-            inc_flux = dr.select(graze_in, qf, inc_flux)
-        elif side > 0 and not iso_in and incident.isotropic is False:
-            # the same for a biaxial sheet, which is not a quadratic: with D = q_r − q_in (the root of
-            # the exact quotient G, precise as q_r → q_in) and F(q_in) = F(q_r), the slopes are
-            # F'(q_in) = −D F[q_in, q_in, q_r] and F'(q_r) = D F[q_in, q_r, q_r], second divided
-            # differences in closed form: D cancels from the fluxes' ratio
-            part = {sg: w for sg, w in zip((+1, -1), pair)}
-            if isinstance(mode, int):
-                w_r = part[mode]
-                q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
-                res_r, prop_r = w_r.resolved, w_r.propagating
-                sig = mode
-                dd_in = _dd2(incident, kt, N, q_in, q_r, mode)
-                dd_r = _dd2(incident, kt, N, q_r, q_in, mode)
-            else:
-                f, sl = part[+1], part[-1]
-                pick = mode > 0
-                q_r = dr.select(pick, f.q.re, sl.q.re)
-                E_r = cm.vselect(pick, cm.cv_re(f.E), cm.cv_re(sl.E))
-                k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
-                res_r = _as_bool(f.resolved, pick) & _as_bool(sl.resolved, pick)
-                prop_r = dr.select(pick, f.propagating, sl.propagating)
-                dd_in = dr.select(pick, _dd2(incident, kt, N, q_in, q_r, +1), _dd2(incident, kt, N, q_in, q_r, -1))
-                dd_r = dr.select(pick, _dd2(incident, kt, N, q_r, q_in, +1), _dd2(incident, kt, N, q_r, q_in, -1))
-            D = dr.abs(q_r - q_in)
-            slope_in = D * dr.abs(dd_in)
-            # (only where the sheet is smooth between the two roots: near a conical point S'' is
-            # large, the divided differences are sums of large terms, and the Poynting fluxes serve)
-            a_n = 0.5 * (incident.trace - cm.dot(N, incident.apply_eta(N)))
-            tame = (dd_in * dd_r > 0) & (dr.abs(dd_in) < 8 * a_n) & (dr.abs(dd_r) < 8 * a_n)
-            # (and only where both rays graze: a grazing incident ray whose partner lies far off, on a
-            # non-grazing ray, gains nothing, as dd_in is then a small difference itself)
-            graze_in = (prop_r & _as_bool(res_in, prop_r) & _as_bool(res_r, prop_r)
-                        & (slope_in * n_in < 2 * GRAZING_RAY_COS)
-                        & (D * dr.abs(dd_r) * n_in < 2 * GRAZING_RAY_COS) & tame)
-            flux_in = dr.maximum(0.5 * cm.norm2(cm.cross(k_in, cm.cv_re(E_inc[0]))) * slope_in,
-                                 1e-300 if P.name == "float64" else 1e-37)
-            flux_r = 0.5 * cm.norm2(cm.cross(k_r, E_r)) * D * dr.abs(dd_r)
-            inc_flux = dr.select(graze_in, flux_in, inc_flux)
-            for sg, w in part.items():
-                if isinstance(mode, int) and mode != sg:
-                    continue
-                m = graze_in if isinstance(mode, int) else (graze_in & (mode == sg))
-                w.flux = dr.select(m, flux_r, w.flux)
+        if side > 0 and not iso_in and incident.isotropic is False:
+            graze_in, inc_flux = _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, cm.cv_re(E_inc[0]),
+                                                        res_in, mode, pair, qs, inc_flux)
         if med.isotropic is not True:
             _join_unresolved_pair(med, N, *pair)
         waves.extend(pair)
