@@ -266,3 +266,32 @@ def test_critical_angle_neighbourhood():
     Tb = T[below]            # ordered from 1e-9 below to 1e-3 below the critical angle
     assert np.all(np.diff(Tb) >= -1e-15)
     assert Tb[0] < 1e-3 and np.all(T[d > 0] == 0)
+
+
+def test_checked_with_broadcast_media_and_per_lane_modes():
+    """solve_checked with media given once for all lanes (width-1 arrays), a per-lane mode array, and
+    isotropic incidence (where the check covers every Stokes row)."""
+    from crystalbox.renderer import interface as lm
+    from lm_cases import lanes
+
+    P = f32()
+    m = 2**16
+    rng = np.random.default_rng(5)
+    s = downward_directions(rng, m)
+    A = lm.medium(P, CALCITE_589, axes=((0.6, 0.0, 0.8), (0.0, 1.0, 0.0), (0.8, 0.0, -0.6)))
+    B = lm.medium(P, AIR)
+    mode = P.Int(np.where(rng.random(m) < 0.5, 1, -1).astype(np.int32))
+    N = (P.Float(0.0), P.Float(0.0), P.Float(1.0))
+    rep = {}
+    pw, valid = lm.solve_checked(P, A, B, N, lanes(P, s), mode=mode, report=rep,
+                                 outputs=lambda so: ([lm.power(so, w) for w in so.waves], so.valid))
+    tot = sum(np.asarray(p, dtype=np.float64) for p in pw)
+    v = np.asarray(valid)
+    assert np.all(np.isfinite(tot)) and rep["resolved_in_float64"] > 0
+    assert np.abs(tot - 1)[v].max() <= 2.5e-6
+    S = (1.0, 0.2, 0.1, 0.0)
+    pw = lm.solve_checked(P, B, A, N, lanes(P, s), e1=(P.Float(0.0), P.Float(1.0), P.Float(0.0)), report=rep,
+                          outputs=lambda so: [lm.power(so, w, S) for w in so.waves])
+    tot = sum(np.asarray(p, dtype=np.float64) for p in pw)
+    # each Stokes row within 2e-6, so this state within 2e-6 (1 + 0.2 + 0.1)
+    assert np.abs(tot - 1).max() <= 2.6e-6
