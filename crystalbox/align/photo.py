@@ -1,9 +1,7 @@
 """Reading the photo to align, and its focal length from EXIF where the file has one.
 
-Formats: RAW/DNG through rawpy (a linear decode: ``postprocess(gamma=(1, 1),
-no_auto_bright=True, output_bps=16, use_camera_wb=False, user_wb=[1, 1, 1, 1],
-output_color=raw, user_flip=0)`` -- full resolution, so pixel coordinates are the
-sensor's), TIFF (16-bit linear, or 8-bit sRGB-encoded), PNG/JPEG (sRGB-encoded, decoded by
+Formats: RAW/DNG through rawpy (LibRaw's linear decode, :func:`crystalbox.calibrate.rawio.libraw_linear`:
+full resolution, so pixel coordinates are the sensor's), TIFF (16-bit linear, or 8-bit sRGB-encoded), PNG/JPEG (sRGB-encoded, decoded by
 the IEC 61966-2-1 curve) and OpenEXR (linear).  Alignment only needs the geometry, but the
 photometric refinement compares radiance, hence the linear decode.
 
@@ -23,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibrate.rawio import sha256_file  # noqa: F401  (re-exported for align's users)
+from ..calibrate.rawio import libraw_linear, sha256_file  # noqa: F401  (sha256_file re-exported)
 from ..errors import UserError
 
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
@@ -130,9 +128,7 @@ def load_photo(path) -> Photo:
         import rawpy
         try:
             with rawpy.imread(str(path)) as raw:
-                img = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
-                                      use_camera_wb=False, user_wb=[1, 1, 1, 1],
-                                      output_color=rawpy.ColorSpace.raw, user_flip=0)
+                rgb = libraw_linear(raw)
                 try:
                     fl = float(raw.other.focal_length)
                     if fl > 0:
@@ -143,7 +139,6 @@ def load_photo(path) -> Photo:
             raise UserError("not a RAW file LibRaw can read", file=str(path)) from None
         except rawpy.LibRawError as exc:
             raise UserError(f"the RAW file is damaged or truncated ({exc})", file=str(path)) from None
-        rgb = img.astype(np.float32) / 65535.0
         exif.update({k: v for k, v in _tiff_exif(path).items() if k not in exif})
         kind = "raw"
     elif suf == ".exr":

@@ -156,6 +156,18 @@ def _dng_tags(path) -> dict:
     return out
 
 
+def libraw_linear(raw) -> np.ndarray:
+    """LibRaw's full-resolution decode of an open ``rawpy`` image as linear camera RGB (H, W, 3),
+    float32 in 0..1: gamma 1, no auto-brightening, unit white balance (without an explicit one LibRaw
+    silently applies its daylight multipliers), the raw colour space, no flip. The one place these
+    settings live (calibration and alignment both decode through it)."""
+    import rawpy
+
+    img = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16, use_camera_wb=False,
+                          user_wb=[1, 1, 1, 1], output_color=rawpy.ColorSpace.raw, user_flip=0)
+    return img.astype(np.float32) / 65535.0
+
+
 def read_linear(path, *, decode: str = "superpixel", what: str = "photo") -> LinearImage:
     """Decode a RAW file or a linear 16-bit TIFF to linear camera RGB (see module doc).
 
@@ -193,11 +205,7 @@ def read_linear(path, *, decode: str = "superpixel", what: str = "photo") -> Lin
             black = np.asarray(raw.black_level_per_channel, dtype=np.float32)
             white = float(raw.white_level)
             if decode == "libraw":
-                import rawpy as rp
-
-                img = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
-                                      use_camera_wb=False, user_wb=[1, 1, 1, 1],
-                                      output_color=rp.ColorSpace.raw, user_flip=0)
+                img = libraw_linear(raw)
         except (rawpy.LibRawError, ValueError) as exc:
             raise UserError(f"the {what} RAW file is damaged or truncated ({exc})",
                             file=str(path)) from None
@@ -227,7 +235,7 @@ def read_linear(path, *, decode: str = "superpixel", what: str = "photo") -> Lin
         clipped = clipped_full[: 2 * H2, : 2 * W2].reshape(H2, 2, W2, 2).any(axis=(1, 3))
         scale, offset = 2.0, 0.5
     elif decode == "libraw":
-        rgb = img.astype(np.float32) / 65535.0
+        rgb = img
         clipped = clipped_full
         scale, offset = 1.0, 0.0
     else:
