@@ -56,8 +56,10 @@ def test_energy_float64(name, a, b, mode):
 XFAIL_F64 = [
     ("calcite-calcite slow", CALCITE_589, CALCITE_589, -1,
      "near a cut-off (evanescent kappa 0.04, ray cos 0.03): measured 1.00e-12 at most, at the bar"),
-    ("biaxial-air slow", BIAXIAL, AIR, -1, "1 case of 2^17 near a cut-off: 1.1e-12"),
-    ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1, "1 case of 2^17 near a cut-off: 1.4e-12"),
+    ("biaxial-air slow", BIAXIAL, AIR, -1,
+     "1 case of 2^17: a grazing incident ray (flux 8.7e-4) whose mirror partner does not graze: 1.1e-12"),
+    ("aragonite-calcite slow", ARAGONITE, CALCITE_589, -1,
+     "1 case of 2^17: an evanescent partner (kappa 0.02) with an ill-conditioned field: 1.4e-12"),
 ]
 
 
