@@ -281,11 +281,13 @@ def _vertex(med, kt, N, sigma, kt2, settings):
     """A point of (near-)minimal F_σ on the line: (q_v, F(q_v), curvature a_σ ≈ F''/2).
 
     Starts from the vertex of the average sheet's quadratic ½T − 1 and takes secant
-    steps on F' (exact after one step for the quadratic sheets of isotropic and
-    uniaxial media). Near a binormal the sheets have a conical point where F_σ has
+    steps on F'. Near a binormal the sheets have a conical point where F_σ has
     a kink, which defeats derivative steps; the points of the line closest to
     each binormal are therefore candidates too, and the lowest F seen wins.
+    Uniaxial sheets are quadratics: their vertex is a closed form (:func:`_vertex_uniaxial`).
     """
+    if med.uniaxial:
+        return _vertex_uniaxial(med, kt, N, sigma, kt2)
     eN = med.apply_eta(N)
     a = 0.5 * (med.trace - cm.dot(N, eN))
     if med.isotropic is True:
@@ -298,7 +300,7 @@ def _vertex(med, kt, N, sigma, kt2, settings):
     best_q, best_F = q0, F0
     q1 = q0 - d0 / (2 * a)
     curv = a
-    for _ in range(1 if med.uniaxial else settings.split_iterations):
+    for _ in range(settings.split_iterations):
         F1, d1 = _sheet(med, kt, N, q1, sigma, kt2)
         better = F1 < best_F
         best_q = dr.select(better, q1, best_q)
@@ -312,42 +314,40 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         curv = 0.5 * slope
         q0, d0 = q1, d1
         q1 = q1 - d1 / slope
-    if med.uniaxial:
-        # quadratic sheets: the q² coefficient in closed form, ½(tr η − N·ηN ± (η_α−η_γ)|N×c|²)
-        curv = a + 0.5 * sigma * med.split * cm.norm(cm.cross(N, med.b1)) * cm.norm(cm.cross(N, med.b2))
-        _, dv = _sheet(med, kt, N, q1, sigma, kt2)
-        q1 = q1 - dv / (2 * curv)
-        # exact (to rounding) for a quadratic: take it, not whichever point's F rounds lowest (F is
-        # flat there, and the vertex's q is the real part of an evanescent root)
-        # closed forms: the ordinary sphere has its vertex at q = 0 (curvature η_o, F_v = η_o k_t² − 1);
-        # the ellipsoid F = A q² + B q + C with A = η_e − Δ(N·c)², B = −2Δ(k_t·c)(N·c) has its vertex at
-        # −B / 2A, where F_v = η_e k_t² − 1 − Δ η_e (k_t·c)² / A (Δ = η_e − η_o)
-        o = _o_sheet(med, sigma)
-        eta_e, d_eta = _extraordinary(med)
-        nc = cm.dot(N, med.b1)
-        tc = cm.dot(kt, med.b1)
-        A = eta_e - d_eta * nc * nc
-        q_e = d_eta * tc * nc / A
-        F_e = dr.fma(eta_e, kt2, -1) - d_eta * eta_e * tc * tc / A
-        q1 = dr.select(o, 0, q_e)
-        curv = dr.select(o, med.eta[1], A)
-        F1 = dr.select(o, dr.fma(med.eta[1], kt2, -1), F_e)
-        return q1, F1, curv
     F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
     better = F1 < best_F
     best_q = dr.select(better, q1, best_q)
     best_F = dr.select(better, F1, best_F)
-    if med.isotropic is not True:  # (uniaxial sheets returned above: smooth, no kink)
-        for bn in (med.b1, med.b2):
-            nb = cm.cross(N, bn)
-            nb2 = cm.norm2(nb)
-            ok = nb2 > 1e-12
-            qc = -cm.dot(cm.cross(kt, bn), nb) / dr.select(ok, nb2, 1)
-            Fc, _ = _sheet(med, kt, N, qc, sigma, kt2)
-            better = ok & (Fc < best_F)
-            best_q = dr.select(better, qc, best_q)
-            best_F = dr.select(better, Fc, best_F)
+    for bn in (med.b1, med.b2):
+        nb = cm.cross(N, bn)
+        nb2 = cm.norm2(nb)
+        ok = nb2 > 1e-12
+        qc = -cm.dot(cm.cross(kt, bn), nb) / dr.select(ok, nb2, 1)
+        Fc, _ = _sheet(med, kt, N, qc, sigma, kt2)
+        better = ok & (Fc < best_F)
+        best_q = dr.select(better, qc, best_q)
+        best_F = dr.select(better, Fc, best_F)
     return best_q, best_F, curv
+
+
+def _vertex_uniaxial(med, kt, N, sigma, kt2):
+    """Vertex of a uniaxial sheet on the line, in closed form: (q_v, F(q_v), a_σ).
+
+    The ordinary sphere has its vertex at q = 0 (curvature η_o, F_v = η_o k_t² − 1); the ellipsoid
+    F = A q² + B q + C with A = η_e − Δ(N·c)², B = −2Δ(k_t·c)(N·c) has its vertex at −B / 2A, where
+    F_v = η_e k_t² − 1 − Δ η_e (k_t·c)² / A (Δ = η_e − η_o). Exact to rounding, and F_v from three
+    terms (a secant search would take whichever point's F rounds lowest where F is flat, and the
+    vertex's q is the real part of an evanescent root).
+    """
+    o = _o_sheet(med, sigma)
+    eta_e, d_eta = _extraordinary(med)
+    nc = cm.dot(N, med.b1)
+    tc = cm.dot(kt, med.b1)
+    A = eta_e - d_eta * nc * nc
+    q_e = d_eta * tc * nc / A
+    F_e = dr.fma(eta_e, kt2, -1) - d_eta * eta_e * tc * tc / A
+    return (dr.select(o, 0, q_e), dr.select(o, dr.fma(med.eta[1], kt2, -1), F_e),
+            dr.select(o, med.eta[1], A))
 
 
 def _quartic(med, kt, N):
@@ -394,7 +394,7 @@ def cselect_c(mask, a, b):
     return cm.cselect(mask, a, b)
 
 
-def _sheet_quotient(med, kt, N, q, q0, sigma):
+def _sheet_quotient(med, line, kt, N, q, q0, sigma):
     """G(q) = (F_σ(q) − F_σ(q0)) / (q − q0), in closed form without cancellation.
 
     With F_σ = a q² + b q + c + ½σ(η_α−η_γ) g₁g₂ − 1 on the line (g_i = |k × b_i|, whose
@@ -402,20 +402,14 @@ def _sheet_quotient(med, kt, N, q, q0, sigma):
     (g_i²(q) − g_i²(q0)) / (q − q0) = (q + q0)|N × b_i|² + 2 (k_t × b_i)·(N × b_i), and
     g₁g₂(q) − g₁g₂(q0) = (g₁²g₂²(q) − g₁²g₂²(q0)) / (g₁g₂(q) + g₁g₂(q0)). So G is accurate to
     rounding even in float32 and even as q → q0, which makes the reflected partner of the
-    incident wave as precise as the incident wave itself.
+    incident wave as precise as the incident wave itself. ``line``: :func:`_sheet_line`.
     """
-    eN = med.apply_eta(N)
-    a = 0.5 * (med.trace - cm.dot(N, eN))
-    b = -cm.dot(N, med.apply_eta(kt))
+    a, b, _, G_coef = line
     G = a * (q + q0) + b
     if med.isotropic is True:
         return G
     terms = []
-    for bn in (med.b1, med.b2):
-        nb = cm.cross(N, bn)
-        tb = cm.cross(kt, bn)
-        A2 = cm.norm2(nb)
-        A1 = 2 * cm.dot(tb, nb)
+    for bn, (_, A1, A2) in zip((med.b1, med.b2), G_coef):
         # the squares themselves from the cross products, not from the expanded quadratic: near a
         # binormal |k × b|² is tiny and the expansion would leave only its rounding (~eps |k|²),
         # whose square root (~1e-8 in float64) would then be the error of G
@@ -429,9 +423,10 @@ def _sheet_quotient(med, kt, N, q, q0, sigma):
     return G + 0.5 * sigma * med.split * split
 
 
-def _sheet_poly(med, kt, N, kt2):
+def _sheet_line(med, kt, N, kt2):
     """Real coefficients of sheet σ on the line: F_σ(q) = a q² + b q + c + ½σ(η_α−η_γ) sqrt(G₁(q) G₂(q)),
-    with G_i(q) = |k × b_i|² = A0_i + A1_i q + A2_i q² (A0_i from the cross product itself)."""
+    with G_i(q) = |k × b_i|² = A0_i + A1_i q + A2_i q² (A0_i from the cross product itself). Shared by
+    the difference quotient G, the second divided differences and the complex sheet function."""
     eN = med.apply_eta(N)
     a = 0.5 * (med.trace - cm.dot(N, eN))
     ekt = med.apply_eta(kt)
@@ -518,6 +513,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         return q, propagating
     if deflate is not None:
         mask, q_known = deflate
+        line = _sheet_line(med, kt, N, kt2)
     # safeguarded Newton: a step that leaves the bracket, or one from a slope of the wrong sign,
     # bisects the bracket instead (near a conical point the slow sheet is not convex and G is not
     # monotone: Newton with a substitute slope would crawl there for many steps)
@@ -525,7 +521,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         F, dF = _sheet(med, kt, N, q, sigma, kt2)
         if deflate is not None:
             # the incident sheet: Newton steps on the quotient G (root above q_in)
-            G = _sheet_quotient(med, kt, N, q, q_known, sigma)
+            G = _sheet_quotient(med, line, kt, N, q, q_known, sigma)
             # G' = (F' − G) / (q − q_in), exact; it loses digits only where q − q_in is small
             # against the scale of q, and there the curvature estimate serves (G is linear with
             # slope a_σ for quadratic sheets)
@@ -735,7 +731,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         flipped = fix & ~own
         out[sg] = (C(dr.select(prop, q_r, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, flipped)
     if settings.evanescent_polish:
-        poly = _sheet_poly(med, kt, N, kt2)
+        poly = _sheet_line(med, kt, N, kt2)
         for sg in (+1, -1):
             q, prop, flipped = out[sg]
             qp = _polish_evanescent(med, poly, q, side, settings.evanescent_polish)
@@ -896,22 +892,17 @@ def _grazing(vertex, q, n, delta=None):
     return curv * d * n < GRAZING_RAY_COS
 
 
-def _dd2(med, kt, N, x0, x1, sigma):
+def _dd2(med, line, kt, N, x0, x1, sigma):
     """Second divided difference F_σ[x0, x0, x1] of a sheet on the line, in closed form.
 
     F = a q² + b q + c + h S with S = sqrt(X Y), X, Y = |k × b_i|² quadratics in q. With the Leibniz
     rule for divided differences of X Y and S[x0, x1] = P[x0, x1] / (S1 + S0) (P = X Y),
     S[x0, x0, x1] = (2 S0 P[x0, x0, x1] − P[x0, x1] P'(x0) / (S1 + S0)) / (2 S0 (S1 + S0)): nothing in it
-    cancels as x1 → x0.
+    cancels as x1 → x0. ``line``: :func:`_sheet_line`.
     """
-    eN = med.apply_eta(N)
-    a = 0.5 * (med.trace - cm.dot(N, eN))
+    a, _, _, G_coef = line
     vals = []
-    for bn in (med.b1, med.b2):
-        nb = cm.cross(N, bn)
-        tb = cm.cross(kt, bn)
-        A1 = 2 * cm.dot(tb, nb)
-        A2 = cm.norm2(nb)
+    for bn, (_, A1, A2) in zip((med.b1, med.b2), G_coef):
         X0 = cm.norm2(cm.cross(cm.madd(kt, N, x0), bn))
         X1 = cm.norm2(cm.cross(cm.madd(kt, N, x1), bn))
         vals.append((X0, X1, A1 + A2 * (x0 + x1), A1 + 2 * A2 * x0, A2))
@@ -927,7 +918,7 @@ def _dd2(med, kt, N, x0, x1, sigma):
     return a + 0.5 * sigma * med.split * dr.select(ok, Sdd, 0)
 
 
-def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
+def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
     """Normal fluxes of the incident wave and its mirror partner (the reflected wave on the incident
     sheet) where both rays graze, from the sheet's slope: S = ½|k × E|² ∇F, so the flux is
     ½|k × E|² |F'(q)|, and both slopes are taken from one difference so that their ratio keeps full
@@ -938,7 +929,8 @@ def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, m
     F(q_in) = F(q_r), F'(q_in) = −D F[q_in, q_in, q_r] and F'(q_r) = D F[q_in, q_r, q_r] (second
     divided differences in closed form, :func:`_dd2`); used only where the sheet is smooth between the
     roots (not next to a conical point) and both rays graze (a far partner would gain nothing).
-    Sets the partner's flux in place; returns (lanes where this applies, the incident flux).
+    Sets the partner's flux in place. Returns ({σ: lanes where the wave of sheet σ is the partner
+    taking this flux}, the incident flux).
     """
     floor = 1e-300 if P.name == "float64" else 1e-37
     part = dict(zip((+1, -1), pair))
@@ -947,6 +939,7 @@ def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, m
         q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
         ok = w_r.propagating & _as_bool(w_r.resolved, w_r.propagating)
         ok = ok & (w_r.sheet == mode) if not isinstance(w_r.sheet, int) else ok
+        sig = mode
     else:
         f, sl = part[+1], part[-1]
         pick = mode > 0
@@ -955,6 +948,7 @@ def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, m
         k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
         ok = dr.select(pick, f.propagating & _as_bool(f.resolved, pick) & (f.sheet == 1),
                        sl.propagating & _as_bool(sl.resolved, pick) & (sl.sheet == -1))
+        sig = dr.select(pick, P.Float(1.0), P.Float(-1.0))
     ok = ok & _as_bool(res_in, ok)
     if incident.uniaxial:
         verts = {sg: qs[sg][3] for sg in (+1, -1)}
@@ -965,26 +959,23 @@ def _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, E_in, res_in, m
         flux_in = _quadratic_flux(k_in, E_in, q_in, vin, delta)
         flux_r = _quadratic_flux(k_r, E_r, q_r, vin, delta)
     else:
-        sig_in = mode if isinstance(mode, int) else None
-        if sig_in is not None:
-            dd_in = _dd2(incident, kt, N, q_in, q_r, sig_in)
-            dd_r = _dd2(incident, kt, N, q_r, q_in, sig_in)
-        else:
-            dd_in = dr.select(mode > 0, _dd2(incident, kt, N, q_in, q_r, +1), _dd2(incident, kt, N, q_in, q_r, -1))
-            dd_r = dr.select(mode > 0, _dd2(incident, kt, N, q_r, q_in, +1), _dd2(incident, kt, N, q_r, q_in, -1))
+        line = _sheet_line(incident, kt, N, kt2)
+        dd_in = _dd2(incident, line, kt, N, q_in, q_r, sig)
+        dd_r = _dd2(incident, line, kt, N, q_r, q_in, sig)
         D = dr.abs(q_r - q_in)
-        a_n = 0.5 * (incident.trace - cm.dot(N, incident.apply_eta(N)))
+        a_n = line[0]
         tame = (dd_in * dd_r > 0) & (dr.abs(dd_in) < 8 * a_n) & (dr.abs(dd_r) < 8 * a_n)
         graze = (ok & tame & (D * dr.abs(dd_in) * n_in < 2 * GRAZING_RAY_COS)
                  & (D * dr.abs(dd_r) * n_in < 2 * GRAZING_RAY_COS))
         flux_in = 0.5 * cm.norm2(cm.cross(k_in, E_in)) * D * dr.abs(dd_in)
         flux_r = 0.5 * cm.norm2(cm.cross(k_r, E_r)) * D * dr.abs(dd_r)
+    partner = {}
     for sg, w in part.items():
         if isinstance(mode, int) and mode != sg:
             continue
-        m = graze if isinstance(mode, int) else (graze & (mode == sg))
-        w.flux = dr.select(m, flux_r, w.flux)
-    return graze, dr.select(graze, dr.maximum(flux_in, floor), inc_flux)
+        partner[sg] = graze if isinstance(mode, int) else (graze & (mode == sg))
+        w.flux = dr.select(partner[sg], flux_r, w.flux)
+    return partner, dr.select(graze, dr.maximum(flux_in, floor), inc_flux)
 
 
 def _quadratic_flux(k, E, q, vertex, delta=None):
@@ -1110,7 +1101,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
 
     # outgoing waves
     waves = []
-    graze_in = None
+    partner = {}  # σ: lanes where the reflected wave of sheet σ took its grazing flux from the slope
     q_in = cm.dot(k_in, N)
     known = {}
     for sigma in (+1, -1):
@@ -1122,8 +1113,8 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
         pair = [_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
         if side > 0 and not iso_in and incident.isotropic is False:
-            graze_in, inc_flux = _grazing_mirror_fluxes(P, incident, kt, N, k_in, q_in, n_in, cm.cv_re(E_inc[0]),
-                                                        res_in, mode, pair, qs, inc_flux)
+            partner, inc_flux = _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in,
+                                                       cm.cv_re(E_inc[0]), res_in, mode, pair, qs, inc_flux)
         if med.isotropic is not True:
             _join_unresolved_pair(med, N, *pair)
         waves.extend(pair)
@@ -1157,19 +1148,16 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     # cross terms of each reflected wave with the incident wave (zero for exact eigenmodes of
     # distinct q; they matter near grazing incidence, where the two q approach each other)
     # (isotropic incident media: exactly zero, so skipped; evaluating it would only add rounding.
-    # Grazing incidence on a quadratic sheet (graze_in): skipped too, as the incident wave, its mirror
-    # partner and their fluxes are exact there, and the cross term of the two nearly equal fields is
-    # rounding divided by q_in − q_r: measured, it was the whole error, e.g. verify cases 1e-6 from
-    # grazing went from 1e-11..1e-10 to ~1e-15. For biaxial media it stays: without it their float64
-    # sums get 10x worse.)
-    for w in waves[:2] if not iso_in else ():
+    # A mirror partner that took its grazing flux from the sheet's slope: skipped too, as the two
+    # fluxes are consistent there, and the cross term of the two nearly equal fields is rounding
+    # divided by q_in − q_r: measured, it was the whole error, e.g. verify cases 1e-6 from grazing
+    # went from 1e-11..1e-10 to ~1e-15. Elsewhere it stays: dropped on every lane, the float64 sums
+    # of biaxial media got 10x worse.)
+    for sg, w in zip((+1, -1), waves[:2] if not iso_in else ()):
         w.incident_cross = []
         use = w.propagating & ~_as_bool(incident.isotropic, w.propagating)
-        if graze_in is not None:  # the mirror partner's only (the other sheet's stays)
-            partner = (w.slot == "fast") == (mode > 0) if isinstance(mode, int) else (
-                (mode > 0) if w.slot == "fast" else (mode < 0))
-            if partner is not False:
-                use = use & ~(graze_in & partner) if partner is not True else use & ~graze_in
+        if sg in partner:
+            use = use & ~partner[sg]
         for E, H in zip(E_inc, H_inc):
             Xi = cm.cross_flux(w.E, w.H, E, H, N)
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
@@ -1428,9 +1416,7 @@ def _energy_defect(sol: Solution):
 
 def _gather64(P64, x, idx):
     """Lanes ``idx`` of a float32 (or width-1) array, as float64."""
-    if isinstance(x, (int, float)):
-        return P64.Float(x)
-    if dr.width(x) == 1:
+    if isinstance(x, (int, float)) or dr.width(x) == 1:
         return P64.Float(x)
     return P64.Float(dr.gather(type(x), x, idx))
 
