@@ -1246,6 +1246,15 @@ CASE_SETS = [SNELL, TIR, BREWSTER, BIREF_NORMAL, BIREF_OBLIQUE, EXIT, ENERGY, FI
              CRITICAL, PROTOCOL]
 
 
+def case_set_requests(n_set: int, cfg: "Config"):
+    """The requests of case set ``CASE_SETS[n_set]`` as the suite sends them: (requests, data) per
+    chunk, each chunk built from its own seed ``[cfg.seed, n_set, chunk]``."""
+    cs = CASE_SETS[n_set]
+    for chunk in range(cs.chunks(cfg) if cs.chunks else 1):
+        rng = np.random.default_rng([cfg.seed, n_set, chunk])
+        yield cs.build(rng, cfg, chunk) if cs.chunks else cs.build(rng, cfg)
+
+
 def catalogue() -> list[tuple[CaseSet | None, Check]]:
     """Every check of the suite with its case set (None for the laws checked on every answer)."""
     return [(cs, ch) for cs in CASE_SETS for ch in cs.checks] + [(None, ch) for ch in UNIVERSAL]
@@ -1287,15 +1296,9 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
         if not wanted and not any_universal:
             continue
         outcomes = {ch.id: None for ch in wanted}
-        n_chunks = cs.chunks(cfg) if cs.chunks else 1
         t0 = time.perf_counter()
         n_req = 0
-        for chunk in range(n_chunks):
-            rng = np.random.default_rng([cfg.seed, n_set, chunk])
-            if cs.chunks:
-                reqs, data = cs.build(rng, cfg, chunk)
-            else:
-                reqs, data = cs.build(rng, cfg)
+        for reqs, data in case_set_requests(n_set, cfg):
             n_req += len(reqs)
             try:
                 resp = session.solve(reqs)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -53,7 +54,7 @@ def solve_np(P, n_inc, R_inc, n_trn, R_trn, s, mode=None, stokes=(1.0, 0.0, 0.0,
     """Solve for arrays; returns (sol, powers[4, m] as NumPy, total as NumPy).
 
     ``checked``: through ``interface.solve_checked`` (lanes failing the energy check re-solved in
-    float64); ``sol`` is then a dict with ``valid`` and ``incident_ray`` only.
+    float64); ``sol`` then carries ``valid`` and ``incident_ray`` only.
     """
     import drjit as dr
 
@@ -69,18 +70,13 @@ def solve_np(P, n_inc, R_inc, n_trn, R_trn, s, mode=None, stokes=(1.0, 0.0, 0.0,
         ps, valid, ray = lm.solve_checked(P, A, B, N, lanes(P, s), mode=mode, report=report, **kw,
                                           outputs=lambda so: ([lm.power(so, w, st) for w in so.waves],
                                                               so.valid, so.incident_ray))
-        sol = _Checked(valid=valid, incident_ray=ray)
+        sol = SimpleNamespace(valid=valid, incident_ray=ray)
     else:
         sol = lm.solve(P, A, B, N, lanes(P, s), mode=mode, **kw)
         ps = [lm.power(sol, w, st) for w in sol.waves]
     dr.eval(ps)
     pw = np.array([np.asarray(p) for p in ps])
     return sol, pw, pw.sum(0)
-
-
-class _Checked:
-    def __init__(self, **kw):
-        self.__dict__.update(kw)
 
 
 def near_axis_directions(axis, angles, rng):

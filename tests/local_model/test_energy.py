@@ -157,7 +157,7 @@ def test_checked_lanes_are_the_float64_solution():
     Rb64 = np.array([orth(r32(R)) for R in Rb[i]])
     eta = lambda n: tuple(float(np.float32(1.0) / (np.float32(x) * np.float32(x))) for x in n)  # noqa: E731
     n32 = tuple(float(np.float32(e) ** -0.5) for e in eta(CALCITE_589))
-    _, p64, tot64 = solve_np(P64, n32, Ra64, n32, Rb64, r32(s[i]), mode=-1)
+    _, p64, _ = solve_np(P64, n32, Ra64, n32, Rb64, r32(s[i]), mode=-1)
     np.testing.assert_allclose(pc[:, i], p64, atol=1e-6)
     assert np.max(np.abs(pc[:, i].sum(0) - 1)) < 1e-6
     np.testing.assert_array_equal(pc[:, ~changed], p32[:, ~changed])

@@ -112,21 +112,15 @@ def test_energy_regressions_through_the_protocol():
     from crystalbox.verify import numerical as nm
     from crystalbox.verify import server
 
-    cfg = nm.Config()
-    n_set = nm.CASE_SETS.index(nm.ENERGY)
-    byid = {}
-    for chunk in range(nm.energy_chunks(cfg)):
-        reqs, _ = nm.build_energy(np.random.default_rng([cfg.seed, n_set, chunk]), cfg, chunk)
-        byid.update({r["id"]: r for r in reqs})
+    byid = {r["id"]: r for reqs, _ in nm.case_set_requests(nm.CASE_SETS.index(nm.ENERGY), nm.Config())
+            for r in reqs}
     for rid, what in ENERGY_REGRESSIONS.items():
         req = byid[rid]
         ans = server.solve_request(req)
         tot = sum(w["power"] for w in ans["waves"])
         assert abs(tot - 1) <= 1e-12, (rid, what, tot - 1)
         for w in ans["waves"]:
-            med = server.parse_medium(req["media"]["incident" if w["kind"] == "reflected" else "transmitted"],
-                                      "medium")
-            eps = sum(n ** 2 * np.outer(a, a) for n, a in zip(med["n"], np.asarray(med["axes"], float)))
+            eps = cf.epsilon_of(req["media"]["incident" if w["kind"] == "reflected" else "transmitted"])
             C = np.array([[complex(*x) for x in row] for row in w["coherency"]])
-            r = cf.eigenwave_residual(np.asarray(eps), w["n"], np.array(w["wave_normal"]), C)
+            r = cf.eigenwave_residual(eps, w["n"], np.array(w["wave_normal"]), C)
             assert r <= 1e-12, (rid, what, w["kind"], w["mode"], r)
