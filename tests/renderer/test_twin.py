@@ -26,6 +26,8 @@ from renderer_scenes import box_with_crystal
 
 
 def _blocks_t(D, b=6, mask=None):
+    """Student t of the mean of D over each b x b block (inside ``mask``), and the two-sided
+    0.1 % Bonferroni bound for the largest |t| of that many blocks (t with b*b - 1 degrees of freedom)."""
     t = []
     H, W = D.shape
     for i in range(0, H - b + 1, b):
@@ -35,7 +37,7 @@ def _blocks_t(D, b=6, mask=None):
             d = D[i:i + b, j:j + b].ravel()
             s = d.std(ddof=1)
             t.append(d.mean() / (s / np.sqrt(d.size)) if s > 0 else 0.0)
-    return np.asarray(t)
+    return np.asarray(t), stats.t.ppf(1 - 0.001 / (2 * max(len(t), 1)), df=b * b - 1)
 
 
 def _rhomb(edges, material="calcite"):
@@ -130,8 +132,7 @@ def test_identical_twin_is_invisible():
     assert meta_s["paths_lost"] <= 1e-4 * n_paths, meta_s["paths_lost"]
     assert meta_s["paths_truncated_at_max_depth"] <= 1e-3 * n_paths
     D = img_s[..., 3] - img_w[..., 3]
-    t = _blocks_t(D)
-    bound = stats.t.ppf(1 - 0.001 / (2 * len(t)), df=35)
+    t, bound = _blocks_t(D)
     print(f"identical twin: max |t| = {np.max(np.abs(t)):.2f} over {len(t)} blocks "
           f"(bound {bound:.2f}); mean difference {D.mean():.3g} of {img_w[..., 3].mean():.3g}")
     assert np.max(np.abs(t)) < bound
@@ -170,8 +171,7 @@ def test_turned_twin_changes_only_what_is_seen_through_it():
             inside |= hull.find_simplex(centres + [dx, dy]) >= 0
     inside = inside.reshape(H, W)
     D = img_s[..., 3] - img_w[..., 3]
-    t_out = _blocks_t(D, mask=~inside)
-    bound = stats.t.ppf(1 - 0.001 / (2 * len(t_out)), df=35)
+    t_out, bound = _blocks_t(D, mask=~inside)
     # the noise of a difference, from a second render of the untwinned rhomb: inside the
     # silhouette the twinned image must differ far beyond it (a shifted random texture
     # averages out over blocks, so per-pixel mean squares are compared)
@@ -295,8 +295,7 @@ def test_touching_crystals_vanish_in_a_furnace(second):
     assert meta["paths_truncated_at_max_depth"] <= 10
     assert meta["paths_lost"] <= 1e-4 * n
     D = img[..., 3] - ref[..., 3]
-    t = _blocks_t(D)
-    bound = stats.t.ppf(1 - 0.001 / (2 * len(t)), df=35)
+    t, bound = _blocks_t(D)
     print(f"furnace calcite+{second}: max |t| {np.max(np.abs(t)):.2f} (bound {bound:.2f}), "
           f"mean ratio {img[..., 3].mean() / ref[..., 3].mean():.5f}")
     assert np.max(np.abs(t)) < bound
