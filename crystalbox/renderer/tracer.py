@@ -101,6 +101,24 @@ def _sorted_medium(medium, wl_ref=589.3):
     return perm, axes
 
 
+def _mueller_product(M, X, pol: bool):
+    """M X for 4x4 Mueller matrices as lists of rows, skipping the entries of X that are zero (None
+    or a literal 0.0); without polarization only the [0][0] entry. An entry with no term is None."""
+    out = [[None] * 4 for _ in range(4)]
+    n = 4 if pol else 1
+    for r in range(n):
+        for c in range(n):
+            acc = None
+            for k in range(n):
+                x = X[k][c]
+                if x is None or (isinstance(x, float) and x == 0.0):
+                    continue
+                t = M[r][k] * x
+                acc = t if acc is None else acc + t
+            out[r][c] = acc
+    return out
+
+
 def _gather(T, x, ids):
     """Gather lanes ``ids`` of a flat or nested (vector, spectrum) Dr.Jit array."""
     import drjit as dr
@@ -484,17 +502,10 @@ class Tracer:
              [tm * s2, (tp - g) * c2 * s2, tp * s2 * s2 + g * c2 * c2, 0.0],
              [0.0, 0.0, 0.0, mi.Float(g)]]
         pol = self.settings.polarization
-        for r in range(4):
-            for c in range(4):
-                if not pol and (r > 0 or c > 0):
-                    continue
-                acc = None
-                for kk in range(4):
-                    if (not pol and kk > 0) or (isinstance(X[kk][c], float) and X[kk][c] == 0.0):
-                        continue
-                    t = M[r][kk] * X[kk][c]
-                    acc = t if acc is None else acc + t
-                dr.scatter(st["M"][r][c], acc if acc is not None else mi.Float(0.0), ids)
+        MX = _mueller_product(M, X, pol)
+        for r in range(4 if pol else 1):
+            for c in range(4 if pol else 1):
+                dr.scatter(st["M"][r][c], MX[r][c] if MX[r][c] is not None else mi.Float(0.0), ids)
         eps = 2e-5 * (1.0 + dr.max(dr.abs(pos)))
         _scatter(st["o"], pos + d * eps, ids)
         # a polarizer sits in the ambient medium; one met inside a crystal is a scene error
@@ -598,20 +609,11 @@ class Tracer:
         for j, (side, slot) in enumerate(cands):
             sel = chosen == j
             inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
-            Xj = X[j]
-            # M X_j (entries None are zero)
+            MX = _mueller_product(M, X[j], pol)
             for r in range(4):
                 for c in range(4):
-                    if not pol and (r > 0 or c > 0):
-                        continue
-                    acc_rc = None
-                    for k in range(4):
-                        if Xj[k][c] is None or (not pol and k > 0):
-                            continue
-                        t = M[r][k] * Xj[k][c]
-                        acc_rc = t if acc_rc is None else acc_rc + t
-                    if acc_rc is not None:
-                        newM[r][c] = dr.select(sel, acc_rc * inv, newM[r][c])
+                    if MX[r][c] is not None:
+                        newM[r][c] = dr.select(sel, MX[r][c] * inv, newM[r][c])
             wave = sol.wave(side, slot or "fast")
             wdir = v3(wave.ray) if slot is not None else v3(wave.wave_normal)
             new_dir = dr.select(sel, wdir, new_dir)
