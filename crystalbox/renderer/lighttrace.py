@@ -59,6 +59,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import UserError
+from .world import lamp_rectangle
 
 CHUNK_RAYS = 1 << 21
 
@@ -178,15 +179,7 @@ def bench_from_scene(scene, *, resolution=None) -> Bench:
                 f"{fld}.spectrum")
         if lamp.cone_half_angle_deg < 90.0:
             bad("area lamps with a limited cone are not traced (Lambertian only)", f"{fld}.cone_half_angle_deg")
-        n = np.asarray(lamp.direction, float)
-        n = n / np.linalg.norm(n)
-        ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        u = np.cross(ref, n)
-        u /= np.linalg.norm(u)
-        v = np.cross(n, u)
-        w, h = lamp.size_mm
-        origin = np.asarray(lamp.position_mm, float) - u * w / 2 - v * h / 2
-        lamps.append((origin, u * w, v * h, n, float(lamp.scale)))
+        lamps.append((*lamp_rectangle(lamp), float(lamp.scale)))
     if not lamps:
         bad("a bench needs a lamp (kind = \"area\")", "lamps")
     filt = scene.filters[0]

@@ -37,6 +37,19 @@ import numpy as np
 
 from ..errors import UserError
 
+
+def trapezoid_weights(wavelengths_nm) -> np.ndarray:
+    """Trapezoid-rule weights (nm) of a sorted wavelength grid (they sum to its span); one
+    wavelength gets weight 1."""
+    wl = np.asarray(wavelengths_nm, float)
+    if len(wl) == 1:
+        return np.ones(1)
+    d = np.diff(wl)
+    w = np.zeros_like(wl)
+    w[:-1] += d / 2
+    w[1:] += d / 2
+    return w
+
 LANES = 4
 
 #: XYZ -> linear sRGB (BT.709 primaries, D65 white), IEC 61966-2-1.
@@ -100,14 +113,7 @@ class SpectralSettings:
 
     def fixed_weights(self) -> np.ndarray:
         """Trapezoid-rule weights c_k (nm) of the fixed set; they sum to hi - lo."""
-        wl = self.fixed_wavelengths()
-        if len(wl) == 1:
-            return np.array([1.0])
-        d = np.diff(wl)
-        c = np.zeros_like(wl)
-        c[:-1] += d / 2
-        c[1:] += d / 2
-        return c
+        return trapezoid_weights(self.fixed_wavelengths())
 
     def channel_names(self) -> tuple[str, str, str]:
         return ("R", "G", "B")

@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
+from .spectral import trapezoid_weights
 
 #: lanes (directions × wavelengths) solved in one Dr.Jit pass (bounds memory)
 CHUNK_LANES = 1 << 18
@@ -280,17 +281,6 @@ def cmfs(wavelengths_nm) -> np.ndarray:
     wl = np.asarray(wavelengths_nm, float)
     return np.stack([np.interp(wl, np.asarray(c.wavelengths, float), np.asarray(c.values[:, j], float),
                                left=0.0, right=0.0) for j in range(3)], -1)
-
-
-def trapezoid_weights(wavelengths_nm) -> np.ndarray:
-    wl = np.asarray(wavelengths_nm, float)
-    if len(wl) == 1:
-        return np.ones(1)
-    dw = np.diff(wl)
-    w = np.zeros_like(wl)
-    w[:-1] += dw / 2
-    w[1:] += dw / 2
-    return w
 
 
 def spectra_to_xyz(T: np.ndarray, wavelengths_nm, illuminant: str = "D65") -> np.ndarray:

@@ -542,19 +542,24 @@ def _lamp_surface(lamp, where) -> Surface:
     if lamp.polarization != "unpolarized":
         raise UserError("polarized lamps are not rendered yet; put a polarizer in front of an "
                         "unpolarized lamp", file=where, field=f"{fld}.polarization")
+    origin, eu, ev, _ = lamp_rectangle(lamp)
+    if isinstance(lamp.spectrum, str):
+        if lamp.spectrum not in ("E", "D65"):
+            raise UserError(f"lamp spectrum {lamp.spectrum!r} is not rendered yet (E, D65 or an "
+                            "RGB triple are)", file=where, field=f"{fld}.spectrum")
+        return Surface(lamp.name, origin, eu, ev, scale=float(lamp.scale), spectrum=lamp.spectrum)
+    return Surface(lamp.name, origin, eu, ev, rgb=tuple(lamp.spectrum), scale=float(lamp.scale))
+
+
+def lamp_rectangle(lamp):
+    """An area lamp's rectangle: (corner, edge u, edge v, unit normal n), centred on its position,
+    sized ``size_mm`` and facing ``direction`` (u x v along n: it emits along the lamp's direction)."""
     n = np.asarray(lamp.direction, float)
     n = n / np.linalg.norm(n)
     ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(ref, n)
     u /= np.linalg.norm(u)
-    v = np.cross(n, u)  # u x v = n: emits along the lamp's direction
+    v = np.cross(n, u)
     w, h = lamp.size_mm
     origin = np.asarray(lamp.position_mm, float) - u * w / 2 - v * h / 2
-    if isinstance(lamp.spectrum, str):
-        if lamp.spectrum not in ("E", "D65"):
-            raise UserError(f"lamp spectrum {lamp.spectrum!r} is not rendered yet (E, D65 or an "
-                            "RGB triple are)", file=where, field=f"{fld}.spectrum")
-        return Surface(lamp.name, origin, u * w, v * h, scale=float(lamp.scale),
-                       spectrum=lamp.spectrum)
-    return Surface(lamp.name, origin, u * w, v * h, rgb=tuple(lamp.spectrum),
-                   scale=float(lamp.scale))
+    return origin, u * w, v * h, n
