@@ -32,6 +32,10 @@ def staged_output_dir(out_dir: Path, *, prefix: str, replace: bool):
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=out_dir.parent))
     try:
         yield tmp
+        if out_dir.exists() and not out_dir.is_dir():
+            from .errors import UserError
+
+            raise UserError("output exists and is not a directory", file=str(out_dir))
         if out_dir.exists() and replace:
             shutil.rmtree(out_dir)
         if out_dir.exists():

@@ -71,9 +71,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -723,12 +720,10 @@ def project_points(camera: SimCamera, points_world) -> np.ndarray:
 def write_shots(shots: dict, out_dir, *, scene_file: str | None = None) -> dict:
     """Write ``white.dng``, ``bare.dng`` (and ``crystal.dng``) and ``truth.json`` into
     ``out_dir`` atomically (a temporary directory renamed into place at the end)."""
+    from ..paths import staged_output_dir
     from .rawio import sha256_file, write_dng
 
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out_dir.parent))
-    try:
+    with staged_output_dir(Path(out_dir), prefix=".simulate-", replace=False) as tmp:
         st: PhotoSettings = shots["settings"]
         truth = json.loads(json.dumps(shots["truth"]))
         for name in ("white", "bare", "crystal"):
@@ -745,15 +740,4 @@ def write_shots(shots: dict, out_dir, *, scene_file: str | None = None) -> dict:
             truth["scene_file"] = str(scene_file)
             truth["scene_sha256"] = sha256_file(scene_file)
         (tmp / "truth.json").write_text(json.dumps(truth, indent=1))
-        if out_dir.exists():
-            if not out_dir.is_dir():
-                raise UserError("output exists and is not a directory", file=str(out_dir))
-            for p in tmp.iterdir():
-                os.replace(p, out_dir / p.name)
-            tmp.rmdir()
-        else:
-            os.replace(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return truth
