@@ -24,14 +24,18 @@ def drjit():
     return dr
 
 
-@lru_cache(maxsize=None)
 def mitsuba(variant: str = DEFAULT_VARIANT):
-    """Import Mitsuba with ``variant`` set (LLVM variants check libLLVM first)."""
+    """Import Mitsuba with ``variant`` set (LLVM variants check libLLVM first).
+
+    The variant is Mitsuba's global state, so it is set on every call where it differs (a cached
+    module would keep whatever variant another caller chose last: a scalar_rgb scene check followed
+    by an LLVM render then failed with "Broadcast from type mitsuba.Mesh to mitsuba.Shape")."""
     if variant.startswith("llvm"):
         _llvm.require()
     import mitsuba as mi
 
-    mi.set_variant(variant)
+    if mi.variant() != variant:
+        mi.set_variant(variant)
     return mi
 
 
