@@ -61,3 +61,33 @@ def zoom_on_crystal(rs, zoom: float):
     rs.camera = Camera(W, H, cam.fx * zoom, cam.fy * zoom, W / 2 - zoom * (u0 - cam.cx),
                        H / 2 - zoom * (v0 - cam.cy), cam.rotation, cam.position, kind=cam.kind)
     return rs
+
+
+def xcorr_peaks(image, reference, n: int, exclude_px: float = 5.0):
+    """Cross-correlation of two square images (means removed, ``image`` against ``reference``,
+    fftshifted so zero shift is the centre) and its ``n`` highest peaks, each found outside
+    ``exclude_px`` of the earlier ones. Returns (xc, peaks as index tuples, peaks refined to
+    sub-pixel (x, y) by a parabola through the neighbours along each axis)."""
+    a = image - image.mean()
+    b = reference - reference.mean()
+    xc = np.fft.fftshift(np.real(np.fft.ifft2(np.fft.fft2(a) * np.conj(np.fft.fft2(b)))))
+    masked = xc.copy()
+    yy, xx = np.mgrid[:xc.shape[0], :xc.shape[1]]
+    peaks = []
+    for _ in range(n):
+        p = np.unravel_index(np.argmax(masked), xc.shape)
+        peaks.append(p)
+        masked[(yy - p[0]) ** 2 + (xx - p[1]) ** 2 < exclude_px ** 2] = -np.inf
+
+    def refine(p):
+        out = []
+        for ax in (1, 0):
+            f = []
+            for dlt in (-1, 0, 1):
+                q = list(p)
+                q[ax] += dlt
+                f.append(xc[tuple(q)])
+            out.append(p[ax] + 0.5 * (f[0] - f[2]) / (f[0] - 2 * f[1] + f[2]))
+        return np.array(out)
+
+    return xc, peaks, [refine(p) for p in peaks]

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from renderer_scenes import xcorr_peaks
 
 
 @pytest.mark.slow
@@ -47,17 +48,10 @@ def test_texture_doubling_matches_walk_off():
     with_crystal, _ = render(RenderScene([Crystal("rhomb", V, tris, calcite)], [floor], cam),
                              st, spp=16, seed=1)
     bare, _ = render(RenderScene([], [floor], cam), st, spp=4, seed=2)
-    a = with_crystal[..., 3] - with_crystal[..., 3].mean()
-    b = bare[..., 3] - bare[..., 3].mean()
-    xc = np.real(np.fft.ifft2(np.fft.fft2(a) * np.conj(np.fft.fft2(b))))
-    xc = np.fft.fftshift(xc)
-    p1 = np.unravel_index(np.argmax(xc), xc.shape)
-    masked = xc.copy()
-    yy, xx = np.mgrid[:W, :W]
-    masked[(yy - p1[0]) ** 2 + (xx - p1[1]) ** 2 < 5 ** 2] = -np.inf
-    p2 = np.unravel_index(np.argmax(masked), xc.shape)
+    # cross-correlation peaks, sub-pixel-refined by a parabola along each axis
+    xc, (p1, p2), (r1, r2) = xcorr_peaks(with_crystal[..., 3], bare[..., 3], 2)
     # the two peaks are the two images: similar heights (each about half the light)
-    assert masked[p2] > 0.5 * xc[p1]
+    assert xc[p2] > 0.5 * xc[p1]
     sep_px = np.array([p2[1] - p1[1], p2[0] - p1[0]], float)  # (x, y) in pixels
     # prediction at 589.3 nm
     n_o, _, n_e = (float(x) for x in load_material("calcite").principal_indices(589.3))
@@ -66,21 +60,7 @@ def test_texture_doubling_matches_walk_off():
     d_mm = h * math.tan(walk)
     px_per_mm = cam.fx / 1500.0
     predicted = d_mm * px_per_mm
-    # cross-correlation peaks are sub-pixel-refined by a parabola along each axis
-    def refine(p):
-        out = []
-        for ax in (1, 0):
-            q = list(p)
-            f = []
-            for dlt in (-1, 0, 1):
-                q2 = list(p)
-                q2[ax] += dlt
-                f.append(xc[tuple(q2)])
-            off = 0.5 * (f[0] - f[2]) / (f[0] - 2 * f[1] + f[2])
-            out.append(p[ax] + off)
-        return np.array(out)
-
-    sep = refine(p2) - refine(p1)
+    sep = r2 - r1
     print(f"doubling: measured {np.linalg.norm(sep):.3f} px, predicted {predicted:.3f} px "
           f"(h = {h:.3f} mm, walk-off {math.degrees(walk):.3f} deg, d = {d_mm:.3f} mm)")
     assert abs(np.linalg.norm(sep) / predicted - 1) < 0.05, (sep, predicted, sep_px)

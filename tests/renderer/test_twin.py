@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from renderer_scenes import box_with_crystal
+from renderer_scenes import box_with_crystal, xcorr_peaks
 
 
 def _blocks_t(D, b=6, mask=None):
@@ -221,29 +221,8 @@ def test_crossed_twin_swaps_o_and_e_images():
     st = _settings(8)
     img, meta = render(RenderScene([lower, upper], [floor], cam), st, spp=16, seed=1)
     bare, _ = render(RenderScene([], [floor], cam), st, spp=4, seed=2)
-    a = img[..., 3] - img[..., 3].mean()
-    b = bare[..., 3] - bare[..., 3].mean()
-    xc = np.fft.fftshift(np.real(np.fft.ifft2(np.fft.fft2(a) * np.conj(np.fft.fft2(b)))))
-    p1 = np.unravel_index(np.argmax(xc), xc.shape)
-    masked = xc.copy()
-    yy, xx = np.mgrid[:W, :W]
-    masked[(yy - p1[0]) ** 2 + (xx - p1[1]) ** 2 < 5 ** 2] = -np.inf
-    p2 = np.unravel_index(np.argmax(masked), xc.shape)
-    masked[(yy - p2[0]) ** 2 + (xx - p2[1]) ** 2 < 5 ** 2] = -np.inf
-    p3 = np.unravel_index(np.argmax(masked), xc.shape)
-
-    def refine(p):
-        out = []
-        for ax in (1, 0):
-            f = []
-            for dlt in (-1, 0, 1):
-                q = list(p)
-                q[ax] += dlt
-                f.append(xc[tuple(q)])
-            out.append(p[ax] + 0.5 * (f[0] - f[2]) / (f[0] - 2 * f[1] + f[2]))
-        return np.array(out)
-
-    sep = refine(p2) - refine(p1)
+    xc, (p1, p2, p3), (r1, r2, _) = xcorr_peaks(img[..., 3], bare[..., 3], 3)
+    sep = r2 - r1
     # prediction (589.3 nm): each half walks the e-wave off by (h/2) tan w along its own
     # optic axis' projection; image x = world x, image y = -world y
     n_o, _, n_e = (float(x) for x in load_material("calcite").principal_indices(589.3))
@@ -257,11 +236,11 @@ def test_crossed_twin_swaps_o_and_e_images():
     err = min(np.linalg.norm(sep - pred), np.linalg.norm(sep + pred))
     untwinned = h * math.tan(walk) * px_per_mm
     print(f"crossed twin: separation {sep} px, predicted +-{pred} px (|d| {np.linalg.norm(pred):.2f}"
-          f" px; untwinned {untwinned:.2f} px); third peak {masked[p3] / xc[p1]:.2f} of the first")
+          f" px; untwinned {untwinned:.2f} px); third peak {xc[p3] / xc[p1]:.2f} of the first")
     assert err < 0.05 * np.linalg.norm(pred), (sep, pred)
     # two images of about equal weight, and no third (the o->o and e->e couplings vanish)
     assert xc[p2] > 0.5 * xc[p1]
-    assert masked[p3] < 0.25 * xc[p1]
+    assert xc[p3] < 0.25 * xc[p1]
     assert meta["paths_lost"] == 0
 
 
