@@ -63,18 +63,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from .spectral import trapezoid_weights
+from .output import srgb_encode
+from .spectral import XYZ_TO_SRGB, trapezoid_weights
 
 #: lanes (directions × wavelengths) solved in one Dr.Jit pass (bounds memory)
 CHUNK_LANES = 1 << 18
-
-#: XYZ -> linear sRGB (BT.709 primaries, D65 white), IEC 61966-2-1
-XYZ_TO_SRGB = np.array([
-    [3.2404542, -1.5371385, -0.4985314],
-    [-0.9692660, 1.8760108, 0.0415560],
-    [0.0556434, -0.2040259, 1.0572252],
-])
-
 
 # ----------------------------------------------------------------------------- stack
 
@@ -301,9 +294,7 @@ def xyz_to_linear_srgb(XYZ: np.ndarray) -> np.ndarray:
 
 def encode_srgb(rgb: np.ndarray) -> np.ndarray:
     """Linear sRGB -> 8-bit display values (IEC 61966-2-1 transfer function, clipped)."""
-    x = np.clip(rgb, 0.0, 1.0)
-    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.round(255 * y).astype(np.uint8)
+    return np.round(255 * srgb_encode(rgb)).astype(np.uint8)
 
 
 # ----------------------------------------------------------------------------- conoscope
