@@ -90,12 +90,20 @@ class Settings:
     #: Newton steps on the sheet function for biaxial evanescent roots (float64: they take the roots
     #: from ~200 ulp to a few; float32 shows no gain, and they cost ~15 % of a biaxial solve)
     evanescent_polish: int = 2
+    #: float64: the normal flux an evanescent wave's computed field carries (its own, and its cross
+    #: terms with the propagating wave of its side and with the incident wave) is counted in that
+    #: propagating wave's power. For exact eigenmodes these terms vanish; for computed ones they are
+    #: the rounding of the field (eps over the pair's conditioning, ~1e-13 of |S| near a cut-off),
+    #: which the amplitudes of the boundary solve already contain: dropping them left the sum off
+    #: by up to 3e-12 where the incident flux was small. float32 keeps them out, so that
+    #: solve_checked's energy check still sees an inaccurate evanescent field.
+    evanescent_terms: bool = True
 
     @staticmethod
     def for_precision(P) -> "Settings":
         if P.name == "float32":
             return Settings(newton_iterations=6, split_iterations=2, complex_newton_iterations=10,
-                            evanescent_polish=0)
+                            evanescent_polish=0, evanescent_terms=False)
         return Settings()
 
 
@@ -193,6 +201,12 @@ class Wave:
     amplitudes: list = field(default_factory=list)  # one C per incident basis state
     power_cross: object = None  # the pair's cross flux coefficient (shared half-half)
     incident_cross: list = field(default_factory=list)  # reflected waves: cross flux with each incident state
+    #: share of the pair's cross term this wave carries: ½ where both propagate, 1 where it takes the
+    #: evanescent partner's terms (Settings.evanescent_terms), 0 otherwise
+    cross_weight: object = 0.5
+    #: the evanescent partner's own normal flux (signed, towards this side) and its incident cross
+    #: terms, where this wave takes them (Settings.evanescent_terms), else None
+    absorbed: tuple = None
 
 
 @dataclass
@@ -531,7 +545,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
             d_ok = dr.abs(dq) > (1e-8 if _is_f64(q) else 1e-4) * (dr.abs(q) + dr.abs(q_known) + 1e-3)
             dG = dr.select(d_ok, (dF - G) / dr.select(d_ok, dq, 1), curv)
             # a measured slope of the wrong sign (G not monotone) gives 0: bisect below
-            dG = dr.select(dG > 0.1 * curv, dG, dr.select(d_ok, 0, curv))
+            dG = dr.select(dG > 1e-3 * curv, dG, dr.select(d_ok, 0, curv))
             F = dr.select(mask, G, F)
             dF = dr.select(mask, dG, dF)
         below = F < 0  # inside the sheet
@@ -950,6 +964,19 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
                        sl.propagating & _as_bool(sl.resolved, pick) & (sl.sheet == -1))
         sig = dr.select(pick, P.Float(1.0), P.Float(-1.0))
     ok = ok & _as_bool(res_in, ok)
+    # not where the other reflected wave's ray grazes too: its Poynting flux and its cross term with
+    # the incident wave carry the fields' rounding (~eps / ray-cos), which only the fields' own
+    # fluxes balance (measured: (1.3, 1.4, 1.5) slow wave, incident and fast reflected ray-cos
+    # 6e-4, the slow partner's 1e-2: 1.1e-12 with the slopes, 4e-16 without)
+    if isinstance(mode, int):
+        w_o = part[-mode]
+        o_ray = w_o.ray[0] * N[0] + w_o.ray[1] * N[1] + w_o.ray[2] * N[2]
+    else:
+        o_ray = cm.dot(cm.vselect(mode > 0, part[-1].ray, part[+1].ray), N)
+        w_o = None
+    o_prop = part[-mode].propagating if w_o is not None else dr.select(mode > 0, part[-1].propagating,
+                                                                         part[+1].propagating)
+    ok = ok & ~(o_prop & (dr.abs(o_ray) < GRAZING_RAY_COS))
     if incident.uniaxial:
         verts = {sg: qs[sg][3] for sg in (+1, -1)}
         vin = verts[mode] if isinstance(mode, int) else tuple(
@@ -1162,11 +1189,61 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             Xi = cm.cross_flux(w.E, w.H, E, H, N)
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
 
+    if settings.evanescent_terms:
+        _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc, N, partner)
+
     tir = ~(waves[2].propagating | waves[3].propagating)
     return Solution(waves=waves, incident_flux=inc_flux, incident_ray=cm.normalize(S_inc),
                     valid=inc_normal_flux < 0, incident_k=k_in, incident_E=E_inc,
                     basis_e1=b1, basis_e2=b2, s_direction=u_ref, total_internal_reflection=tir,
                     normal=N, incident_isotropic=iso_in)
+
+
+def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc, N, partner):
+    """Where one wave of a side propagates and the other is evanescent, the propagating one takes the
+    evanescent wave's normal-flux terms: its own flux, the pair's whole cross term and (reflected
+    side) its cross terms with the incident wave (see Settings.evanescent_terms). Not where the
+    incident wave and its mirror partner took their fluxes from the sheet's slope: those are not
+    the Poynting fluxes of the computed fields, with which these terms are consistent."""
+    slope = None
+    for m in partner.values():
+        slope = m if slope is None else slope | m
+    for side_idx, med in ((0, incident), (1, transmitted)):
+        if med.isotropic is True:
+            continue
+        sgn = 1.0 if side_idx == 0 else -1.0
+        pair = waves[2 * side_idx:2 * side_idx + 2]
+        Xc = cm.cross_flux(pair[0].E, pair[0].H, pair[1].E, pair[1].H, N)
+        for j in range(2):
+            w, o = pair[j], pair[1 - j]
+            take = w.propagating & ~o.propagating
+            if med.isotropic is not False:
+                take = take & ~med.isotropic
+            if slope is not None:
+                take = take & ~slope
+            own = sgn * cm.dot(cm.poynting(o.E, o.H), N)
+            inc = []
+            if side_idx == 0 and not iso_in:
+                for E, H in zip(E_inc, H_inc):
+                    Xi = cm.cross_flux(o.E, o.H, E, H, N)
+                    inc.append(C(dr.select(take, Xi.re, 0), dr.select(take, Xi.im, 0)))
+            w.absorbed = (dr.select(take, own, 0), inc)
+            w.cross_weight = dr.select(take, 1.0, 0.5)
+            w.power_cross = C(dr.select(take, sgn * Xc.re, w.power_cross.re),
+                              dr.select(take, sgn * Xc.im, w.power_cross.im))
+
+
+def _incident_cross_power(amplitudes, J, crosses):
+    """Re Σ_c (Σ_b a_b J_bc) X_c: the cross terms of a wave with the incident basis states."""
+    acc = None
+    for c, Xc in enumerate(crosses):
+        t = None
+        for b, a in enumerate(amplitudes):
+            u = a * J[b][c]
+            t = u if t is None else t + u
+        u = (t * Xc).re
+        acc = u if acc is None else acc + u
+    return acc
 
 
 def _as_bool(flag, like):
@@ -1212,17 +1289,14 @@ def power(sol: Solution, wave: Wave, stokes=None):
     i = sol.waves.index(wave)
     other = sol.waves[i ^ 1]
     cross = _quad(sol.waves[i & ~1].amplitudes, J, sol.waves[(i & ~1) + 1].amplitudes)
-    p = p + 0.5 * (cross * wave.power_cross).re / sol.incident_flux
+    p = p + wave.cross_weight * (cross * wave.power_cross).re / sol.incident_flux
     if wave.incident_cross:
-        acc = None
-        for c, Xc in enumerate(wave.incident_cross):
-            t = None
-            for b, a in enumerate(wave.amplitudes):
-                u = a * J[b][c]
-                t = u if t is None else t + u
-            u = (t * Xc).re
-            acc = u if acc is None else acc + u
-        p = p + acc / sol.incident_flux
+        p = p + _incident_cross_power(wave.amplitudes, J, wave.incident_cross) / sol.incident_flux
+    if wave.absorbed is not None:
+        own, inc = wave.absorbed
+        p = p + _quad(other.amplitudes, J, other.amplitudes).re * own / sol.incident_flux
+        if inc:
+            p = p + _incident_cross_power(other.amplitudes, J, inc) / sol.incident_flux
     return dr.select(wave.propagating, p, 0) + 0 * other.flux
 
 

@@ -33,6 +33,21 @@ REGRESSIONS = [
      [[0.8156390361572465, 0.4486565787929585, -0.3652947262174416],
       [0.4869599113723643, -0.1914227883299382, 0.8521897446133757],
       [0.3124148002459181, -0.8729631094231813, -0.3746096664176106]], I3),
+    # (1.3,1.4,1.5) slow wave, TIR: on the reflected side the slow sheet has a local maximum 1e-5
+    # below zero (a near-tangent evanescent pair) before its partner root; Newton on G reached 1e-7 of
+    # the root, measured a true slope under a tenth of the sheet's curvature estimate there, took it
+    # for a wrong-signed one and bisected away (R + T was 1.69: one reflected wave carried flux
+    # towards the interface). Found by a 2^20-case sweep, 2026-12-14.
+    ("biaxial slow -> air, R + T was 1.69", BIAXIAL, AIR, -1,
+     [-0.22543928984203668, 0.9623628029525898, -0.15177273170353436],
+     [[0.7247357590942219, -0.5658420029847551, -0.3931677849828522],
+      [0.5009760742081713, 0.040975071894556736, 0.8644906110272133],
+      [-0.4730550206488572, -0.823494912638467, 0.3131694051108328]], I3),
+    ("biaxial slow -> air, R + T was 1 + 2e-4", BIAXIAL, AIR, -1,
+     [0.8163573095806951, -0.5488004470785837, -0.17994113587647448],
+     [[-0.7716397267577848, 0.15563962648397897, 0.6167239566914025],
+      [-0.533116485353594, -0.6871081291918397, -0.4936286375836816],
+      [0.34692786733469894, -0.7096891752495722, 0.6131739797155287]], I3),
     # crystalbox verify's energy-0004869 (strong biaxial slow wave into a uniaxial crystal): the line
     # crosses the slow sheet four times, the reflected partner lies 1.7e-8 from q_in across a conical
     # point, and a 1e-6 exclusion window around q_in discarded it (R + T was 2.58)
