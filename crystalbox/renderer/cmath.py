@@ -213,17 +213,24 @@ def cross_flux(E1, H1, E2, H2, n):
 # ----------------------------------------------------------------------------- linear solve
 
 
-def solve_complex(A, B):
+def solve_complex(A, B, refine: int = 0):
     """Solve A X = B for square complex ``A`` (list of rows of :class:`C`) and RHS columns ``B``.
 
     Gaussian elimination with partial pivoting, unrolled; every lane solves its
     own system. ``B`` is a list of rows, each a list of right-hand-side entries.
     Returns X in the same layout as B. A vanishing pivot is replaced by a tiny
     value so that no NaN or Inf can appear (the renderer must never see one).
+
+    ``refine``: steps of iterative refinement in working precision (residual B − A X, solved
+    with the same factors). One step makes the solution componentwise backward stable (Skeel
+    1980): each entry of A is then perturbed relative to itself, not to the largest entry of
+    its row, which keeps small entries (fields that vanish at grazing incidence) meaningful.
     """
     n = len(A)
+    A0, B0 = A, B
     A = [list(row) for row in A]
     B = [list(row) for row in B]
+    ops = []  # the elimination, replayed on residuals: ("swap", k, i, mask) / ("sub", i, k, f)
     for k in range(n):
         for i in range(k + 1, n):
             swap = A[i][k].abs2() > A[k][k].abs2()
@@ -233,6 +240,7 @@ def solve_complex(A, B):
             for j in range(len(B[k])):
                 a, b = B[k][j], B[i][j]
                 B[k][j], B[i][j] = cselect(swap, b, a), cselect(swap, a, b)
+            ops.append(("swap", k, i, swap))
         piv = A[k][k]
         tiny = piv.abs2() <= 0
         piv = C(dr.select(tiny, 1e-30, piv.re), piv.im)
@@ -244,12 +252,41 @@ def solve_complex(A, B):
                 A[i][j] = A[i][j] - f * A[k][j]
             for j in range(len(B[i])):
                 B[i][j] = B[i][j] - f * B[k][j]
-    X = [[None] * len(B[0]) for _ in range(n)]
-    for i in reversed(range(n)):
-        inv = C(1 + 0 * A[i][i].re) / A[i][i]
-        for j in range(len(B[0])):
-            acc = B[i][j]
-            for m in range(i + 1, n):
-                acc = acc - A[i][m] * X[m][j]
-            X[i][j] = acc * inv
+            ops.append(("sub", i, k, f))
+    inv_diag = [C(1 + 0 * A[i][i].re) / A[i][i] for i in range(n)]
+
+    def back(Bm):
+        X = [[None] * len(Bm[0]) for _ in range(n)]
+        for i in reversed(range(n)):
+            for j in range(len(Bm[0])):
+                acc = Bm[i][j]
+                for m in range(i + 1, n):
+                    acc = acc - A[i][m] * X[m][j]
+                X[i][j] = acc * inv_diag[i]
+        return X
+
+    X = back(B)
+    m = len(B[0])
+    for _ in range(refine):
+        R = []
+        for r in range(n):
+            row = []
+            for c in range(m):
+                acc = B0[r][c]
+                for j in range(n):
+                    acc = acc - A0[r][j] * X[j][c]
+                row.append(acc)
+            R.append(row)
+        for op in ops:  # the same row swaps and eliminations
+            if op[0] == "swap":
+                _, k, i, swap = op
+                for j in range(m):
+                    a, b = R[k][j], R[i][j]
+                    R[k][j], R[i][j] = cselect(swap, b, a), cselect(swap, a, b)
+            else:
+                _, i, k, f = op
+                for j in range(m):
+                    R[i][j] = R[i][j] - f * R[k][j]
+        dX = back(R)
+        X = [[X[r][c] + dX[r][c] for c in range(m)] for r in range(n)]
     return X

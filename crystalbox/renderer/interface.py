@@ -41,16 +41,21 @@ vacuum wavenumber, so ``|k| = n`` (the phase index) for a propagating wave.
   ``phi = ½ atan2(2 A_uv, A_uu − A_vv)`` on a basis ``u, v`` normal to ``k``,
   ``u`` the s direction); ``E = eta D``, ``H = k × E`` (reduced units). In an
   isotropic medium the pair is exactly (s, p). Evanescent fields are the null
-  vector of ``k k^T − (k·k) I + epsilon`` (complex ``k``).
+  vector of ``k k^T − (k·k) I + epsilon`` (complex ``k``), or closed forms in
+  uniaxial media (``D_o = k × c``, ``D_e = k × D_o``).
 * **Boundary conditions.** Continuity of tangential ``E`` and ``H``: a 4×4
   complex linear system for the two reflected and the two transmitted
   amplitudes, one right-hand side per incident basis state, solved by Gaussian
-  elimination with partial pivoting in every lane.
-* **Powers** are normal energy fluxes ``Re(E × H*) · N`` relative to the
-  incident one. The cross term between the two waves of one side (zero for
+  elimination with partial pivoting in every lane (float64, incidence from a
+  crystal: plus one step of iterative refinement). Each wave enters through its
+  tangential components ψ (:func:`_psi`; closed forms for waves on a sphere).
+* **Powers** are normal energy fluxes ``Re(E × H*) · N`` (from ψ) relative to
+  the incident one. The cross term between the two waves of one side (zero for
   exact eigenmodes of distinct ``q``, by the Lorentz reciprocity argument, but
   not for a degenerate pair whose basis is free) is shared between them, so
-  the reported powers add up to the flux the boundary conditions conserve.
+  the reported powers add up to the flux the boundary conditions conserve
+  (float64: an evanescent wave's terms go to the propagating wave of its side).
+  docs/local-model.md gives the method step by step, with what each step fixed.
 
 API
 ---
@@ -98,12 +103,19 @@ class Settings:
     #: by up to 3e-12 where the incident flux was small. float32 keeps them out, so that
     #: solve_checked's energy check still sees an inaccurate evanescent field.
     evanescent_terms: bool = True
+    #: steps of iterative refinement of the 4x4 boundary solve (cmath.solve_complex). float64: one
+    #: step, which makes the solve componentwise backward stable, so that the fields' small
+    #: tangential components (∝ q at grazing incidence) keep their relative precision: an ordinary
+    #: wave grazing into calcite again (index-matched, every column nearly parallel) went from
+    #: 2e-11 (q = 3e-7) and 1.4e-10 (q = 7e-9) off in the power sum to <= 1.6e-13. float32: no
+    #: measurable gain (its error is the fields'), so none.
+    refine_steps: int = 1
 
     @staticmethod
     def for_precision(P) -> "Settings":
         if P.name == "float32":
             return Settings(newton_iterations=6, split_iterations=2, complex_newton_iterations=10,
-                            evanescent_polish=0, evanescent_terms=False)
+                            evanescent_polish=0, evanescent_terms=False, refine_steps=0)
         return Settings()
 
 
@@ -201,6 +213,7 @@ class Wave:
     amplitudes: list = field(default_factory=list)  # one C per incident basis state
     power_cross: object = None  # the pair's cross flux coefficient (shared half-half)
     incident_cross: list = field(default_factory=list)  # reflected waves: cross flux with each incident state
+    psi: list = None      # tangential components (E·t1, E·t2, H·t1, H·t2), see _psi
     #: share of the pair's cross term this wave carries: ½ where both propagate, 1 where it takes the
     #: evanescent partner's terms (Settings.evanescent_terms), 0 otherwise
     cross_weight: object = 0.5
@@ -816,6 +829,21 @@ def _mode_field_complex(med, k, sigma, u_ref):
     E_iso = s if sigma > 0 else p
     if med.isotropic is True:
         return _cv_normalize(E_iso)
+    if med.uniaxial:
+        # uniaxial: in closed form, D_o = k × c and D_e = k × D_o (complex k), E = η D. The null
+        # vector carries eps over the pair's separation, which vanishes where the ordinary and the
+        # extraordinary evanescent roots approach each other (measured: aragonite -> calcite,
+        # transmitted κ 0.1679 and 0.1674). k × c cannot vanish for an evanescent k (it would need
+        # k_t ∥ c ∥ N, i.e. k_t = 0); the isotropic form stands in where it does.
+        c_ax = cm.cv(med.b1)
+        Do = cm.cv_cross(k, c_ax)
+        De = cm.cv_cross(k, Do)
+        o = _o_sheet(med, sigma)
+        E = _cv_normalize(cm.cv_select(o, Do, cm.cv_tensor_apply(med.eta, med.axes, De)))
+        ok = cm.cv_norm2(Do) > 0
+        if med.isotropic is not False:
+            ok = ok & ~med.isotropic
+        return cm.cv_select(ok, E, _cv_normalize(E_iso))
     # null vector of M = k k^T - (k.k) I + epsilon, from cross products of its rows
     eps_axes = med.axes
     inv = [1.0 / e for e in med.eta]
@@ -851,6 +879,56 @@ def _tangential(E, H, t1, t2):
     return [cm.cv_dot_real(E, t1), cm.cv_dot_real(E, t2), cm.cv_dot_real(H, t1), cm.cv_dot_real(H, t2)]
 
 
+def _spherical(med, sigma, resolved=True):
+    """Bool per lane (or a Python bool): sheet σ is a sphere |k| = n (isotropic media; the ordinary
+    sheet of a uniaxial one, where its polarization is resolved), whose waves have E ⊥ k."""
+    if med.isotropic is True:
+        return True
+    if med.uniaxial:
+        o = _o_sheet(med, sigma) if isinstance(sigma, int) else dr.select(
+            sigma > 0, _o_sheet(med, +1), _o_sheet(med, -1))
+        return o & _as_bool(resolved, o)
+    if med.isotropic is False:
+        return False
+    return med.isotropic
+
+
+def _psi(med, k, q: C, E, H, sphere, t1, t2):
+    """Tangential components (E·t1, E·t2, H·t1, H·t2) of a wave, which the boundary solve and
+    every normal flux use (S·N = Re(E_1 H_2* − E_2 H_1*), as t1 × t2 = N).
+
+    Waves on a sphere |k| = n (``sphere``): from E = α t1 + β p, p = k × t1 / n (k · t1 = 0), in
+    closed form: ψ = (α, β q / n, −n β, α q). Projecting E and H instead leaves E·t2 and H·t2, which
+    vanish with q, only an absolute precision: an E off k by eps then carries a flux error eps / q
+    (an ordinary wave grazing into calcite again, index-matched: 2.6e-11 of the sum at q = 1e-5).
+    ``k``: complex wave vector; the sphere's n is real even for an evanescent wave (k·k = n²).
+    """
+    gen = _tangential(E, H, t1, t2)
+    if sphere is False:
+        return gen
+    n = dr.rsqrt(med.eta[1])
+    inv_n = 1.0 / n
+    p = cm.cv_scale(cm.cv_cross(k, cm.cv(t1)), inv_n)
+    a = cm.cv_dot_real(E, t1)
+    b = cm.cv_dot(E, p)
+    sph = [a, b * q * inv_n, -(b * n), a * q]
+    if sphere is True:
+        return sph
+    return [cm.cselect(sphere, x, y) for x, y in zip(sph, gen)]
+
+
+def _psi_flux(psi):
+    """Re(E_1 H_2* − E_2 H_1*): the normal energy flux of a field with tangential components ψ."""
+    return psi[0].mul_conj(psi[3]).re - psi[1].mul_conj(psi[2]).re
+
+
+def _psi_cross(pa, pb):
+    """X with Re(a conj(b) X) the cross term of the normal flux of a ψa + b ψb."""
+    x = pa[0].mul_conj(pb[3]) - pa[1].mul_conj(pb[2])
+    y = pa[3].mul_conj(pb[0]) - pa[2].mul_conj(pb[1])
+    return x + y
+
+
 def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None):
     k_re = cm.madd(kt, N, q.re)
     k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
@@ -875,6 +953,13 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
         # optic axis E may be a mix of the two sheets' modes, for which the Poynting flux is the one)
         use = _as_bool(resolved, prop) & _grazing(vertex, q.re, cm.norm(k_re))
         flux_n = dr.select(use, _quadratic_flux(k_re, E_r, q.re, vertex), flux_n)
+    t2 = cm.cross(N, u_ref)
+    sphere = _spherical(med, sigma, resolved) if flipped is None else False
+    psi = _psi(med, k, q, E, H, sphere, u_ref, t2)
+    if sphere is not False:
+        # E ⊥ k: the flux q(|α|² + |β|²) from ψ, relative precision as q -> 0
+        flux_n = dr.select(sphere, dr.abs(_psi_flux(psi)), flux_n) if sphere is not True else dr.abs(
+            _psi_flux(psi))
     flux = dr.select(prop, flux_n, 0)
     return Wave(
         side="reflected" if side > 0 else "transmitted",
@@ -891,6 +976,7 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
         sheet=(sigma if flipped is None else dr.select(flipped, -sigma, sigma)),
         D=D_r,
         resolved=resolved,
+        psi=psi,
     )
 
 
@@ -964,6 +1050,10 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
                        sl.propagating & _as_bool(sl.resolved, pick) & (sl.sheet == -1))
         sig = dr.select(pick, P.Float(1.0), P.Float(-1.0))
     ok = ok & _as_bool(res_in, ok)
+    # not on a spherical sheet (ordinary waves): their ψ and fluxes are precise as they stand (_psi)
+    if incident.uniaxial:
+        ok = ok & ~_spherical(incident, mode if isinstance(mode, int) else dr.select(
+            mode > 0, P.Float(1.0), P.Float(-1.0)), res_in)
     # not where the other reflected wave's ray grazes too: its Poynting flux and its cross term with
     # the incident wave carry the fields' rounding (~eps / ray-cos), which only the fields' own
     # fluxes balance (measured: (1.3, 1.4, 1.5) slow wave, incident and fast reflected ray-cos
@@ -1012,7 +1102,7 @@ def _quadratic_flux(k, E, q, vertex, delta=None):
     return cm.norm2(cm.cross(k, E)) * curv * d
 
 
-def _join_unresolved_pair(med, N, wf: Wave, ws: Wave):
+def _join_unresolved_pair(med, N, t1, wf: Wave, ws: Wave):
     """Near a degeneracy the eigenvector angle of each wave is rounding noise, and two waves
     computed independently may come out with the same polarization (a singular boundary
     system). Where the splitting does not resolve them, build the slow wave's D as the
@@ -1031,7 +1121,9 @@ def _join_unresolved_pair(med, N, wf: Wave, ws: Wave):
     S = cm.poynting(Ec, H)
     ws.E, ws.H = Ec, H
     ws.D = cm.vselect(both, D, ws.D)
-    ws.flux = dr.select(both, dr.abs(cm.dot(S, N)), ws.flux)
+    gen = _tangential(Ec, H, t1, cm.cross(N, t1))
+    ws.psi = [cm.cselect(both, g, p) for g, p in zip(gen, ws.psi)]
+    ws.flux = dr.select(both, dr.abs(_psi_flux(gen)), ws.flux)
     ws.ray = cm.vselect(both, cm.normalize(S), ws.ray)
 
 
@@ -1122,14 +1214,18 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     S_inc = cm.poynting(E_inc[0], H_inc[0])
     inc_normal_flux = cm.dot(S_inc, N)
     inc_flux = dr.abs(inc_normal_flux)
+    q_in = cm.dot(k_in, N)
+    sphere_in = True if iso_in else _spherical(incident, mode, res_in)
+    psi_inc = [_psi(incident, kc_in, C(q_in), E, H, sphere_in, t1, t2) for E, H in zip(E_inc, H_inc)]
     if iso_in:
-        inc_flux = dr.abs(cm.dot(k_in, N))  # exact for isotropic media (see _make_wave)
+        inc_flux = dr.abs(q_in)  # exact for isotropic media (see _make_wave)
+    elif sphere_in is not False:
+        inc_flux = dr.select(sphere_in, dr.abs(_psi_flux(psi_inc[0])), inc_flux)
     inc_flux = dr.maximum(inc_flux, 1e-300 if P.name == "float64" else 1e-37)
 
     # outgoing waves
     waves = []
     partner = {}  # σ: lanes where the reflected wave of sheet σ took its grazing flux from the slope
-    q_in = cm.dot(k_in, N)
     known = {}
     for sigma in (+1, -1):
         if iso_in or (isinstance(mode, int) and mode == sigma):
@@ -1143,17 +1239,18 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             partner, inc_flux = _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in,
                                                        cm.cv_re(E_inc[0]), res_in, mode, pair, qs, inc_flux)
         if med.isotropic is not True:
-            _join_unresolved_pair(med, N, *pair)
+            _join_unresolved_pair(med, N, t1, *pair)
         waves.extend(pair)
 
     # boundary conditions: [psi_rf, psi_rs, -psi_tf, -psi_ts] x = -psi_inc
     cols = []
     for i, w in enumerate(waves):
-        psi = _tangential(w.E, w.H, t1, t2)
-        cols.append(psi if i < 2 else [-p for p in psi])
+        cols.append(w.psi if i < 2 else [-p for p in w.psi])
     A = [[cols[c][r] for c in range(4)] for r in range(4)]
-    B = [[-_tangential(E, H, t1, t2)[r] for E, H in zip(E_inc, H_inc)] for r in range(4)]
-    X = cm.solve_complex(A, B)
+    B = [[-psi[r] for psi in psi_inc] for r in range(4)]
+    # (refined only for incidence from a crystal: with an isotropic incident medium the sums are
+    # within 1.1e-15 without it, and isotropic problems are cheap enough for it to cost 0.6x)
+    X = cm.solve_complex(A, B, refine=0 if iso_in else settings.refine_steps)
     scale_amp = []
     for i, w in enumerate(waves):
         w.amplitudes = [X[i][b] for b in range(len(E_inc))]
@@ -1166,7 +1263,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             both = both & ~_as_bool(incident.isotropic, both)
         else:
             both = both & ~_as_bool(transmitted.isotropic, both)
-        Xc = cm.cross_flux(wf.E, wf.H, ws.E, ws.H, N)
+        Xc = _psi_cross(wf.psi, ws.psi)
         sgn = 1.0 if side_idx == 0 else -1.0
         Xc = C(dr.select(both, Xc.re * sgn, 0), dr.select(both, Xc.im * sgn, 0))
         wf.power_cross = Xc
@@ -1185,12 +1282,12 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         use = w.propagating & ~_as_bool(incident.isotropic, w.propagating)
         if sg in partner:
             use = use & ~partner[sg]
-        for E, H in zip(E_inc, H_inc):
-            Xi = cm.cross_flux(w.E, w.H, E, H, N)
+        for pi in psi_inc:
+            Xi = _psi_cross(w.psi, pi)
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
 
     if settings.evanescent_terms:
-        _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc, N, partner)
+        _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc, partner)
 
     tir = ~(waves[2].propagating | waves[3].propagating)
     return Solution(waves=waves, incident_flux=inc_flux, incident_ray=cm.normalize(S_inc),
@@ -1199,7 +1296,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
                     normal=N, incident_isotropic=iso_in)
 
 
-def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc, N, partner):
+def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc, partner):
     """Where one wave of a side propagates and the other is evanescent, the propagating one takes the
     evanescent wave's normal-flux terms: its own flux, the pair's whole cross term and (reflected
     side) its cross terms with the incident wave (see Settings.evanescent_terms). Not where the
@@ -1213,7 +1310,7 @@ def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc,
             continue
         sgn = 1.0 if side_idx == 0 else -1.0
         pair = waves[2 * side_idx:2 * side_idx + 2]
-        Xc = cm.cross_flux(pair[0].E, pair[0].H, pair[1].E, pair[1].H, N)
+        Xc = _psi_cross(pair[0].psi, pair[1].psi)
         for j in range(2):
             w, o = pair[j], pair[1 - j]
             take = w.propagating & ~o.propagating
@@ -1221,11 +1318,11 @@ def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, E_inc, H_inc,
                 take = take & ~med.isotropic
             if slope is not None:
                 take = take & ~slope
-            own = sgn * cm.dot(cm.poynting(o.E, o.H), N)
+            own = sgn * _psi_flux(o.psi)
             inc = []
             if side_idx == 0 and not iso_in:
-                for E, H in zip(E_inc, H_inc):
-                    Xi = cm.cross_flux(o.E, o.H, E, H, N)
+                for pi in psi_inc:
+                    Xi = _psi_cross(o.psi, pi)
                     inc.append(C(dr.select(take, Xi.re, 0), dr.select(take, Xi.im, 0)))
             w.absorbed = (dr.select(take, own, 0), inc)
             w.cross_weight = dr.select(take, 1.0, 0.5)
