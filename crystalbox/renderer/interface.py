@@ -981,7 +981,10 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
 
 
 #: ray-cos below which a wave on a quadratic sheet takes its normal flux from the sheet's slope
-GRAZING_RAY_COS = 1e-2
+#: (2e-3 since the float64 solve is refined and evanescent terms are kept: above it the fields' own
+#: fluxes are the consistent ones; 1e-2 left 1.9e-12 in one of 4.2e6 aragonite -> calcite cases,
+#: 2e-3 keeps every pair <= 2.8e-13 over 2^20 cases)
+GRAZING_RAY_COS = 2e-3
 
 
 def _grazing(vertex, q, n, delta=None):
@@ -1287,7 +1290,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
 
     if settings.evanescent_terms:
-        _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc, partner)
+        _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc)
 
     tir = ~(waves[2].propagating | waves[3].propagating)
     return Solution(waves=waves, incident_flux=inc_flux, incident_ray=cm.normalize(S_inc),
@@ -1296,15 +1299,13 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
                     normal=N, incident_isotropic=iso_in)
 
 
-def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc, partner):
+def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc):
     """Where one wave of a side propagates and the other is evanescent, the propagating one takes the
     evanescent wave's normal-flux terms: its own flux, the pair's whole cross term and (reflected
-    side) its cross terms with the incident wave (see Settings.evanescent_terms). Not where the
-    incident wave and its mirror partner took their fluxes from the sheet's slope: those are not
-    the Poynting fluxes of the computed fields, with which these terms are consistent."""
-    slope = None
-    for m in partner.values():
-        slope = m if slope is None else slope | m
+    side) its cross terms with the incident wave (see Settings.evanescent_terms). Also where the
+    incident wave and its mirror partner took their fluxes from the sheet's slope (measured over
+    4.2e6 cases per pair: two grazing biaxial TIR cases, a strongly excited evanescent fast wave
+    beside a slope-flux partner, went from 1.2e-12 and 1.7e-12 to 2.2e-13 and 6e-15)."""
     for side_idx, med in ((0, incident), (1, transmitted)):
         if med.isotropic is True:
             continue
@@ -1316,8 +1317,6 @@ def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc, part
             take = w.propagating & ~o.propagating
             if med.isotropic is not False:
                 take = take & ~med.isotropic
-            if slope is not None:
-                take = take & ~slope
             own = sgn * _psi_flux(o.psi)
             inc = []
             if side_idx == 0 and not iso_in:

@@ -49,8 +49,8 @@ def test_energy_float64(name, a, b, mode):
     tot, valid, _ = run(f64(), a, b, mode, M, zlib.crc32(name.encode()))
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
-    # measured 2026-12-14 over 2^20 cases per pair (seeds off these): isotropic incidence <= 1.1e-15,
-    # anisotropic <= 4.2e-13 (aragonite -> calcite); the slow modes were the hard ones (cut-offs,
+    # measured 2026-12-15 over 2^20..2^21 cases per pair (seeds off these): isotropic incidence <= 1.3e-15,
+    # anisotropic <= 2.8e-13 (aragonite -> calcite slow); the slow modes were the hard ones (cut-offs,
     # grazing rays, an index-matched ordinary wave) up to 2.6e-11 and, at a conical point, 0.69
     assert err.max() <= 1e-12, f"{name}: max |sum - 1| = {err.max():.3g}"
 
