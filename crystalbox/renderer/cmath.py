@@ -198,18 +198,6 @@ def poynting(E, H):
     return (s[0].re, s[1].re, s[2].re)
 
 
-def cross_flux(E1, H1, E2, H2, n):
-    """X with Re(a1 conj(a2) X) the cross term of the normal flux of a1 w1 + a2 w2.
-
-    X = (E1 x conj(H2)) . n + (conj(E2) x H1) . n
-    """
-    H2c = (H2[0].conj(), H2[1].conj(), H2[2].conj())
-    E2c = (E2[0].conj(), E2[1].conj(), E2[2].conj())
-    a = cv_cross(E1, H2c)
-    b = cv_cross(E2c, H1)
-    return cv_dot_real(cv_add(a, b), n)
-
-
 # ----------------------------------------------------------------------------- linear solve
 
 
@@ -227,66 +215,56 @@ def solve_complex(A, B, refine: int = 0):
     its row, which keeps small entries (fields that vanish at grazing incidence) meaningful.
     """
     n = len(A)
-    A0, B0 = A, B
-    A = [list(row) for row in A]
-    B = [list(row) for row in B]
-    ops = []  # the elimination, replayed on residuals: ("swap", k, i, mask) / ("sub", i, k, f)
+    U = [list(row) for row in A]
+    ops = []  # the elimination, recorded to be applied to each right-hand side
     for k in range(n):
         for i in range(k + 1, n):
-            swap = A[i][k].abs2() > A[k][k].abs2()
+            swap = U[i][k].abs2() > U[k][k].abs2()
             for j in range(k, n):
-                a, b = A[k][j], A[i][j]
-                A[k][j], A[i][j] = cselect(swap, b, a), cselect(swap, a, b)
-            for j in range(len(B[k])):
-                a, b = B[k][j], B[i][j]
-                B[k][j], B[i][j] = cselect(swap, b, a), cselect(swap, a, b)
-            ops.append(("swap", k, i, swap))
-        piv = A[k][k]
+                a, b = U[k][j], U[i][j]
+                U[k][j], U[i][j] = cselect(swap, b, a), cselect(swap, a, b)
+            ops.append((True, k, i, swap))
+        piv = U[k][k]
         tiny = piv.abs2() <= 0
         piv = C(dr.select(tiny, 1e-30, piv.re), piv.im)
-        A[k][k] = piv
+        U[k][k] = piv
         inv = C(1 + 0 * piv.re) / piv
         for i in range(k + 1, n):
-            f = A[i][k] * inv
+            f = U[i][k] * inv
             for j in range(k + 1, n):
-                A[i][j] = A[i][j] - f * A[k][j]
-            for j in range(len(B[i])):
-                B[i][j] = B[i][j] - f * B[k][j]
-            ops.append(("sub", i, k, f))
-    inv_diag = [C(1 + 0 * A[i][i].re) / A[i][i] for i in range(n)]
+                U[i][j] = U[i][j] - f * U[k][j]
+            ops.append((False, i, k, f))
+    inv_diag = [C(1 + 0 * U[i][i].re) / U[i][i] for i in range(n)]
+    m = len(B[0])
 
-    def back(Bm):
-        X = [[None] * len(Bm[0]) for _ in range(n)]
+    def substitute(rhs):
+        """The recorded row swaps and eliminations applied to ``rhs``, then back substitution."""
+        R = [list(row) for row in rhs]
+        for is_swap, a_row, b_row, x in ops:
+            for j in range(m):
+                if is_swap:  # rows a_row <-> b_row where x
+                    a, b = R[a_row][j], R[b_row][j]
+                    R[a_row][j], R[b_row][j] = cselect(x, b, a), cselect(x, a, b)
+                else:        # row a_row -= x * row b_row
+                    R[a_row][j] = R[a_row][j] - x * R[b_row][j]
+        X = [[None] * m for _ in range(n)]
         for i in reversed(range(n)):
-            for j in range(len(Bm[0])):
-                acc = Bm[i][j]
-                for m in range(i + 1, n):
-                    acc = acc - A[i][m] * X[m][j]
+            for j in range(m):
+                acc = R[i][j]
+                for c in range(i + 1, n):
+                    acc = acc - U[i][c] * X[c][j]
                 X[i][j] = acc * inv_diag[i]
         return X
 
-    X = back(B)
-    m = len(B[0])
+    X = substitute(B)
     for _ in range(refine):
-        R = []
+        res = [[None] * m for _ in range(n)]
         for r in range(n):
-            row = []
             for c in range(m):
-                acc = B0[r][c]
+                acc = B[r][c]
                 for j in range(n):
-                    acc = acc - A0[r][j] * X[j][c]
-                row.append(acc)
-            R.append(row)
-        for op in ops:  # the same row swaps and eliminations
-            if op[0] == "swap":
-                _, k, i, swap = op
-                for j in range(m):
-                    a, b = R[k][j], R[i][j]
-                    R[k][j], R[i][j] = cselect(swap, b, a), cselect(swap, a, b)
-            else:
-                _, i, k, f = op
-                for j in range(m):
-                    R[i][j] = R[i][j] - f * R[k][j]
-        dX = back(R)
+                    acc = acc - A[r][j] * X[j][c]
+                res[r][c] = acc
+        dX = substitute(res)
         X = [[X[r][c] + dX[r][c] for c in range(m)] for r in range(n)]
     return X

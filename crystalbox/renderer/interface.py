@@ -903,9 +903,8 @@ def _psi(med, k, q: C, E, H, sphere, t1, t2):
     (an ordinary wave grazing into calcite again, index-matched: 2.6e-11 of the sum at q = 1e-5).
     ``k``: complex wave vector; the sphere's n is real even for an evanescent wave (k·k = n²).
     """
-    gen = _tangential(E, H, t1, t2)
     if sphere is False:
-        return gen
+        return _tangential(E, H, t1, t2)
     n = dr.rsqrt(med.eta[1])
     inv_n = 1.0 / n
     p = cm.cv_scale(cm.cv_cross(k, cm.cv(t1)), inv_n)
@@ -914,7 +913,7 @@ def _psi(med, k, q: C, E, H, sphere, t1, t2):
     sph = [a, b * q * inv_n, -(b * n), a * q]
     if sphere is True:
         return sph
-    return [cm.cselect(sphere, x, y) for x, y in zip(sph, gen)]
+    return [cm.cselect(sphere, x, y) for x, y in zip(sph, _tangential(E, H, t1, t2))]
 
 
 def _psi_flux(psi):
@@ -940,9 +939,9 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
     S = cm.poynting(E, H)
     flux_n = dr.abs(cm.dot(S, N))
     # isotropic media: E ⊥ k exactly, so Re(E × H*)·N = q |E|² = q; evaluating the cross products
-    # instead loses precision as q -> 0 (grazing waves)
+    # instead loses precision as q -> 0 (grazing waves). (Wholly isotropic media take it from ψ below.)
     if med.isotropic is True:
-        flux_n = dr.abs(q.re)
+        pass
     elif med.isotropic is not False:
         flux_n = dr.select(med.isotropic, dr.abs(q.re), flux_n)
     elif vertex is not None:
@@ -956,10 +955,11 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
     t2 = cm.cross(N, u_ref)
     sphere = _spherical(med, sigma, resolved) if flipped is None else False
     psi = _psi(med, k, q, E, H, sphere, u_ref, t2)
-    if sphere is not False:
-        # E ⊥ k: the flux q(|α|² + |β|²) from ψ, relative precision as q -> 0
-        flux_n = dr.select(sphere, dr.abs(_psi_flux(psi)), flux_n) if sphere is not True else dr.abs(
-            _psi_flux(psi))
+    # on a sphere E ⊥ k: the flux q(|α|² + |β|²) from ψ, relative precision as q -> 0
+    if sphere is True:
+        flux_n = dr.abs(_psi_flux(psi))
+    elif sphere is not False:
+        flux_n = dr.select(sphere, dr.abs(_psi_flux(psi)), flux_n)
     flux = dr.select(prop, flux_n, 0)
     return Wave(
         side="reflected" if side > 0 else "transmitted",
@@ -1055,21 +1055,17 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
     ok = ok & _as_bool(res_in, ok)
     # not on a spherical sheet (ordinary waves): their ψ and fluxes are precise as they stand (_psi)
     if incident.uniaxial:
-        ok = ok & ~_spherical(incident, mode if isinstance(mode, int) else dr.select(
-            mode > 0, P.Float(1.0), P.Float(-1.0)), res_in)
+        ok = ok & ~_spherical(incident, sig, res_in)
     # not where the other reflected wave's ray grazes too: its Poynting flux and its cross term with
     # the incident wave carry the fields' rounding (~eps / ray-cos), which only the fields' own
     # fluxes balance (measured: (1.3, 1.4, 1.5) slow wave, incident and fast reflected ray-cos
     # 6e-4, the slow partner's 1e-2: 1.1e-12 with the slopes, 4e-16 without)
     if isinstance(mode, int):
-        w_o = part[-mode]
-        o_ray = w_o.ray[0] * N[0] + w_o.ray[1] * N[1] + w_o.ray[2] * N[2]
+        o_ray, o_prop = part[-mode].ray, part[-mode].propagating
     else:
-        o_ray = cm.dot(cm.vselect(mode > 0, part[-1].ray, part[+1].ray), N)
-        w_o = None
-    o_prop = part[-mode].propagating if w_o is not None else dr.select(mode > 0, part[-1].propagating,
-                                                                         part[+1].propagating)
-    ok = ok & ~(o_prop & (dr.abs(o_ray) < GRAZING_RAY_COS))
+        o_ray = cm.vselect(pick, part[-1].ray, part[+1].ray)
+        o_prop = dr.select(pick, part[-1].propagating, part[+1].propagating)
+    ok = ok & ~(o_prop & (dr.abs(cm.dot(o_ray, N)) < GRAZING_RAY_COS))
     if incident.uniaxial:
         verts = {sg: qs[sg][3] for sg in (+1, -1)}
         vin = verts[mode] if isinstance(mode, int) else tuple(
@@ -1254,7 +1250,6 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     # (refined only for incidence from a crystal: with an isotropic incident medium the sums are
     # within 1.1e-15 without it, and isotropic problems are cheap enough for it to cost 0.6x)
     X = cm.solve_complex(A, B, refine=0 if iso_in else settings.refine_steps)
-    scale_amp = []
     for i, w in enumerate(waves):
         w.amplitudes = [X[i][b] for b in range(len(E_inc))]
 
