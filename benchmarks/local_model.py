@@ -238,7 +238,7 @@ def _code_version() -> str:
         head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
                               text=True, timeout=10).stdout.strip()
         dirty = subprocess.run(["git", "-C", root, "diff", "--quiet", "HEAD", "--",
-                                "crystalbox/renderer/interface.py", "crystalbox/renderer/cmath.py"],
+                                "renderer/interface.py", "renderer/cmath.py"],
                                timeout=10).returncode != 0
     except (OSError, subprocess.SubprocessError):
         head, dirty = "?", False

@@ -1,4 +1,5 @@
-"""Where crystalbox finds its bundled data (``data/`` at the project root).
+"""Where crystalbox finds its bundled data: the package ``crystalbox.data`` (``data/`` in the
+repository), shipped as package data, so a wheel installed anywhere finds it too.
 
 ``CRYSTALBOX_DATA`` overrides the location.
 """
@@ -10,12 +11,15 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
 def data_dir() -> Path:
     env = os.environ.get("CRYSTALBOX_DATA")
-    return Path(env) if env else PROJECT_ROOT / "data"
+    if env:
+        return Path(env)
+    from . import data
+
+    return Path(data.__file__).resolve().parent
 
 
 def data_path(*parts: str) -> Path:
