@@ -44,7 +44,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import crystalbox  # noqa: E402,F401  (sets DRJIT_LIBLLVM_PATH before Dr.Jit loads)
 
 
@@ -61,7 +60,7 @@ def _scene(name, W, H, zoom):
 
 
 def pairs(W, H, zoom):
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
     from crystalbox.study.variants import (as_degenerate_uniaxial, constant_index,
                                            with_material, zero_absorption)
 

@@ -1,4 +1,4 @@
-"""Throughput of the local model (crystalbox.renderer.interface.solve), float32 and float64, vs pyElli.
+"""Throughput of the local model (crystalbox.renderer.localmodel.solve), float32 and float64, vs pyElli.
 
 Usage:  python benchmarks/local_model.py [--lanes-log2 20] [--repeats 3] [--pyelli-cases 200]
 
@@ -93,7 +93,7 @@ def local_call(P, case, inp, checked=False, report=None):
     """
     import drjit as dr
 
-    from crystalbox.renderer import interface as lm
+    from crystalbox.renderer import localmodel as lm
 
     F = P.Float
     R = inp["R_dr"]
@@ -230,7 +230,7 @@ def _code_version() -> str:
     import hashlib
     import subprocess
 
-    from crystalbox.renderer import interface
+    from crystalbox.renderer import localmodel as interface
 
     src = open(interface.__file__, "rb").read()
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -238,7 +238,7 @@ def _code_version() -> str:
         head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
                               text=True, timeout=10).stdout.strip()
         dirty = subprocess.run(["git", "-C", root, "diff", "--quiet", "HEAD", "--",
-                                "renderer/interface.py", "renderer/cmath.py"],
+                                "renderer/localmodel"],
                                timeout=10).returncode != 0
     except (OSError, subprocess.SubprocessError):
         head, dirty = "?", False

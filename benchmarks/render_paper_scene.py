@@ -17,13 +17,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import crystalbox  # noqa: E402,F401
 
@@ -41,7 +38,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     W, H = (int(x) for x in a.resolution.split("x"))
 
-    from crystalbox.renderer.cli import settings_from_scene
+    from crystalbox.renderer.settings import settings_from_scene
     from crystalbox.renderer.tracer import Tracer
     from crystalbox.scenes.loader import load_scene
 

@@ -9,12 +9,9 @@ render (kernels compiled). Prints both rates and the ratio (the figure to quote)
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import crystalbox  # noqa: E402,F401
 
@@ -32,7 +29,7 @@ def main(argv=None):
 
     from crystalbox.jit import mitsuba
     from crystalbox.renderer import spectral as sp
-    from crystalbox.renderer.cli import settings_from_scene
+    from crystalbox.renderer.settings import settings_from_scene
     from crystalbox.renderer.tracer import Tracer
     from crystalbox.renderer.world import build_mitsuba
     from crystalbox.scenes.loader import load_scene

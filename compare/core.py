@@ -131,7 +131,7 @@ def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 
                    progress: bool = False):
     """Render the (calibrated) scene through the undistorted OpenCV camera (step 3)."""
     from ..renderer import sensors
-    from ..renderer.cli import _effects, settings_from_scene
+    from ..renderer.settings import effects_record, settings_from_scene
     from ..renderer.render import render
     from .crystal_shot import oriented
 
@@ -143,7 +143,7 @@ def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 
     rs.surfaces = oriented(rs.surfaces)
     t0 = time.perf_counter()
     img, meta = render(rs, st, spp=spp, seed=seed, progress=progress,
-                       effects=_effects(scene, st))
+                       effects=effects_record(scene))
     meta["timings_s"]["wall"] = time.perf_counter() - t0
     return img[..., :3].astype(np.float32), meta
 

@@ -73,7 +73,7 @@ def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm
     ``crystal`` must carry ``planes`` (normals, offsets) in ``crystal.source_planes``
     or be given as ``(planes, medium, name)``.
     """
-    from ..renderer.media import Medium
+    from ..optics import Medium
     from ..renderer.world import Crystal
     from ..scenes.geometry import polyhedron_from_planes
 

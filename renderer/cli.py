@@ -1,21 +1,10 @@
 """``crystalbox render``: the crystal tracer from the command line."""
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from ..errors import UserError
-
-
-def _resolution(text: str):
-    try:
-        w, h = text.lower().split("x")
-        w, h = int(w), int(h)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH (e.g. 480x435), got {text!r}") from None
-    if w < 1 or h < 1:
-        raise argparse.ArgumentTypeError("width and height must be >= 1")
-    return w, h
+from .settings import effects_record, parse_resolution, settings_from_scene
 
 
 def register(subparsers) -> None:
@@ -29,7 +18,7 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, help="output OpenEXR file")
     p.add_argument("--spp", type=int, help="samples per pixel (default: the scene's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scene's)")
-    p.add_argument("--resolution", type=_resolution, help="WxH (the camera's view is kept)")
+    p.add_argument("--resolution", type=parse_resolution, help="WxH (the camera's view is kept)")
     p.add_argument("--depth", type=int, help="maximum crystal interface events per path")
     p.add_argument("--spectral", choices=("fixed", "continuous"),
                    help="wavelength sampling (default: the scene's)")
@@ -53,73 +42,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def settings_from_scene(scene, args=None):
-    """(RenderScene, TraceSettings, spp, seed) from a loaded scene and CLI overrides."""
-    from . import spectral as sp
-    from .tracer import TraceSettings
-    from .world import from_scene
-
-    rs = from_scene(scene)
-    r = scene.render
-    spec = r.spectral
-    mode = getattr(args, "spectral", None) or spec.mode
-    if mode == "fixed":
-        wl = spec.wavelengths_nm if spec.mode == "fixed" else ()
-        ss = sp.SpectralSettings(mode="fixed", wavelengths_nm=tuple(wl),
-                                 observer=getattr(args, "observer", "cie1931") or "cie1931") if wl else \
-            sp.SpectralSettings(mode="fixed", observer=getattr(args, "observer", "cie1931"))
-    else:
-        ss = sp.SpectralSettings(mode="continuous", observer=getattr(args, "observer", "cie1931"))
-    depth = getattr(args, "depth", None) or r.depth
-    effects = _effect_set(scene, args)
-    polarization = not getattr(args, "no_polarization", False)
-    dispersion = None
-    absorption = True
-    if effects is not None:
-        polarization = polarization and effects.is_on("polarization")
-        dispersion = effects.is_on("dispersion")
-        absorption = effects.is_on("absorption") or not effects["absorption"].present
-        for e in effects.approximations:
-            if e.name not in ("polarization", "dispersion", "absorption",
-                              "total_internal_reflection"):
-                raise UserError(f"the crystal tracer cannot switch {e.name} off (it honours "
-                                "polarization, dispersion and absorption = off)", field="--force")
-            if e.name == "total_internal_reflection":
-                raise UserError("total internal reflection follows from the indices and "
-                                "cannot be switched off", field="--force")
-    settings = TraceSettings(max_depth=depth, spectral=ss, polarization=polarization,
-                             dispersion=dispersion, absorption=absorption,
-                             precision=getattr(args, "precision", None) or "float32")
-    res = getattr(args, "resolution", None)
-    if res:
-        rs.camera = rs.camera.resized(*res)
-    spp = getattr(args, "spp", None) or r.spp
-    seed = getattr(args, "seed", None)
-    seed = r.seed if seed is None else seed
-    return rs, settings, spp, seed
-
-
-def _effect_set(scene, args=None):
-    """The scene's EffectSet with the command line's --force, or None without the analysis."""
-    try:
-        from ..scenes.effects import analyze, parse_force
-    except ImportError:
-        return None
-    force = parse_force(getattr(args, "force", None) or [])
-    if getattr(args, "no_polarization", False):
-        force["polarization"] = False
-    return analyze(scene, force)
-
-
-def _effects(scene, settings, args=None):
-    eff = _effect_set(scene, args)
-    if eff is None:
-        return {}
-    d = eff.to_dict()
-    d["approximations"] = [e.name for e in eff.approximations]
-    return d
-
-
 def run(args) -> int:
     from ..scenes.loader import load_scene
     from .render import render
@@ -133,7 +55,7 @@ def run(args) -> int:
     if getattr(scene.camera, "kind", "") == "screen":
         return _run_bench(scene, args, out)
     rs, settings, spp, seed = settings_from_scene(scene, args)
-    effects = _effects(scene, settings, args)
+    effects = effects_record(scene, args)
     try:
         image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
                              resume=not args.no_resume, progress=not args.quiet,

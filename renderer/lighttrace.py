@@ -18,10 +18,10 @@ top, a screen below) is traced the other way, from the light:
   follows from the geometry. A sample whose line, followed back, misses the lamp
   rectangle carries nothing.
 * **Interfaces: the local model only.** At every face the plane-wave problem is
-  solved by :func:`crystalbox.renderer.interface.solve` (vectorised over rays with
+  solved by :func:`crystalbox.renderer.localmodel.solve` (vectorised over rays with
   Dr.Jit, float64 by default); the outgoing wave is chosen among the reflected and
   transmitted ones with probability proportional to its power
-  (:func:`~crystalbox.renderer.interface.power`), and the sample's weight is
+  (:func:`~crystalbox.renderer.localmodel.power`), and the sample's weight is
   multiplied by the sum of the powers (1 for these lossless media, up to rounding).
   Unpolarized light enters with the Stokes vector (1, 0, 0, 0); inside the crystal
   a sample is one eigenmode (its sheet ±1) with scalar power, and leaves as that
@@ -125,7 +125,7 @@ class Bench:
     def turned_crystal(self, axis, angle_deg: float) -> "Bench":
         """The same bench with the crystal's axes (not the plate's faces) turned about ``axis``:
         a plate cut off the binormal (used by the tests as a mutant)."""
-        from .media import rotation_matrix
+        from ..optics import rotation_matrix
 
         Rm = rotation_matrix(axis, angle_deg)
         return replace(self, axes=self.axes @ Rm.T)
@@ -290,7 +290,7 @@ def trace(bench: Bench, rays: int, *, seed: int | None = None, depth: int | None
 
 def _trace_chunk(bench, rng, n, n_hole, top_c, bot_c, radius, f_axis, depth, precision, img, tal, hist):
     from ..jit import drjit, precision as get_precision
-    from . import interface as itf
+    from . import localmodel as itf
 
     dr = drjit()
     P = get_precision(precision)

@@ -4,7 +4,7 @@ A plate between polarizers in converging light. For every direction of the
 conoscope sensor and every wavelength, a plane wave polarized by the polarizer
 crosses a stack of plane-parallel layers (a bare crystal plate, or a
 petrographic thin section: cover glass, balsam, crystal, balsam, slide). At
-every interface the **local model** (:mod:`crystalbox.renderer.interface`, the
+every interface the **local model** (:mod:`crystalbox.renderer.localmodel`, the
 one the renderer runs and the numerical suite verifies) gives the transmitted
 waves, their amplitudes and their normal wave-vector components ``q``; there is
 no second copy of Fresnel or eigenwave physics here.
@@ -73,7 +73,7 @@ CHUNK_LANES = 1 << 18
 
 @dataclass(frozen=True)
 class StackLayer:
-    """One layer: a :class:`crystalbox.renderer.media.Medium` and its thickness (mm).
+    """One layer: a :class:`crystalbox.optics.Medium` and its thickness (mm).
 
     ``thickness_mm`` may be a float or an array with one value per direction
     (a wedge or a strip of retardations).
@@ -127,8 +127,8 @@ def transmitted_field(layers, ambient, directions, wavelengths_nm, polarizer_axi
     from ..jit import drjit, precision as get_precision
 
     dr = drjit()
-    from . import cmath as cm
-    from . import interface as itf
+    from .localmodel import cmath as cm
+    from . import localmodel as itf
 
     P = get_precision(precision)
     F = P.Float

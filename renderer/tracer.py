@@ -3,7 +3,7 @@ r"""The polarized spectral crystal tracer (backward, camera -> light).
 Wavefront design: every pass traces ``W * H * spp_pass`` paths; each bounce
 is a handful of Dr.Jit kernels over the live lanes. Lanes that hit a crystal
 are grouped by the (incident medium, transmitted medium) pair, so each group
-calls the local model (:func:`crystalbox.renderer.interface.solve`) with
+calls the local model (:func:`crystalbox.renderer.localmodel.solve`) with
 media known statically (isotropic or not): no anisotropic work where both
 sides are isotropic.
 
@@ -199,7 +199,7 @@ class Tracer:
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
         """interface.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
-        from . import interface as itf
+        from . import localmodel as itf
 
         med = self.media[m]
         perm, axes = self.sorted_media[m]
@@ -515,7 +515,7 @@ class Tracer:
         """One media pair: solve, choose an outgoing wave, update the lanes ``ids``."""
         import drjit as dr
 
-        from . import interface as itf
+        from . import localmodel as itf
 
         mi, P = self.mi, self.P
         g = lambda T, x: _gather(T, x, ids)  # noqa: E731

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from .media import Medium, load_material
+from ..optics import Medium, load_material
 
 
 #: default coplanarity tolerance of touching crystal faces (mm); well below the tracer's

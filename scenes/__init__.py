@@ -27,7 +27,7 @@ The :class:`Scene` (``crystalbox.scenes.model``), world frame z up, lengths in m
   :class:`crystalbox.scenes.texture.TextureLayout`; ``to_world(u, v)``,
   ``from_world(points)``, ``cell_centers_world()``, ``outer_corners_world()``) or None;
 * ``crystals``: :class:`Crystal` (``material``, ``medium`` -- a
-  :class:`crystalbox.renderer.media.Medium` with world axes --, ``mesh()`` ->
+  :class:`crystalbox.optics.Medium` with world axes --, ``mesh()`` ->
   ``(vertices[N,3], faces[M,3], face_id[M])``, ``face_names``, ``planes()`` ->
   ``(normals, offsets)`` for convex solids, ``convex``);
 * ``plates``: :class:`Plate` (``layers`` of :class:`Layer` with ``medium``,

@@ -190,7 +190,7 @@ def _conical(scene, solids, wl):
                        "plate (melatopes, no resolved ray cone)")
     label, m, med, kind, owner = traced[0]
     na, nb, ng = _n(m, wl)
-    from ..renderer.media import conical_refraction_angle
+    from ..optics import conical_refraction_angle
 
     chi = math.degrees(conical_refraction_angle(na, nb, ng))
     binormals = med.optic_axes(wl)

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..paths import data_dir
-from ..renderer import media as media_mod
+from .. import optics as media_mod
 from . import geometry as geo
 from . import model as M
 from . import schema as S

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..renderer.media import Material, Medium
+from ..optics import Material, Medium
 from .geometry import ConvexPolyhedron, TriangleMesh, box_polyhedron
 from .texture import TextureLayout
 
@@ -617,7 +617,7 @@ class Scene:
     @property
     def ambient(self) -> Material:
         """The medium around the objects (the box's, or vacuum without a box)."""
-        from ..renderer.media import load_material
+        from ..optics import load_material
 
         return self.box.medium if self.box is not None else load_material("vacuum")
 

@@ -11,7 +11,7 @@ from ..errors import UserError
 def _resolution(text: str):
     import argparse
 
-    from ..renderer.cli import _resolution as parse
+    from ..renderer.settings import parse_resolution as parse
 
     w, h = parse(text)
     if w < 4 or h < 4:

@@ -144,7 +144,7 @@ class _Args:
 
 def prepare(scene, resolution):
     """(scene, RenderScene, baseline TraceSettings, seed, EffectSet) at ``resolution``."""
-    from ..renderer.cli import settings_from_scene
+    from ..renderer.settings import settings_from_scene
     from ..scenes.effects import analyze
     from ..scenes.loader import load_scene
 
@@ -178,7 +178,7 @@ def without_birefringence(rs):
     makes the approximation in the scene: one index per crystal, the first principal
     index formula of the material (n_o for uniaxial, n_alpha for biaxial).
     """
-    from ..renderer.media import Material, Medium
+    from ..optics import Material, Medium
 
     out = copy.copy(rs)
     out.crystals = []

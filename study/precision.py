@@ -2,7 +2,7 @@
 
 The renderer's kernels run in float32 (Mitsuba's variant) and refuse float64, so the
 study cannot render a float64 image; what it can measure is the one place precision is a
-choice, the local model (:func:`crystalbox.renderer.interface.solve`, generic over
+choice, the local model (:func:`crystalbox.renderer.localmodel.solve`, generic over
 precision). For every crystal of the scene it solves the same random interface events in
 float32 and float64 -- air into the crystal (unpolarized incidence) and the crystal into air
 (a random eigenwave) with the crystal's own indices at 589.3 nm and its own axes, random
@@ -38,7 +38,7 @@ def _solve_powers(P, n_in, ax_in, iso_in, n_out, ax_out, iso_out, normal, wave_n
     """The four outgoing powers (n, 4) and the validity mask, solved in precision ``P``."""
     import drjit as dr
 
-    from ..renderer import interface as itf
+    from ..renderer import localmodel as itf
 
     F = P.Float
     tup = lambda a: tuple(tuple(float(x) for x in row) for row in a)  # noqa: E731

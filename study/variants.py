@@ -12,7 +12,7 @@ from dataclasses import replace
 
 def with_material(rs, material):
     """A copy of the RenderScene ``rs`` whose crystals are all of ``material`` (same axes)."""
-    from ..renderer.media import Medium
+    from ..optics import Medium
 
     out = copy.copy(rs)
     out.crystals = [replace(c, medium=Medium(material, c.medium.axes)) for c in rs.crystals]
@@ -23,7 +23,7 @@ def as_degenerate_uniaxial(material):
     """An isotropic ``material`` as a *uniaxial* one with n_o = n_e = its index formula: the
     same optics, but the tracer takes the local model's anisotropic branch (two eigenwaves
     per wave normal, mode bookkeeping) instead of the isotropic (Fresnel) one."""
-    from ..renderer.media import Material
+    from ..optics import Material
 
     if material.kind != "isotropic":
         raise ValueError(f"expected an isotropic material, got {material.kind} {material.name}")
@@ -34,7 +34,7 @@ def as_degenerate_uniaxial(material):
 
 def constant_index(material, wl_nm: float = 589.3):
     """``material`` with every index formula frozen at its value at ``wl_nm``: no dispersion."""
-    from ..renderer.media import IndexFormula, Material
+    from ..optics import IndexFormula, Material
 
     return Material(name=f"{material.name} (n at {wl_nm} nm)", kind=material.kind,
                     indices=tuple(IndexFormula(n=float(f(wl_nm))) for f in material.indices),
@@ -44,7 +44,7 @@ def constant_index(material, wl_nm: float = 589.3):
 def zero_absorption(material):
     """``material`` with an absorption table of zeros: lossless optics, but the tracer does
     the Beer-Lambert work on every segment inside it."""
-    from ..renderer.media import Absorption
+    from ..optics import Absorption
 
     rows = tuple((0.0, 0.0) for _ in material.indices)
     return replace(material, name=material.name + " (absorption table of zeros)",

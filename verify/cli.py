@@ -50,15 +50,9 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", metavar="DIR", default=None,
                    help="with --visual: directory for the report (default: visual-report)")
     p.set_defaults(func=run_verify)
-    import importlib
+    from .server import register_interface
 
-    try:
-        server = importlib.import_module(f"{__package__}.server")
-    except ModuleNotFoundError as exc:  # the bundled model's server is not there yet
-        if exc.name != f"{__package__}.server":
-            raise
-        return
-    server.register_interface(subparsers)
+    register_interface(subparsers)
 
 
 def _fmt_err(x: float) -> str:
@@ -182,8 +176,3 @@ def run_verify(args) -> int:
             raise UserError(f"cannot write the results: {exc.strerror}", file=str(path), field="--json") from None
     return 1 if failed else 0
 
-
-def main(argv=None) -> int:  # ``python -m crystalbox.verify``
-    from ..cli import main as cli_main
-
-    return cli_main(["verify", *(argv if argv is not None else sys.argv[1:])])

@@ -5,12 +5,12 @@ request on standard output, flushed, before reading the next, and keeps going
 until its input ends. Malformed requests get an ``error`` object naming the
 field; the server never stops on one.
 
-The physics is :mod:`crystalbox.renderer.interface` run in float64 (the same
+The physics is :mod:`crystalbox.renderer.localmodel` run in float64 (the same
 code the renderer runs in float32). This module only translates: JSON media to
 principal indices and axes, the solver's wave slots to protocol entries, and,
 for a degenerate wave normal (an optic axis or a binormal), the choice of the
 two transmitted waves that diagonalise the transmitted coherency
-(:func:`crystalbox.renderer.interface.degenerate_rebasis`).
+(:func:`crystalbox.renderer.localmodel.degenerate_rebasis`).
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def _num(obj, field: str, minimum: float | None = None) -> float:
 
 def parse_medium(spec, field: str):
     """Protocol medium -> (principal indices ascending, axes rows, kind, uniaxial sign info)."""
-    from ..renderer.media import axes_from_optic_axis
+    from ..optics import axes_from_optic_axis
 
     if not isinstance(spec, dict):
         raise RequestError("invalid_request", f"'{field}' must be an object")
@@ -152,7 +152,7 @@ def solve_request(req: dict) -> dict:
     import drjit as dr
 
     from ..jit import precision
-    from ..renderer import interface as lm
+    from ..renderer import localmodel as lm
 
     if not isinstance(req, dict):
         raise RequestError("invalid_request", "a request must be a JSON object")

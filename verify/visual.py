@@ -319,7 +319,7 @@ def test_michel_levy(cfg: Config) -> Result:
     import colour
 
     from ..renderer import thinplate as tp
-    from ..renderer.media import Medium, axes_from_optic_axis, load_material
+    from ..optics import Medium, axes_from_optic_axis, load_material
 
     t0 = time.perf_counter()
     cal = load_material("calcite")
@@ -377,7 +377,7 @@ def conical_expected(scene) -> dict:
     suggests; see docs/visual-tests.md). Also the second binormal's projection on the plate:
     its half on the side the light comes from.
     """
-    from ..renderer.media import conical_refraction_angle
+    from ..optics import conical_refraction_angle
 
     plate = scene.plates[0]
     layer = plate.layers[0]

@@ -8,7 +8,7 @@ import numpy as np
 
 import crystalbox  # noqa: F401  (sets up libLLVM)
 from crystalbox.jit import precision
-from crystalbox.renderer import interface as lm
+from crystalbox.renderer import localmodel as lm
 
 CALCITE_589 = (1.48613, 1.65834, 1.65834)   # (n_e, n_o, n_o): negative uniaxial, sorted ascending
 BIAXIAL = (1.3, 1.4, 1.5)

@@ -1,7 +1,7 @@
 """An independent interface solver in 40-digit arithmetic (mpmath), for checking the local model.
 
 Formulation (Born & Wolf §15; Fedorov 1976), chosen to share nothing with
-:mod:`crystalbox.renderer.interface` but the physics: the interface normal is +z (pointing into
+:mod:`crystalbox.renderer.localmodel` but the physics: the interface normal is +z (pointing into
 the incident medium, which fills z > 0). For the common tangential wave vector k_t, the four
 normal components q of each medium are all the roots of the Booker quartic
 det(k k^T − |k|² I + ε) = 0 (coefficients by interpolation, roots by ``mp.polyroots``); each

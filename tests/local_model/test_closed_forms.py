@@ -88,7 +88,7 @@ def test_total_internal_reflection_polarization():
     sol, pw, tot = iso_case(n1, n2, theta, (1, 0, 1, 0))
     assert np.all(np.asarray(sol.total_internal_reflection))
     np.testing.assert_allclose(tot, 1, atol=1e-14)
-    from crystalbox.renderer import interface as lm
+    from crystalbox.renderer import localmodel as lm
 
     P = f64()
     S = lm.iso_stokes(sol, "reflected", tuple(P.Float(np.full(theta.size, x)) for x in (1, 0, 1, 0)))

@@ -103,7 +103,7 @@ def test_checked_lanes_are_the_float64_solution():
     re-orthonormalised), and its other lanes the float32 answer, unchanged."""
     from crystalbox.jit import precision
     from lm_cases import lanes, medium_lanes
-    from crystalbox.renderer import interface as lm
+    from crystalbox.renderer import localmodel as lm
 
     P, P64 = f32(), precision("float64")
     rng = np.random.default_rng(77)
@@ -252,7 +252,7 @@ def test_critical_angle_neighbourhood():
 def test_checked_with_broadcast_media_and_per_lane_modes():
     """solve_checked with media given once for all lanes (width-1 arrays), a per-lane mode array, and
     isotropic incidence (where the check covers every Stokes row)."""
-    from crystalbox.renderer import interface as lm
+    from crystalbox.renderer import localmodel as lm
     from lm_cases import lanes
 
     P = f32()

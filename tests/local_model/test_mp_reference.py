@@ -2,7 +2,7 @@
 
 The reference finds all four roots of each medium's Booker quartic and sorts them by the direction
 of energy flow; the local model solves each index-surface sheet on its own (see the module
-docstring of crystalbox.renderer.interface). They share no code. Compared: the reflected and
+docstring of crystalbox.renderer.localmodel). They share no code. Compared: the reflected and
 transmitted power fractions (cross terms of each side's pair included) and the normal components
 q of the outgoing waves, in float64.
 """

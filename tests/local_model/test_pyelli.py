@@ -5,7 +5,7 @@ same boundary problem by Berreman's 4x4 method: the eigen-decomposition of the
 Delta matrix of the substrate (``Solver4x4.build_delta_matrix``) gives the four
 partial waves, the isotropic ambient is expanded in s/p waves
 (``Solver4x4.transition_matrix_iso_halfspace``) and the reflection Jones matrix is
-``r = T_rt T_it^-1``. The local model (:mod:`crystalbox.renderer.interface`)
+``r = T_rt T_it^-1``. The local model (:mod:`crystalbox.renderer.localmodel`)
 instead solves each index-surface sheet for its normal wave-vector component and
 a 4x4 tangential-field system; the two share no code.
 
@@ -202,7 +202,7 @@ def local(n_ambient, sub, R, theta):
     import drjit as dr
 
     from crystalbox.jit import precision
-    from crystalbox.renderer import interface as lm
+    from crystalbox.renderer import localmodel as lm
 
     P = precision("float64")
     F = P.Float

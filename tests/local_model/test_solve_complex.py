@@ -24,8 +24,8 @@ def _systems(rng, m, spread):
 def _solve(A, B, refine):
     import drjit as dr
 
-    from crystalbox.renderer import cmath as cm
-    from crystalbox.renderer.cmath import C
+    from crystalbox.renderer.localmodel import cmath as cm
+    from crystalbox.renderer.localmodel.cmath import C
 
     P = f64()
     F = P.Float

@@ -8,7 +8,7 @@ import crystalbox  # noqa: F401
 
 def small_bundled(name: str, width: int, height: int, **kw):
     """(RenderScene, TraceSettings, spp, seed) of a bundled scene at a reduced resolution."""
-    from crystalbox.renderer.cli import settings_from_scene
+    from crystalbox.renderer.settings import settings_from_scene
     from crystalbox.scenes.loader import load_scene
 
     class A:
@@ -26,7 +26,7 @@ def small_bundled(name: str, width: int, height: int, **kw):
 def box_with_crystal(material: str, axes=None, *, emission=1.0, size=8, W=24, H=24):
     """A closed box (all six walls emit the same constant radiance) around a crystal (furnace)."""
     from crystalbox.renderer import sensors
-    from crystalbox.renderer.media import Medium, load_material
+    from crystalbox.optics import Medium, load_material
     from crystalbox.renderer.world import Crystal, RenderScene, Surface
     from crystalbox.scenes.geometry import rhombohedron
 

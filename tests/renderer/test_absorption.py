@@ -18,7 +18,7 @@ import crystalbox  # noqa: F401
 
 def _render(absorbing: bool, analyzer_deg: float):
     from crystalbox.renderer import sensors
-    from crystalbox.renderer.media import Medium, axes_from_optic_axis, material_from_dict
+    from crystalbox.optics import Medium, axes_from_optic_axis, material_from_dict
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
     from crystalbox.renderer.world import Crystal, PolarizerSheet, RenderScene, Surface

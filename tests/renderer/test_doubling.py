@@ -21,7 +21,7 @@ from renderer_scenes import xcorr_peaks
 def test_texture_doubling_matches_walk_off():
     from crystalbox.renderer import sensors
     from crystalbox.renderer import spectral as sp
-    from crystalbox.renderer.media import Medium, axes_from_optic_axis, load_material
+    from crystalbox.optics import Medium, axes_from_optic_axis, load_material
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
     from crystalbox.renderer.world import Crystal, RenderScene, Surface

@@ -13,7 +13,7 @@ from scipy import stats
 
 from renderer_scenes import box_with_crystal
 
-from crystalbox.renderer.media import rotation_matrix
+from crystalbox.optics import rotation_matrix
 
 
 def _blocks_t(D, b=6):

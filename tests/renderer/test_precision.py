@@ -8,7 +8,7 @@ import crystalbox  # noqa: F401
 
 
 def test_float64_local_model_in_the_tracer():
-    from crystalbox.renderer.cli import settings_from_scene
+    from crystalbox.renderer.settings import settings_from_scene
     from crystalbox.renderer.render import render
     from crystalbox.scenes.loader import load_scene
 

@@ -45,8 +45,8 @@ def _rotate_stokes(S, e1_from, e1_to, k):
 
 def _setup(n_lanes=16, seed=5):
     from crystalbox.jit import precision
-    from crystalbox.renderer import interface as itf
-    from crystalbox.renderer.media import axes_from_optic_axis, rotation_matrix
+    from crystalbox.renderer import localmodel as itf
+    from crystalbox.optics import axes_from_optic_axis, rotation_matrix
 
     P = precision("float64")
     rng = np.random.default_rng(seed)
@@ -101,7 +101,7 @@ def test_mode_entry_power_row_is_half_delta_exit_stokes():
 @pytest.mark.parametrize("side", ["reflected", "transmitted"])
 def test_isotropic_transfer_reverses_to_delta_transpose_delta(side):
     from crystalbox.jit import precision
-    from crystalbox.renderer import interface as itf
+    from crystalbox.renderer import localmodel as itf
 
     P = precision("float64")
     _, _, air, _, N, d, e1 = _setup(seed=3)

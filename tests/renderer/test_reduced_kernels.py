@@ -18,7 +18,7 @@ from renderer_scenes import small_bundled, zoom_on_crystal
 
 @pytest.mark.slow
 def test_hero_wavelength_kernel_matches_shared_wavelengths_without_dispersion():
-    from crystalbox.renderer.media import Medium, load_material
+    from crystalbox.optics import Medium, load_material
     from crystalbox.renderer.render import render
 
     rs, st, _, _ = small_bundled("calcite_box", 48, 44)

@@ -17,7 +17,7 @@ import crystalbox  # noqa: F401
 
 def test_reflected_stokes_matches_fresnel():
     from crystalbox.renderer import sensors
-    from crystalbox.renderer.media import Medium, material_from_dict
+    from crystalbox.optics import Medium, material_from_dict
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
     from crystalbox.renderer.world import Crystal, RenderScene, Surface

@@ -8,7 +8,7 @@ from crystalbox.renderer import sensors
 from crystalbox.renderer.render import render
 from crystalbox.renderer.tracer import TraceSettings
 from crystalbox.renderer.world import Crystal, RenderScene, Surface
-from crystalbox.renderer.media import Medium, load_material
+from crystalbox.optics import Medium, load_material
 
 
 def _scene():

@@ -41,7 +41,7 @@ def _blocks_t(D, b=6, mask=None):
 
 
 def _rhomb(edges, material="calcite"):
-    from crystalbox.renderer.media import Medium, axes_from_optic_axis, load_material
+    from crystalbox.optics import Medium, axes_from_optic_axis, load_material
     from crystalbox.scenes.geometry import rhombohedron
 
     poly, c = rhombohedron(edges)
@@ -195,7 +195,7 @@ def test_crossed_twin_swaps_o_and_e_images():
     """Straight down through the top face; the upper half's optic axis turned 90 deg about
     the (horizontal) twin plane's normal: two images, separated by (h/2) tan w (p_B - p_A)."""
     from crystalbox.renderer import sensors
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
     from crystalbox.renderer.render import render
     from crystalbox.renderer.world import RenderScene, Surface
 
@@ -247,7 +247,7 @@ def test_crossed_twin_swaps_o_and_e_images():
 @pytest.mark.slow
 @pytest.mark.parametrize("second", ["calcite", "bk7"])
 def test_touching_crystals_vanish_in_a_furnace(second):
-    from crystalbox.renderer.media import Medium, load_material, rotation_matrix
+    from crystalbox.optics import Medium, load_material, rotation_matrix
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
 

@@ -33,7 +33,7 @@ pose = {{ look_at = {{ origin_mm = {list(origin)}, target_mm = {list(target)}, u
 
 
 def _render(scene):
-    from crystalbox.renderer.cli import settings_from_scene
+    from crystalbox.renderer.settings import settings_from_scene
     from crystalbox.renderer.render import render
 
     rs, st, _, _ = settings_from_scene(scene)

@@ -8,7 +8,7 @@ import pytest
 import crystalbox  # noqa: F401
 from crystalbox.errors import UserError
 from crystalbox.paths import data_path
-from crystalbox.renderer.media import conical_refraction_angle
+from crystalbox.optics import conical_refraction_angle
 from crystalbox.scenes import bundled_scenes, load_scene, loads_scene
 from crystalbox.scenes import model as M
 

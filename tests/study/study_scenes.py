@@ -43,7 +43,7 @@ def furnace(material_name: str = "bk7", *, W: int = 24, H: int = 24, emission: f
     every direction and unpolarized (Kirchhoff; energy conservation plus reciprocity), so
     nothing in the image can reveal polarization: the scene lacks the effect."""
     from crystalbox.renderer import sensors
-    from crystalbox.renderer.media import Medium, load_material
+    from crystalbox.optics import Medium, load_material
     from crystalbox.renderer.world import Crystal, RenderScene, Surface
     from crystalbox.scenes.geometry import rhombohedron
 

@@ -75,7 +75,7 @@ def glass():
 
 @pytest.mark.slow
 def test_isotropic_branch_matches_anisotropic_solver_on_glass(glass):
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
 
     rs, st = glass
     reduced, _ = _render(rs, st, seed=11)
@@ -87,7 +87,7 @@ def test_isotropic_branch_matches_anisotropic_solver_on_glass(glass):
 
 @pytest.mark.slow
 def test_shared_wavelengths_match_hero_kernel_without_dispersion(glass):
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
 
     rs, st = glass
     rs = with_material(rs, constant_index(load_material("bk7")))
@@ -115,7 +115,7 @@ def test_scalar_powers_match_stokes_in_a_furnace():
 
 @pytest.mark.slow
 def test_lossless_kernel_matches_zero_absorption(glass):
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
 
     rs, st = glass
     bk7 = load_material("bk7")

@@ -85,7 +85,7 @@ def test_bias_flags_a_present_effect(calcite):
 def test_birefringence_off_costs_nothing_without_birefringence():
     """Glass declared uniaxial with n_o = n_e: the study's birefringence switch (isotropic
     with n_o) changes the kernel, not the physics."""
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
     from crystalbox.study.core import effect_switch
 
     rs, st = bundled("calcite_box_glass", W, H, zoom=2.5)
@@ -100,7 +100,7 @@ def test_birefringence_off_costs_nothing_without_birefringence():
 
 @pytest.mark.slow
 def test_dispersion_off_costs_nothing_without_dispersion():
-    from crystalbox.renderer.media import load_material
+    from crystalbox.optics import load_material
     from crystalbox.study.core import effect_switch
 
     rs, st = bundled("calcite_box_glass", W, H, zoom=2.5)

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from verify_helpers import ROOT, fixture_cmd, mutant_cmd, needs_model
+from verify_helpers import ROOT, fixture_cmd, mutant_cmd
 
 
 def verify(*args, timeout=300):
@@ -36,7 +36,6 @@ def test_broken_model_fails_every_test_and_the_run_goes_on(tmp_path):
     assert "garbage" in tests["snell.refraction"]["message"]
 
 
-@needs_model
 @pytest.mark.slow
 def test_crash_in_one_set_leaves_the_others(tmp_path):
     cmd = " ".join(fixture_cmd("flaky_model.py", "crash", "brewster"))
@@ -46,7 +45,6 @@ def test_crash_in_one_set_leaves_the_others(tmp_path):
     assert p.returncode == 1
 
 
-@needs_model
 @pytest.mark.slow
 def test_hang_is_a_timeout(tmp_path):
     cmd = " ".join(fixture_cmd("flaky_model.py", "hang", "brewster"))
@@ -64,7 +62,6 @@ MUTANTS = [
 ]
 
 
-@needs_model
 @pytest.mark.slow
 @pytest.mark.parametrize("mutant,caught_by", MUTANTS, ids=[m[0] for m in MUTANTS])
 def test_mutant_is_caught(tmp_path, mutant, caught_by):
@@ -79,7 +76,6 @@ def test_mutant_is_caught(tmp_path, mutant, caught_by):
         assert tests[c]["verdict"] == "pass", (c, tests[c])
 
 
-@needs_model
 @pytest.mark.slow
 def test_bundled_model_full_suite(tmp_path):
     """The whole default suite (reduced random size) against the bundled model; JSON records provenance."""

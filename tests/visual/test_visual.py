@@ -39,7 +39,7 @@ def test_measure_ring_on_a_synthetic_double_ring():
 
 
 def test_conical_ring_closed_form_matches_d_tan_chi():
-    from crystalbox.renderer.media import conical_refraction_angle
+    from crystalbox.optics import conical_refraction_angle
 
     n = (1.3, 1.4, 1.5)
     ea, eb, eg = (1 / x**2 for x in n)
@@ -81,7 +81,7 @@ def test_normal_incidence_transmittance_is_the_fresnel_product():
 def test_retarder_strip_matches_the_transmission_formula():
     """A calcite plate with the axis in the plane at 45 deg: T_x/(T_x + T_par) = sin^2(pi d dn / lambda)."""
     from crystalbox.renderer import thinplate as tp
-    from crystalbox.renderer.media import Medium, axes_from_optic_axis, load_material
+    from crystalbox.optics import Medium, axes_from_optic_axis, load_material
 
     cal = load_material("calcite")
     wl = np.array([450.0, 550.0, 650.0])

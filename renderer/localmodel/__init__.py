@@ -1548,7 +1548,7 @@ def solve_checked(P, incident: MediumArrays, transmitted: MediumArrays, normal, 
         report.update(lanes=dr.width(flag), resolved_in_float64=n_bad)
     if n_bad == 0:
         return out
-    from ..jit import precision
+    from ...jit import precision
 
     P64 = precision("float64")
     g = lambda x: _gather64(P64, x, idx)  # noqa: E731

@@ -4,7 +4,7 @@ A *material* gives principal refractive indices as functions of the vacuum
 wavelength (constant or a Sellmeier formula). A *medium* is a material in an
 orientation: its principal axes in the world frame. Every medium reduces to a
 real symmetric permittivity tensor ``epsilon`` (relative, non-magnetic), which
-is what the local model (:mod:`crystalbox.renderer.interface`) consumes, as
+is what the local model (:mod:`crystalbox.renderer.localmodel`) consumes, as
 principal inverse permittivities ``eta_i = 1 / n_i**2`` with axes.
 
 Conventions (Born & Wolf, ch. 15):
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError
-from ..paths import data_path
+from .errors import UserError
+from .paths import data_path
 
 KINDS = ("isotropic", "uniaxial", "biaxial")
 _INDEX_KEYS = {"isotropic": ("n",), "uniaxial": ("o", "e"), "biaxial": ("alpha", "beta", "gamma")}
