@@ -22,7 +22,8 @@ time is what effects-on-demand saves:
                        S1-S3 are lost: inside calcite the state is a mode, see docs/study.md)
   calcite: dispersion  calcite_box, dispersion on vs off (present: an approximation)
 
-Thin plates: the tracer has no coherent thin-plate path yet, so there is nothing to skip.
+Thin plates: the crystal tracer does not trace plates (coherent plates are rendered by the
+thin-plate model, renderer/thinplate.py, which has no reduced kernel), so there is nothing to skip.
 
 What is timed: ``render(..)`` of ``--spp`` samples (the renderer's own trace time, with
 ``dr.sync_thread()`` before its clock is read), after one warm-up render of each kernel
