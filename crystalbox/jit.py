@@ -27,9 +27,9 @@ def drjit():
 def mitsuba(variant: str = DEFAULT_VARIANT):
     """Import Mitsuba with ``variant`` set (LLVM variants check libLLVM first).
 
-    The variant is Mitsuba's global state, so it is set on every call where it differs (a cached
-    module would keep whatever variant another caller chose last: a scalar_rgb scene check followed
-    by an LLVM render then failed with "Broadcast from type mitsuba.Mesh to mitsuba.Shape")."""
+    The variant is Mitsuba's global state, so it is set on every call where it differs: a module
+    cached with the variant another caller chose last would build, e.g., scalar_rgb shapes for an
+    LLVM render ("Broadcast from type mitsuba.Mesh to mitsuba.Shape")."""
     if variant.startswith("llvm"):
         _llvm.require()
     import mitsuba as mi

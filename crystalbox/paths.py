@@ -12,7 +12,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
-
 def data_dir() -> Path:
     env = os.environ.get("CRYSTALBOX_DATA")
     if env:

@@ -6,7 +6,7 @@ resumed from its checkpoint gives exactly the image of an uninterrupted one,
 and the same seed gives the same image. The checkpoint (``OUT.exr.ckpt.npz``)
 is written after every pass and removed when the render completes.
 
-Stopping rules (issue 5): ``spp`` (always), ``time_budget_s`` and
+Stopping rules: ``spp`` (always), ``time_budget_s`` and
 ``target_error`` (relative RMSE of the luminance, estimated from the spread of
 the independent passes: ``var(mean) = s^2 / P`` per pixel, RMS over pixels,
 divided by the mean luminance). The metadata says which rule stopped it.

@@ -48,8 +48,8 @@ Backward tracing with a forward local model (derivation in docs/renderer.md):
   path can cross into the other crystal in either of its modes, or be reflected (total
   internal reflection at the twin plane included). The new origin is nudged off the face
   along the normal by ``max(2e-5 (1 + |x|), 2 tol)`` mm, beyond both triangles (``tol``
-  the contact tolerance, 1e-4 mm by default). Scenes without contacts run the same
-  kernels as before.
+  the contact tolerance, 1e-4 mm by default). A scene without contacts has no
+  crystal-crystal pairs, so none of this work.
 * **Dispersion.** Indices come from the Sellmeier formulas at the path's hero
   wavelength (lane 0); where anything disperses, lanes 1-3 are switched off
   and lane 0 is weighted by 4.
@@ -157,7 +157,6 @@ class Tracer:
         self.scene, info = build_mitsuba(mi, rs)
         self.crystal_of_id = info["crystal_of_id"]
         self._keepalive = info["keepalive"]
-        import drjit as dr
 
         # per registry id: 0 wall/lamp/black, 1..K crystal k, K+1..K+P polarizer p
         K = len(rs.crystals)
@@ -198,7 +197,7 @@ class Tracer:
 
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
-        """interface.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
+        """localmodel.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
         from . import localmodel as itf
 
         med = self.media[m]
@@ -256,8 +255,8 @@ class Tracer:
         # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
         # would lose the fraction at large sample indices), rotated by a uniform draw from
         # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
-        # independent across seeds. (A PCG32 seeded with the pixel as its sequence, meant as
-        # one rotation per pixel, made renders at different seeds correlated.)
+        # independent across seeds (a PCG32 with the pixel as its sequence, meant as one
+        # rotation per pixel, correlates renders at different seeds)
         s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
         weyl = s_index * 0x9E3779B9  # wraps mod 2^32
         u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()

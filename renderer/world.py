@@ -380,13 +380,13 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
                                     "RGB triple)", field=f"lamps.{s.name}.spectrum")
             elif s.texture is not None:
                 tex = np.ascontiguousarray(np.asarray(s.texture, np.float32) * s.scale)
-                # Mitsuba's bitmap: row 0 at v = 0 (checked by tests/renderer, texture orientation)
+                # Mitsuba's bitmap: row 0 at v = 0 (tests/renderer/test_sensors_spectral.py)
                 keep.append(tex)  # Bitmap may alias the NumPy buffer
                 rad = {"type": "bitmap", "bitmap": mi.Bitmap(tex), "raw": False,
                        "filter_type": "nearest", "wrap_mode": "clamp"}
                 # Mitsuba multiplies an emitter's plain RGB radiance by D65, but not a bitmap's:
-                # without this wrapper an RGB texture emits as if lit by illuminant E (grey 0.5
-                # rendered as sRGB (0.60, 0.48, 0.45)); tests/renderer/test_emission_colour.py
+                # without this wrapper an RGB texture emits as if lit by illuminant E (too red);
+                # tests/renderer/test_emission_colour.py
                 rad = {"type": "d65", "nested": rad}
             else:
                 rad = {"type": "rgb", "value": [float(x) * s.scale for x in s.rgb]}

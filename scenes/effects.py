@@ -2,7 +2,7 @@
 
 :func:`analyze` deduces, from what is in the scene, whether each effect of
 :data:`EFFECTS` can change the image, and says why in words. The renderer compiles only
-what is on (issue 5). A user may force an effect on or off (``[effects] force = {...}``
+what is on. A user may force an effect on or off (``[effects] force = {...}``
 in the scene, or ``--force EFFECT=on|off``; the command line wins); an effect forced off
 that the scene has is marked ``approximation = True`` and the reason says so.
 

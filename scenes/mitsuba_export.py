@@ -30,7 +30,6 @@ relative to the XML so the pair can be moved together.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 

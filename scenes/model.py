@@ -239,10 +239,10 @@ class Plate:
 
     Local frame: the plate normal is +z; the stack occupies ``z in [0, thickness]``
     with ``layers[0]`` on top (largest z); laterally ``[-w/2, w/2] x [-d/2, d/2]``
-    (``size_mm = (w, d)``). ``coherent``: the renderer treats the plate as a thin
-    coherent plate (the eigenwaves recombine with their phase difference: interference,
-    §4.2); otherwise rays are traced through it incoherently. ``edges``: ``"black"``
-    (absorbing lateral edges, as in a holder) or ``"polished"``.
+    (``size_mm = (w, d)``). ``coherent``: a thin plate whose eigenwaves recombine with
+    their phase difference (interference, §4.2: the renderer's thin-plate model);
+    otherwise a thick plate, traced by rays. ``edges``: ``"black"`` (absorbing lateral
+    edges, as in a holder) or ``"polished"``.
     """
 
     name: str

@@ -1,4 +1,4 @@
-"""The accuracy/time study (issue 5): what each increment of accuracy costs.
+"""The accuracy/time study: what each increment of accuracy costs.
 
 ``run_study(scene, out_dir, ...)`` renders the scene at a reduced resolution while it
 varies, one at a time around the scene's own settings (the *baseline*) and on small grids,
@@ -34,7 +34,7 @@ import json
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -285,8 +285,6 @@ def reference_settings(settings):
 def converged_reference(rs, settings, spp, seed, out_dir: Path, *, progress=None):
     """The reference image and its record, from ``out_dir/reference.npz`` when its key
     matches, else rendered and cached there (written to a temporary name, then renamed)."""
-    from ..renderer.render import render
-
     ref_settings = reference_settings(settings)
     ref_seed = seed + 1_000_003  # its noise independent of every point's
     W, H = rs.camera.width, rs.camera.height
