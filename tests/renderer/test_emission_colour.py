@@ -3,7 +3,7 @@
 The box walls are RGB textures spectrally upsampled by Mitsuba; the image is formed through the CIE
 1931 observer back to linear sRGB. The round trip must return the texture's colour: with continuous
 spectral sampling within Monte Carlo noise, with the paper's 21 fixed samples within their quadrature
-error. (A missing D65 factor once made grey 0.5 come back as (0.60, 0.48, 0.45).)
+error. (A bitmap emitter without Mitsuba's D65 factor returns grey 0.5 as (0.60, 0.48, 0.45).)
 """
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Effects on demand (issue 5): where a scene lacks an effect, the reduced kernel gives the
+"""Effects on demand: where a scene lacks an effect, the reduced kernel gives the
 same image as the full one, statistically (block t-statistics of the differences).
 
 A crystal of constant indices does not disperse: tracing it with the hero-wavelength

@@ -1,4 +1,4 @@
-"""Render to a target (issue 5): --target-error stops when the estimated relative RMSE (from the
+"""Render to a target: --target-error stops when the estimated relative RMSE (from the
 spread of independent passes) is reached, --time-budget when the time is up, and the metadata says
 which. The estimate itself is checked against the actual error of the image against a reference."""
 import numpy as np

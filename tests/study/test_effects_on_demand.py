@@ -1,4 +1,4 @@
-"""Effects on demand (issue 5): for a scene WITHOUT an effect, the kernel that skips the
+"""Effects on demand: for a scene WITHOUT an effect, the kernel that skips the
 effect's work gives the same image as the kernel that does it, statistically.
 
 Each pair is two renders with independent seeds; the test is block-wise: the image is cut
@@ -23,9 +23,9 @@ Pairs (full kernel vs reduced kernel, on a scene that lacks the effect):
 * absorption: a glass with an all-zero absorption table (Beer-Lambert work per segment)
   vs the same glass with no table (skipped).
 
-Thin plates: the renderer does not trace coherent thin plates yet (crystalbox/renderer/
-thinplate.py is not used by the tracer), so there is no thin-plate kernel to skip; no
-test here.
+Thin plates: the crystal tracer does not trace plates (renderer/world.py refuses them;
+coherent plates are the thin-plate model's, renderer/thinplate.py, which has no reduced
+kernel), so there is no thin-plate kernel to skip; no test here.
 """
 from __future__ import annotations
 

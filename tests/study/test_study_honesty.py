@@ -1,4 +1,4 @@
-"""The study's numbers are honest (issue 5).
+"""The study's numbers are honest.
 
 * Noise falls as 1/sqrt(spp): the slope of log(relative RMSE) against log(spp), against an
   independent reference of the same estimator (so no bias), is -0.5 within 0.05 (a Monte
@@ -8,8 +8,7 @@
 * An effect switched off costs no error where the scene lacks it: the study's squared-bias
   z score (:func:`crystalbox.study.metrics.bias_z`, from the point's own two half-renders
   and the reference's) stays below 4 in absolute value, while the same measurement flags an
-  effect that is present (birefringence on calcite_box at 256 spp: z > 6; about 8 at
-  128 spp when this was written).
+  effect that is present (birefringence on calcite_box at 256 spp: z > 6).
 * The relative-noise estimate from two half-renders agrees with the actual RMSE against a
   reference of the same estimator (their ratio within 10 %).
 """
