@@ -1,4 +1,5 @@
-"""The paper's scene (calcite_box, depth 15, 21 fixed wavelengths): time to 2 % relative RMSE.
+"""The paper's scene (calcite_box, depth 15, 21 fixed wavelengths): time to 2 % relative RMSE
+(``--target``).
 
 Renders a high-sample reference, then renders progressively (passes of --pass-spp) and
 reports, after each pass, the wall time and the relative RMSE against the reference,
@@ -95,7 +96,7 @@ def main(argv=None):
         return
     spp, el = reached
     full = el * (480 * 435) / (W * H)
-    print(f"2 % relative RMSE: {spp} spp, {el:.1f} s at {W}x{H} on this machine "
+    print(f"{a.target:.0%} relative RMSE: {spp} spp, {el:.1f} s at {W}x{H} on this machine "
           f"(2 shared cores); extrapolated to 480x435: {full:.0f} s")
     print(f"paper: 14.5 h x 8 cores = {PAPER_S * PAPER_CORES / 3600:.0f} core-hours; "
           f"here (extrapolated): {full * 2 / 3600:.3f} core-hours "
