@@ -1,9 +1,9 @@
 """The local model's precision knob: float32 against float64 on the scene's own media.
 
-The renderer's kernels run in float32 (Mitsuba's variant) and refuse float64, so the
-study cannot render a float64 image; what it can measure is the one place precision is a
-choice, the local model (:func:`crystalbox.renderer.localmodel.solve`, generic over
-precision). For every crystal of the scene it solves the same random interface events in
+The renderer's kernels run in float32 (Mitsuba's variant); ``precision = "float64"`` runs
+only the local model (:func:`crystalbox.renderer.localmodel.solve`, generic over precision)
+in float64 inside them, so the study's float64 point shows what the local model's rounding
+does to the image. This module measures that rounding itself. For every crystal of the scene it solves the same random interface events in
 float32 and float64 -- air into the crystal (unpolarized incidence) and the crystal into air
 (a random eigenwave) with the crystal's own indices at 589.3 nm and its own axes, random
 surface normals and random incident wave normals -- and reports
