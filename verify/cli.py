@@ -97,8 +97,10 @@ def _suite_hash() -> str:
     """Hash of the suite's own source: the 'input' that fixes every request and expected value."""
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
-    for name in ("numerical.py", "closed_forms.py", "batch.py", "protocol.py"):
-        h.update((here / name).read_bytes())
+    paths = sorted((here / "numerical").glob("*.py")) + [here / n for n in ("closed_forms.py", "batch.py",
+                                                                             "protocol.py")]
+    for path in paths:
+        h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 

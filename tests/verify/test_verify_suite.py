@@ -107,8 +107,9 @@ def test_energy_regressions_through_the_protocol():
     from crystalbox.verify import closed_forms as cf
     from crystalbox.verify import numerical as nm
     from crystalbox.verify import server
+    from crystalbox.verify.numerical.energy import ENERGY
 
-    byid = {r["id"]: r for reqs, _ in nm.case_set_requests(nm.CASE_SETS.index(nm.ENERGY), nm.Config())
+    byid = {r["id"]: r for reqs, _ in nm.case_set_requests(nm.CASE_SETS.index(ENERGY), nm.Config())
             for r in reqs}
     for rid, what in ENERGY_REGRESSIONS.items():
         req = byid[rid]

@@ -1,0 +1,137 @@
+"""The suite's framework: checks, case sets, outcomes and verdicts, and the measure helpers.
+
+A :class:`Check` states one property of the local model with a tolerance; its ``measure``
+turns the answers of a :class:`CaseSet` (a :class:`Context`) into one error per case.
+:func:`evaluate` reduces those errors to an :class:`Outcome` (worst error, worst case,
+failures over the tolerance), and a :class:`Result` gives the verdict.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .. import closed_forms as cf
+from ..batch import Batch
+
+
+@dataclass
+class Outcome:
+    """Result of one check: worst error over its cases and how many exceeded the tolerance."""
+
+    worst: float = 0.0
+    cases: int = 0
+    failures: int = 0
+    worst_case: str | None = None
+    message: str = ""
+
+    def merge(self, other: "Outcome") -> "Outcome":
+        if other.worst > self.worst or (self.worst_case is None and other.worst_case is not None):
+            self.worst, self.worst_case = other.worst, other.worst_case
+        self.cases += other.cases
+        self.failures += other.failures
+        if other.message and not self.message:
+            self.message = other.message
+        return self
+
+
+@dataclass
+class Check:
+    id: str
+    section: str
+    statement: str
+    tolerance: float
+    measure: Callable  # (Context) -> (errors array, case ids)
+    erratum: str | None = None
+    unit: str = ""
+
+
+@dataclass
+class Context:
+    """What a check sees: the batch (and the chained second batch) and the set's data."""
+
+    b: Batch
+    data: dict
+    b2: Batch | None = None
+
+
+@dataclass
+class CaseSet:
+    name: str
+    build: Callable  # (rng, config) -> (requests, data)
+    checks: list[Check]
+    follow_up: Callable | None = None  # (Batch, data) -> requests of the second stage
+    chunks: Callable | None = None  # (config) -> number of chunks (random sets)
+    raw: bool = False  # measures take (requests, responses) instead of a Context
+
+
+@dataclass
+class Config:
+    cases: int = 5000  # random cases for energy conservation
+    seed: int = 20260114
+    chunk: int = 50000
+
+
+@dataclass
+class Result:
+    check: Check
+    outcome: Outcome
+    set_name: str
+
+    @property
+    def passed(self) -> bool:
+        o = self.outcome
+        return (not o.message or o.message.startswith("note:")) and o.failures == 0 and o.cases > 0
+
+    def as_dict(self) -> dict:
+        o = self.outcome
+        return {"id": self.check.id, "section": self.check.section, "statement": self.check.statement,
+                "tolerance": self.check.tolerance, "unit": self.check.unit,
+                "worst_error": (o.worst if math.isfinite(o.worst) else str(o.worst)),
+                "worst_case": o.worst_case, "cases": o.cases, "failures": o.failures,
+                "verdict": "pass" if self.passed else "FAIL", "message": o.message,
+                "erratum": self.check.erratum, "case_set": self.set_name}
+
+
+def evaluate(err, ids, tol) -> Outcome:
+    """Outcome of per-item errors (NaN counts as infinite) against ``tol``."""
+    err = np.asarray(err, dtype=float).ravel()
+    ids = list(ids)
+    if err.size == 0:
+        return Outcome(cases=0, message="no cases")
+    err = np.where(np.isnan(err), np.inf, err)
+    i = int(np.argmax(err))
+    return Outcome(worst=float(err[i]), cases=int(err.size), failures=int(np.sum(err > tol)),
+                   worst_case=str(ids[i]))
+
+
+# ---------------------------------------------------------------------------- measure helpers
+# A measure maps a :class:`Context` to (errors, case ids[, note]); wave indices from
+# ``Batch.pick`` are -1 where the model gave no such wave.
+
+
+def missing(idx):
+    """inf where a wanted wave is missing."""
+    return np.where(idx < 0, np.inf, 0.0)
+
+
+def take(a, idx):
+    """``a`` at wave indices ``idx``; a missing wave (-1) reads wave 0, its error comes from :func:`missing`."""
+    return a[np.maximum(idx, 0)]
+
+
+def coherency_error(b, idx, C_exp, p_exp):
+    """Frobenius distance of the power-weighted coherencies P C (the field's coherency relative to
+    the incident one): well conditioned even for nearly vanishing waves, whose unit-trace
+    polarization is undefined to working precision."""
+    Cm = take(b.C, idx) * take(b.power, idx)[:, None, None]
+    Ce = np.nan_to_num(C_exp) * p_exp[:, None, None]
+    return cf.norm((Cm - Ce).reshape(len(idx), 9)) + missing(idx)
+
+
+def m_energy(c):
+    """Powers of all outgoing waves sum to 1 (the energy check, shared by several case sets)."""
+    b = c.b
+    return np.where(b.answered, np.abs(b.power_sum() - 1), np.inf), b.ids
