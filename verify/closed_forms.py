@@ -16,7 +16,7 @@ textbook closed forms, written here from the formulas, never calls into the mode
   ``S ~ Re(E x (k x E*)) = k |E|^2 - Re(E* (k.E))``, which turn a reported
   (wave normal, index, coherency, ray) into residuals that must vanish;
 * biaxial media: binormals at ``tan^2 V_z = (n_a^-2 - n_b^-2)/(n_b^-2 - n_g^-2)`` from z
-  in the xz plane (physics-facts.md).
+  in the xz plane (Born & Wolf ch. 15).
 
 Conventions follow docs/interface-protocol.md: the interface normal ``N`` points into the
 incident medium; the s direction is ``normalize(N x k)``; every wave's p direction is

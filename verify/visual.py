@@ -3,7 +3,7 @@
 Each test renders a bundled scene (conoscopy by the thin-plate coherent model,
 :mod:`crystalbox.renderer.thinplate`; internal conical refraction by the forward light
 tracer, :mod:`crystalbox.renderer.lighttrace`), measures the image (:mod:`crystalbox.verify.visual_measure`) and
-compares with an independent value: a closed form of physics-facts.md or a
+compares with an independent value: a closed form (Born & Wolf ch. 15) or a
 direct computation from the transmission formula. Every result carries the
 measured and the expected value, the tolerance and a verdict: ``pass``,
 ``FAIL``, or ``blocked`` when a renderer feature the test needs is missing (the

@@ -45,7 +45,7 @@ def pixel_polar(shape):
 # ----------------------------------------------------------------------------- isochromes
 
 def retardation(s, d_nm, n_o, n_e):
-    """Γ(s) (nm) of a uniaxial plate cut perpendicular to the optic axis (physics-facts.md)."""
+    """Γ(s) (nm) of a uniaxial plate cut perpendicular to the optic axis: the o and e path difference."""
     s = np.asarray(s, float)
     return d_nm * (np.sqrt(n_o**2 - s**2) - (n_o / n_e) * np.sqrt(n_e**2 - s**2))
 

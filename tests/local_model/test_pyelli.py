@@ -75,7 +75,7 @@ from elli.solver4x4 import Solver4x4  # noqa: E402
 EPS = 2.0 ** -52
 WAVELENGTH_NM = 589.3
 
-# physics-facts.md: calcite at 589.3 nm (n_o, n_e); aragonite n = 1.530, 1.680, 1.685;
+# calcite at 589.3 nm (n_o, n_e; Ghosh 1999); aragonite n = 1.530, 1.680, 1.685;
 # the hypothetical biaxial crystal of the paper's tests, (1.3, 1.4, 1.5).
 CALCITE = ("uniaxial", (1.65834, 1.48613))          # (n_o, n_e), e along crystal z
 BIAXIAL = ("biaxial", (1.3, 1.4, 1.5))              # n along crystal x, y, z

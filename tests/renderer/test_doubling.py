@@ -3,7 +3,7 @@
 Looking straight down through the top face (normal incidence, near-orthographic camera)
 at a fine random texture, the image is the sum of the o-image and the e-image, shifted
 on the floor by ``d = h tan(walk-off)`` along the projection of the optic axis, with
-``tan theta_ray = (n_o/n_e)^2 tan theta_wave`` (physics-facts.md), theta_wave = angle
+``tan theta_ray = (n_o/n_e)^2 tan theta_wave`` (Born & Wolf ch. 15), theta_wave = angle
 between the wave normal (the face normal) and the optic axis (44.6 deg for a cleavage
 face), h the rhomb's thickness. The two shifts are measured by cross-correlating the
 rendered image with the image of the bare texture.

@@ -4,7 +4,7 @@ The camera looks at a thick glass slab at 45 deg incidence in the y-z plane and 
 mirror image of a small white panel (nothing else emits). Reflected light is partly
 s-polarized, E along world x = image right (e1 of the output basis), so
 S1/S0 = (R_s - R_p)/(R_s + R_p) and S0 = (R_s + R_p)/2 Y_panel, with R_s = 0.092013,
-R_p = 0.008466 (physics-facts.md), S2 = S3 = 0. (S1/S0 is exact per path; S0 carries
+R_p = 0.008466 (the Fresnel equations), S2 = S3 = 0. (S1/S0 is exact per path; S0 carries
 the binomial noise of choosing reflection with probability R.) Light refracted into the slab and
 reflected at its bottom leaves 53 mm away and misses the panel.
 """

@@ -9,7 +9,7 @@
     are crossed), so the texture is seen twice, shifted by ``(h/2) tan(walk-off)`` along the
     optic-axis projection of the upper part and of the lower part only: separation
     ``(h/2) tan(w) (p_B - p_A)``, ``|sep| = d / sqrt(2)`` (d = h tan w of the unsplit rhomb,
-    physics-facts.md); and with the axis turned by an oblique rotation the image differs
+    w the walk-off); and with the axis turned by an oblique rotation the image differs
     from the untwinned one wherever the crystal is seen, and only there.
 (c) Furnace: two touching lossless crystals (calcite/calcite with different orientations,
     calcite/BK7) in a closed uniformly emitting box stay invisible and unpolarized.

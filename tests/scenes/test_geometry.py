@@ -19,7 +19,7 @@ def test_rhomb_face_angles_are_the_cleavage_angles():
 
 
 def test_optic_axis_through_blunt_corners_is_44_6_deg_from_every_face_normal():
-    # physics-facts.md: the optic axis runs through the two blunt corners (three obtuse
+    # calcite's cleavage rhomb: the optic axis runs through the two blunt corners (three obtuse
     # face angles) and makes 44.6 deg with the normal of every cleavage face
     poly, c_axis = g.rhombohedron((1.0, 1.0, 1.0))
     blunt = [v for v in range(8) if all(a > 90 for a in poly.face_angles_deg(v))]

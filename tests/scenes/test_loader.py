@@ -44,7 +44,7 @@ def test_calcite_box_matches_the_paper_settings():
     assert F.shape[1] == 3 and len(face_id) == len(F) and face_id.max() == 5
     normals, _ = rhomb.planes()
     axis = rhomb.medium.optic_axes(589.3)[0]
-    for n in normals:  # physics-facts.md: 44.6 deg from every cleavage face normal
+    for n in normals:  # calcite's cleavage rhomb: 44.6 deg from every cleavage face normal
         assert _deg(n, axis) == pytest.approx(44.6, abs=0.05)
     # the texture covers the bottom wall; cell (0, 0) is at the far-left corner
     tp = s.texture
@@ -71,7 +71,7 @@ def test_conical_refraction_plate_is_cut_perpendicular_to_a_binormal():
         b1, b2 = layer.medium.optic_axes(589.3)
         assert _deg(b1, s.plates[0].normal) == pytest.approx(0.0, abs=1e-9)
         assert math.degrees(math.atan2(b2[1], b2[0])) == pytest.approx(azimuth, abs=1e-9)
-        # 2 V_z = 96.14 deg between the binormals (physics-facts.md)
+        # 2 V_z = 96.14 deg between the binormals (tan^2 V_z formula)
         assert math.degrees(math.acos(float(b1 @ b2))) == pytest.approx(96.14, abs=0.01)
     chi = math.degrees(conical_refraction_angle(1.3, 1.4, 1.5))
     assert chi == pytest.approx(8.17, abs=0.01)

@@ -14,7 +14,7 @@ def test_committed_file_is_the_generator_output():
 
 
 def test_expected_values_match_published_numbers():
-    # physics-facts.md: glass 1.5 at 45 deg R_s = 0.092013, R_p = 0.008466;
+    # the figures as usually quoted: glass 1.5 at 45 deg R_s = 0.092013, R_p = 0.008466;
     # R_s = 0.1479 at Brewster's angle 56.31 deg; calcite walk-off 6.232 deg at 45 deg
     rs, rp = N.fresnel_rs_rp(1.0, 1.5, 45.0)
     assert rs == pytest.approx(0.092013, abs=1e-6) and rp == pytest.approx(0.008466, abs=1e-6)

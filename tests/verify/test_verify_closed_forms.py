@@ -6,7 +6,7 @@ from crystalbox.verify import closed_forms as cf
 
 
 def test_fresnel_published_glass():
-    # physics-facts.md: glass n = 1.5 from air at 45 deg, and at Brewster's angle
+    # the figures as usually quoted: glass n = 1.5 from air at 45 deg, and at Brewster's angle
     Rs, Rp, Ts, Tp = cf.fresnel_powers(1.0, 1.5, np.cos(np.radians(45)))
     assert Rs == pytest.approx(0.092013, abs=5e-7)
     assert Rp == pytest.approx(0.008466, abs=5e-7)

@@ -47,7 +47,7 @@ def test_conical_ring_closed_form_matches_d_tan_chi():
     b = np.array([math.sin(V), 0.0, math.cos(V)])
     ring = vm.conical_ring_expected(*n, np.eye(3), b, 20.0)
     chi = conical_refraction_angle(*n)
-    assert abs(math.degrees(chi) - 8.17) < 0.01  # physics-facts.md
+    assert abs(math.degrees(chi) - 8.17) < 0.01  # the figure quoted for (1.3, 1.4, 1.5)
     assert abs(ring["chi"] - chi) < 1e-9         # the largest ray angle is the cone's apex angle
     assert ring["roundness"] < 1e-9
     # the exit points form a circle through the entry point, so its centre is half a diameter away
@@ -56,7 +56,7 @@ def test_conical_ring_closed_form_matches_d_tan_chi():
 
 def test_mallard_2V_of_the_hypothetical_crystal():
     D, twoV, sinE = vm.mallard_separation(1.3, 1.4, 1.5, 0.97, 100.0)
-    assert abs((180 - twoV) - 96.14) < 0.01      # 2V_z = 96.14 deg (physics-facts.md)
+    assert abs((180 - twoV) - 96.14) < 0.01      # 2V_z = 96.14 deg (tan^2 V_z formula)
     assert abs(sinE - 0.9356) < 1e-4
 
 
