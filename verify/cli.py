@@ -9,7 +9,6 @@ their images, measurements and verdicts to DIR (report.json, report.html, PNGs).
 """
 from __future__ import annotations
 
-import argparse
 import fnmatch
 import hashlib
 import json
@@ -38,8 +37,9 @@ def register(subparsers) -> None:
     p.add_argument("--startup-timeout", metavar="S", type=float, default=60.0,
                    help="extra seconds for the first answer of a fresh model process (default 60)")
     p.add_argument("--cases", metavar="N", type=int, default=5000,
-                   help="random cases for energy conservation (default 5000; the issue's full size is 1000000)")
-    p.add_argument("--full", action="store_true", help="the full-size run: --cases 1000000")
+                   help="random cases for energy conservation (default 5000; --full: 1000000)")
+    p.add_argument("--full", action="store_true",
+                   help="the full-size run: --cases 1000000; with --visual, the scenes' own resolutions")
     p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
     p.add_argument("--only", metavar="PATTERN", action="append", default=None,
                    help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")

@@ -149,8 +149,6 @@ def _arr(x) -> np.ndarray:
 
 def solve_request(req: dict) -> dict:
     """Answer one parsed request (raises RequestError for a bad one)."""
-    import drjit as dr
-
     from ..jit import precision
     from ..renderer import localmodel as lm
 
@@ -217,7 +215,6 @@ def solve_request(req: dict) -> dict:
                            "'incident.wave_normal' with this mode is not an incident wave")
 
     waves_out = []
-    N = normal
     for side, med in (("reflected", mi_), ("transmitted", mt_)):
         wf, ws = sol.wave(side, "fast"), sol.wave(side, "slow")
         if med["kind"] == "isotropic":

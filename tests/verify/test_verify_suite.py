@@ -82,13 +82,11 @@ def test_bundled_model_full_suite(tmp_path):
     p, tests, doc = run_json(tmp_path, "--cases", "2000")
     assert doc["crystalbox_version"] and doc["suite_sha256"] and doc["settings"]["cases"] == 2000
     failing = {k: (v["worst_error"], v["worst_case"]) for k, v in tests.items() if v["verdict"] != "pass"}
-    # the bundled model passes every test (before this session's fixes: 39 of 43, one case summing
-    # to 2.58 before the root-finding fixes of the session before)
     assert not failing, failing
     assert p.returncode == 0
 
 
-#: energy-set cases of the default suite that failed before session 3's fixes (what each was)
+#: hard cases of the default energy set: what each is, and the error a less careful solve made there
 ENERGY_REGRESSIONS = {
     "energy-0000777": "grazing wave normal (1e-6) inside a near-uniaxial tensor medium: 1.9e-10",
     "energy-0002643": "grazing o-wave inside a uniaxial crystal: 2.4e-11",
