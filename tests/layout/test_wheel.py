@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -23,8 +24,18 @@ def _run(cmd, **kw):
 
 @pytest.mark.slow
 def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
+    # Build from a copy of what git has (tracked files and untracked ones it does not ignore):
+    # the wheel then holds only what a clone holds, and no build/ folder is left in the checkout
+    # (a stale build/lib would also carry deleted modules into the next wheel).
+    files = _run(["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard", "-z"],
+                 timeout=60).stdout.split("\0")
+    src = tmp_path / "src"
+    for name in filter(None, files):
+        if (ROOT / name).is_file():
+            (src / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, src / name)
     wheels = tmp_path / "wheels"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
+    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(src)],
          timeout=600)
     (wheel,) = wheels.glob("crystalbox-*.whl")
 
