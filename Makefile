@@ -2,7 +2,7 @@
 VENV ?= .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test setup bench
+.PHONY: demo test setup bench lint
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
@@ -17,3 +17,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python benchmarks/run_all.py
+
+# The layer contracts of pyproject.toml (also run by the tests).
+lint: $(STAMP)
+	$(VENV)/bin/python scripts/lint_imports.py
