@@ -34,7 +34,7 @@ def load_model(scene, walls=("left", "right", "back")) -> tuple[AlignModel, str,
                             field="texture.placement.wall")
         return AlignModel.from_scene(sc, walls=walls), str(sc.path or scene), sc.sha256
     from ..calibrate.simulate import photo_scene_from
-    from .photo import sha256_file
+    from ..paths import sha256_file
     ps = photo_scene_from(scene)
     return AlignModel.from_photo_scene(ps, walls=walls), str(scene), sha256_file(scene)
 
@@ -71,13 +71,13 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
     from .. import __version__
     from . import output as O
     from .core import AlignOptions, detect_and_solve
-    from .photo import load_photo
+    from ..calibrate.photo import read_linear
     from .points import load_points
 
     out_json = Path(out_json)
     overlay_path = Path(overlay_path) if overlay_path else out_json.with_suffix(".overlay.png")
     toml_path = Path(toml_path) if toml_path else out_json.with_suffix(".camera.toml")
-    photo = load_photo(photo_path)
+    photo = read_linear(photo_path, decode="full")
     manual, replace = ([], False)
     if points_file is not None:
         manual, replace = load_points(points_file, model)

@@ -102,7 +102,7 @@ def camera_record(cam: Camera) -> dict:
 
 def pose_record(result, *, photo, model: AlignModel, scene_path, scene_sha256, points_file,
                 settings: dict, version: str) -> dict:
-    from .photo import sha256_file
+    from ..paths import sha256_file
     cam = result.camera
     sol = result.solution
     pts = []

@@ -1,8 +1,6 @@
 """CLI verbs of the calibrate room: ``simulate-photo`` and ``calibrate``."""
 from __future__ import annotations
 
-import argparse
-
 
 def _simulate(args) -> int:
     from ..errors import UserError
@@ -112,12 +110,13 @@ def register(subparsers) -> None:
                     "rectify the texture in the bare photo, measure every cell, and write the "
                     "recoloured texture, the cell colours, the white balance, the camera-to-XYZ "
                     "matrix and a scene file pointing at the new texture.")
-    c.add_argument("--white", required=True, help="RAW (or linear 16-bit TIFF) of the white sheet")
-    c.add_argument("--bare", required=True, help="RAW (or linear TIFF) of the bare texture")
+    c.add_argument("--white", required=True, help="RAW (or a TIFF, EXR, PNG, JPEG) of the white sheet")
+    c.add_argument("--bare", required=True, help="RAW (or a TIFF, EXR, ...) of the bare texture")
     c.add_argument("--scene", required=True, help="the scene file (its [texture] layout)")
     c.add_argument("-o", "--output", required=True, help="output directory (created)")
-    c.add_argument("--decode", choices=("superpixel", "libraw"), default="superpixel",
-                   help="RAW decode: 2x2 superpixels (exact, default) or LibRaw's demosaic")
+    c.add_argument("--decode", choices=("superpixel", "full"), default="superpixel",
+                   help="RAW decode: 2x2 superpixels (exact, default) or LibRaw's full-resolution "
+                        "demosaic")
     c.add_argument("--inner-fraction", type=float, default=0.6,
                    help="side of the measured inner part of a cell, as a fraction (0.6)")
     c.add_argument("--px-per-mm", type=float, default=4.0,

@@ -2,7 +2,7 @@
 
 Steps (:func:`calibrate`)
 -------------------------
-1. Decode both photos to linear camera RGB (:func:`crystalbox.calibrate.rawio.read_linear`).
+1. Decode both photos to linear camera RGB (:func:`crystalbox.calibrate.photo.read_linear`).
 2. White sheet: refuse a clipped or badly exposed sheet; smooth it (Gaussian, σ = 5 px)
    and use it as the flat field, which removes vignetting *and* the lamp's fall-off
    together: ``N = bare / white`` is the balanced camera RGB (the sheet = 1) of every
@@ -41,16 +41,16 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..paths import staged_output_dir
+from ..paths import sha256_file, staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
-from .rawio import LinearImage, read_linear, sha256_file
+from .photo import Photo, read_linear
 
 
 # ----------------------------------------------------------------------------------
 # white sheet
 # ----------------------------------------------------------------------------------
-def analyse_white(white: LinearImage, *, max_clipped_fraction: float = 1e-4,
+def analyse_white(white: Photo, *, max_clipped_fraction: float = 1e-4,
                   flat_sigma_px: float = 5.0) -> dict:
     """Flat field and white balance from the white-sheet photo."""
     from scipy.ndimage import gaussian_filter
@@ -66,10 +66,10 @@ def analyse_white(white: LinearImage, *, max_clipped_fraction: float = 1e-4,
     clipped = white.clipped & sheet
     frac = clipped.sum() / max(sheet.sum(), 1)
     if frac > max_clipped_fraction:
-        ys, xs = np.nonzero(clipped)
+        x, y = white.to_full(*np.nonzero(clipped)[::-1])
         raise UserError(f"the white sheet is clipped: {clipped.sum()} pixels "
                         f"({100 * frac:.2f} % of the sheet) reach the white level, e.g. at "
-                        f"x={int(xs[0] * white.scale)}, y={int(ys[0] * white.scale)} "
+                        f"x={int(x[0])}, y={int(y[0])} "
                         "(full-resolution pixels); shoot it with less exposure",
                         file=white.path)
     smooth = np.stack([gaussian_filter(rgb[..., k], flat_sigma_px, mode="nearest") for k in range(3)], -1)
@@ -309,7 +309,7 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
                   inner_fraction: float = 0.5, trim: float = 0.2, px_per_cell: float = 10.0):
     """Trimmed-mean colour, spread and count of every cell's inner part, and the border's."""
     n = int(max(5, np.ceil(px_per_cell * inner_fraction * 1.5)))
-    s, b = layout.cell_mm, layout.border_cells
+    s = layout.cell_mm
     t = (np.arange(n) + 0.5) / n - 0.5
     du, dv = np.meshgrid(t * inner_fraction * s, t * inner_fraction * s)
     centres = layout.cell_centers_mm()
@@ -407,10 +407,9 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
                           px_per_cell=px_per_cell)
     # cells touching clipped pixels
     if bare_clip.any():
-        ys, xs = np.nonzero(bare_clip)
+        x, y = bare.to_full(*np.nonzero(bare_clip)[::-1])
         raise UserError(f"the bare texture shot is clipped ({bare_clip.sum()} pixels at the "
-                        f"white level, e.g. x={int(xs[0] * bare.scale)}, "
-                        f"y={int(ys[0] * bare.scale)})", file=str(bare_path))
+                        f"white level, e.g. x={int(x[0])}, y={int(y[0])})", file=str(bare_path))
     neutral = wa["neutral"]
     b = cells["mean"]
     if white.color_matrices:

@@ -720,8 +720,8 @@ def project_points(camera: SimCamera, points_world) -> np.ndarray:
 def write_shots(shots: dict, out_dir, *, scene_file: str | None = None) -> dict:
     """Write ``white.dng``, ``bare.dng`` (and ``crystal.dng``) and ``truth.json`` into
     ``out_dir`` atomically (a temporary directory renamed into place at the end)."""
-    from ..paths import staged_output_dir
-    from .rawio import sha256_file, write_dng
+    from ..paths import sha256_file, staged_output_dir
+    from .photo import write_dng
 
     with staged_output_dir(Path(out_dir), prefix=".simulate-", replace=False) as tmp:
         st: PhotoSettings = shots["settings"]

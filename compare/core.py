@@ -2,13 +2,14 @@
 
 Steps (each recorded in metrics.json):
 
-1. **Photo -> linear sRGB.** The RAW is decoded linearly (LibRaw, 2x2 superpixels, as
-   :mod:`crystalbox.calibrate` does), divided by the white sheet's flat field (white
+1. **Photo -> linear sRGB.** The RAW is decoded linearly with the calibration's decode
+   (:func:`crystalbox.calibrate.photo.read_linear`, 2x2 superpixels by default), divided by the white sheet's flat field (white
    balance, vignetting and the lamp's fall-off together; the white sheet = 1) and taken
    to CIE XYZ (D65) by the calibration's ``camera_to_xyz`` matrix, then to linear sRGB
    (BT.709): the space of the calibrated texture the renderer draws.
-2. **Undistort** with the pose's ``K``, ``dist`` (``cv2.undistort``, same ``K``), scaled
-   to the decoded resolution.
+2. **Undistort** with the pose's ``K``, ``dist`` (``cv2.undistort``, same ``K``), ``K`` taken
+   from the full-resolution photo the pose was solved on to the decoded image by
+   :meth:`crystalbox.calibrate.photo.Photo.K_full_to_image`.
 3. **Render** the calibrated scene through the solved pinhole camera (unless a render is
    given), CIE 1931 observer -> linear sRGB.
 4. **Register** the residual misalignment: ECC (Evangelidis & Psarakis 2008,
@@ -27,13 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..paths import staged_output_dir
-
-
-def _sha256(path) -> str:
-    from ..calibrate.rawio import sha256_file
-
-    return sha256_file(path)
+from ..paths import sha256_file, staged_output_dir
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -100,9 +95,9 @@ def load_calibration(cal_dir: Path) -> dict:
 
 
 def photo_to_linear_srgb(photo_path, cal: dict):
-    """(linear sRGB (H, W, 3), valid mask, LinearImage) of a RAW photo (step 1)."""
+    """(linear sRGB (H, W, 3), valid mask, Photo) of a photo (step 1)."""
     from ..calibrate.core import analyse_white
-    from ..calibrate.rawio import read_linear
+    from ..calibrate.photo import read_linear
     from .metrics import XYZ_TO_SRGB
 
     img = read_linear(photo_path, decode=cal["decode"], what="photo")
@@ -115,16 +110,6 @@ def photo_to_linear_srgb(photo_path, cal: dict):
         bal = np.where(wa["valid"][..., None], img.rgb / wa["flat"], 0.0)
     rgb = bal @ cal["T"].T @ XYZ_TO_SRGB.T
     return rgb.astype(np.float32), wa["valid"] & ~img.clipped, img
-
-
-def scaled_K(K, scale: float, offset: float) -> np.ndarray:
-    """K of an image whose pixel i sits at full-resolution ``scale * i + offset``."""
-    K2 = np.asarray(K, float).copy()
-    K2[0, 0] /= scale
-    K2[1, 1] /= scale
-    K2[0, 2] = (K2[0, 2] - offset) / scale
-    K2[1, 2] = (K2[1, 2] - offset) / scale
-    return K2
 
 
 def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 0,
@@ -236,11 +221,11 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
     t0 = time.perf_counter()
     say("compare: decoding the photo (flat field, camera -> XYZ -> linear sRGB)")
     rgb, valid, img = photo_to_linear_srgb(photo, cal)
-    if (round(pose["width"] / img.scale), round(pose["height"] / img.scale)) != rgb.shape[1::-1]:
+    if tuple(img.full_size) != (pose["width"], pose["height"]):
         raise UserError(f"the pose is for a {pose['width']}x{pose['height']} photo but this one "
-                        f"decodes to {rgb.shape[1]}x{rgb.shape[0]} at scale {img.scale}",
+                        f"is {img.full_size[0]}x{img.full_size[1]}",
                         file=str(pose_path or scene_path), field="camera.width")
-    K = scaled_K(pose["K"], img.scale, img.offset)
+    K = img.K_full_to_image(pose["K"])
     und = cv2.undistort(rgb, K, pose["dist"], None, K)
     und_valid = cv2.undistort(valid.astype(np.uint8) * 255, K, pose["dist"], None, K) > 254
     timings["photo"] = time.perf_counter() - t0
@@ -258,7 +243,7 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
         if ren.shape[:2] != (H, W):
             raise UserError(f"the render is {ren.shape[1]}x{ren.shape[0]}, the undistorted photo "
                             f"{W}x{H}: render at the photo's decoded size", file=str(render_path))
-        render_rec = {"path": str(render_path), "sha256": _sha256(render_path), "metadata": rmeta}
+        render_rec = {"path": str(render_path), "sha256": sha256_file(render_path), "metadata": rmeta}
     else:
         say(f"compare: rendering the matched scene ({W}x{H}, {spp} spp)")
         ren, rmeta = render_matched(sc, K, pose["R"], pose["t"], W, H, spp=spp, seed=seed,
@@ -299,7 +284,7 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
         "inputs": {"photo": {"path": str(photo), "sha256": img.sha256},
                    "scene": {"path": str(scene_path), "sha256": sc.sha256},
                    "pose": None if not pose_path else {"path": str(pose_path),
-                                                       "sha256": _sha256(pose_path)},
+                                                       "sha256": sha256_file(pose_path)},
                    "calibration": {"dir": cal["dir"], "white": str(cal["white_path"]),
                                    "white_sha256": cal["white_sha256"],
                                    "camera_to_xyz_d65": cal["T"].tolist()},

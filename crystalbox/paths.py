@@ -1,16 +1,17 @@
 """Where crystalbox finds its bundled data: the package ``crystalbox.data`` (``data/`` in the
-repository), shipped as package data, so a wheel installed anywhere finds it too.
+repository), shipped as package data, so a wheel installed anywhere finds it too; output folders
+written all or nothing, and the digests by which outputs name their input files.
 
 ``CRYSTALBOX_DATA`` overrides the location.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-
 
 
 def data_dir() -> Path:
@@ -24,6 +25,15 @@ def data_dir() -> Path:
 
 def data_path(*parts: str) -> Path:
     return data_dir().joinpath(*parts)
+
+
+def sha256_file(path) -> str:
+    """SHA-256 (hex) of a file's bytes: how outputs name the inputs they were made from."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 @contextmanager

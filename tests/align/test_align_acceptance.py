@@ -1,17 +1,16 @@
-"""Acceptance (issue 8) on the photo simulator's RAW files, truth known.
+"""Acceptance on the photo simulator's RAW files, truth known.
 
 The simulator (crystalbox.calibrate.simulate, written independently of the aligner) makes
 the DNG a user would shoot: camera spectral sensitivities, lamp, printed inks, Bayer
 mosaic, shot and read noise, vignetting, radial distortion, defocus.  These photos carry
 no EXIF focal length, so the focal length starts from the plane homography.
 
-Bounds (issue 8): rotation <= 0.05 deg, camera position <= 0.1 % of the camera distance,
+Bounds: rotation <= 0.05 deg, camera position <= 0.1 % of the camera distance,
 focal length <= 0.2 %, median reprojection error <= 0.3 px.  They hold when the wall
 silhouettes are in the frame (non-coplanar features fix the principal point); with the
 texture alone the principal point is unobservable and the looser bounds of the planar
 test are what one photo can give (see docs/align.md).
 """
-import numpy as np
 import pytest
 
 from align_synth import errors, wide_sim_camera
@@ -19,7 +18,7 @@ from align_synth import errors, wide_sim_camera
 from crystalbox.align.core import detect_and_solve
 from crystalbox.align.model import AlignModel
 from crystalbox.align.output import reprojection_stats
-from crystalbox.align.photo import load_photo
+from crystalbox.calibrate.photo import read_linear
 
 W, H = 1200, 800
 
@@ -30,7 +29,7 @@ def _shoot(tmp_path, seed, camera=None, defocus=1.2):
     st = PhotoSettings(width=W, height=H, defocus_px=defocus)
     shots = simulate_shots(ps, seed=seed, settings=st, camera=camera, shots=("bare",))
     write_shots(shots, tmp_path / f"shot{seed}")
-    return ps, shots["camera"], load_photo(tmp_path / f"shot{seed}" / "bare.dng")
+    return ps, shots["camera"], read_linear(tmp_path / f"shot{seed}" / "bare.dng", decode="full")
 
 
 @pytest.mark.slow

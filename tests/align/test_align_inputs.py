@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from crystalbox.align.model import AlignModel
-from crystalbox.align.photo import DIAG_35MM, focal_px_from_exif, load_photo
 from crystalbox.align.points import load_points
+from crystalbox.calibrate.photo import DIAG_35MM, focal_px_from_exif, read_linear
 from crystalbox.errors import UserError
 
 
@@ -55,20 +55,20 @@ def test_tiff_with_exif_focal_tags_and_png_without(tmp_path):
                      extratags=[(37386, 5, 1, (35, 1), False),
                                 (41486, 5, 1, (5000, 1), False),
                                 (41488, 3, 1, 3, False)])  # pixels per cm
-    ph = load_photo(tmp_path / "p.tif")
+    ph = read_linear(tmp_path / "p.tif", decode="full")
     assert ph.exif["focal_length_mm"] == 35.0
     assert ph.focal_px == pytest.approx(35.0 * 5000 / 10.0)
     np.testing.assert_allclose(ph.rgb, img.astype(np.float32) / 65535, atol=1e-7)
     cv2.imwrite(str(tmp_path / "p.png"), np.full((20, 30, 3), 128, np.uint8))
-    ph = load_photo(tmp_path / "p.png")
+    ph = read_linear(tmp_path / "p.png", decode="full")
     assert ph.focal_px is None and ph.rgb.shape == (20, 30, 3)
     # sRGB 128/255 decodes to linear 0.2158605
     assert ph.rgb.mean() == pytest.approx(0.2158605, abs=1e-6)
     with pytest.raises(UserError, match="does not exist"):
-        load_photo(tmp_path / "missing.dng")
+        read_linear(tmp_path / "missing.dng", decode="full")
     (tmp_path / "junk.dng").write_bytes(b"not a raw file at all" * 10)
     with pytest.raises(UserError):
-        load_photo(tmp_path / "junk.dng")
+        read_linear(tmp_path / "junk.dng", decode="full")
 
 
 MODEL = AlignModel(box_min=(0, 0, 0), box_max=(100, 100, 50), cells=(4, 3), cell_mm=10,

@@ -1,4 +1,4 @@
-"""Acceptance of the calibration on simulated photos with known truth (issue 7).
+"""Acceptance of the calibration on simulated photos with known truth.
 
 Compared space: CIELAB (D65 white) of the *balanced camera RGB* of each printed cell (the
 white sheet = 1) mapped to XYZ by the simulator's true ``camera_to_xyz_d65`` -- the same
@@ -163,14 +163,14 @@ def test_bad_inputs_are_refused_and_nothing_is_written(tmp_path):
 
 def test_tiff_input_gets_a_fitted_matrix(tmp_path):
     """Linear TIFFs have no colour matrix: it is fitted to the texture's nominal colours."""
-    from crystalbox.calibrate.rawio import read_linear, write_linear_tiff
+    from crystalbox.calibrate.photo import read_linear, write_linear_tiff
 
     scene = PhotoScene.default(600, 400)
     d = tmp_path / "s"
     shots = simulate_shots(scene, seed=2, settings=PhotoSettings(width=600, height=400))
     write_shots(shots, d)
     for n in ("white", "bare"):
-        write_linear_tiff(tmp_path / f"{n}.tif", read_linear(d / f"{n}.dng", decode="libraw").rgb)
+        write_linear_tiff(tmp_path / f"{n}.tif", read_linear(d / f"{n}.dng", decode="full").rgb)
     res = calibrate(tmp_path / "white.tif", tmp_path / "bare.tif", scene)
     assert res["camera_to_xyz"]["source"].startswith("fitted")
     T = np.array(res["camera_to_xyz"]["matrix_balanced_camera_rgb_to_xyz_d65"])

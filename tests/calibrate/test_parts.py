@@ -1,4 +1,4 @@
-"""Texture layout, camera model and RAW I/O, each against an independent value."""
+"""Texture layout and camera model, each against an independent value."""
 import numpy as np
 import pytest
 
@@ -75,37 +75,3 @@ def test_projection_matches_opencv_and_rays_invert_it():
     w = P - origin
     miss = np.linalg.norm(w - (w * d).sum(-1, keepdims=True) * d, axis=-1)
     assert miss.max() < 1e-6
-
-
-def test_dng_round_trip_and_bad_files(tmp_path):
-    from crystalbox.calibrate.rawio import read_linear, write_dng
-
-    rng = np.random.default_rng(2)
-    H, W = 64, 96
-    mosaic = rng.integers(600, 15000, (H, W)).astype(np.uint16)
-    cm = np.array([[0.9, -0.3, -0.1], [-0.4, 1.2, 0.2], [-0.05, 0.15, 0.7]])
-    write_dng(tmp_path / "x.dng", mosaic, black_level=512, white_level=16383,
-              color_matrices=[(17, cm), (21, 0.9 * cm)], as_shot_neutral=[0.5, 1.0, 0.7])
-    img = read_linear(tmp_path / "x.dng")
-    m = (mosaic.astype(float) - 512) / (16383 - 512)
-    expect = np.stack([m[0::2, 0::2], (m[0::2, 1::2] + m[1::2, 0::2]) / 2, m[1::2, 1::2]], -1)
-    assert np.abs(img.rgb - expect).max() < 1e-6
-    assert [i for i, _ in img.color_matrices] == [17, 21]
-    assert np.allclose(img.color_matrices[0][1], cm, atol=1e-4)
-    assert np.allclose(img.as_shot_neutral, [0.5, 1.0, 0.7], atol=1e-5)
-    # LibRaw's own linear decode agrees on a flat patch
-    flat = np.full((H, W), 4000, np.uint16)
-    flat[0::2, 0::2], flat[1::2, 1::2] = 8000, 2000
-    write_dng(tmp_path / "f.dng", flat, black_level=512, white_level=16383,
-              color_matrices=[(21, cm)], as_shot_neutral=[1, 1, 1])
-    lib = read_linear(tmp_path / "f.dng", decode="libraw")
-    centre = lib.rgb[20:40, 30:60].reshape(-1, 3).mean(0)
-    assert np.allclose(centre, (np.array([8000, 4000, 2000]) - 512) / 15871, rtol=2e-3)
-    # not a RAW, truncated RAW
-    (tmp_path / "n.dng").write_text("hello")
-    with pytest.raises(UserError, match="not a RAW"):
-        read_linear(tmp_path / "n.dng", what="white sheet")
-    data = (tmp_path / "x.dng").read_bytes()
-    (tmp_path / "t.dng").write_bytes(data[: len(data) // 3])
-    with pytest.raises(UserError, match="t.dng"):
-        read_linear(tmp_path / "t.dng", what="bare texture")

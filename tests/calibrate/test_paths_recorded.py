@@ -4,7 +4,7 @@ import os
 from pathlib import Path
 
 import crystalbox  # noqa: F401
-from crystalbox.calibrate.rawio import read_linear
+from crystalbox.calibrate.photo import read_linear
 from crystalbox.calibrate.simulate import PhotoScene, PhotoSettings, simulate_shots, write_shots
 
 
@@ -13,7 +13,7 @@ def test_relative_photo_path_is_recorded_absolute(tmp_path, monkeypatch):
     write_shots(simulate_shots(PhotoScene.default(120, 80), seed=1, settings=st, shots=("white",)),
                 tmp_path / "shots")
     monkeypatch.chdir(tmp_path)
-    img = read_linear(Path("shots") / "white.dng", what="white sheet")
+    img = read_linear(Path("shots") / "white.dng", decode="superpixel", what="white sheet")
     recorded = Path(img.metadata()["path"])
     assert recorded.is_absolute() and recorded == (tmp_path / "shots" / "white.dng").resolve()
     os.chdir("/")
