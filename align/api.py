@@ -11,32 +11,19 @@ from .model import AlignModel
 
 def load_model(scene, walls=("left", "right", "back")) -> tuple[AlignModel, str, str]:
     """The aligner's geometry from a scene file (or bundled scene name), in the scene's
-    world frame; returns (model, path, sha256).  ``walls``: the walls the photographed box
-    physically has (the photo simulator's default: left, right, back)."""
+    world frame, through its photo scene (:func:`crystalbox.calibrate.photo_scene.photo_scene_from`);
+    returns (model, path, sha256).  ``walls``: the walls the photographed box physically has
+    (the photo simulator's default: left, right, back)."""
+    from ..calibrate.photo_scene import photo_scene_from
+    from ..scenes import load_scene
     from .model import wall_name
     try:
         walls = tuple(wall_name(w) for w in walls)
     except ValueError as exc:
         raise UserError(str(exc), field="--walls") from None
-    try:
-        from ..scenes import load_scene  # type: ignore[attr-defined]
-    except ImportError:
-        load_scene = None
-    if load_scene is not None:
-        sc = load_scene(scene)
-        if sc.texture is None or sc.box is None:
-            raise UserError("the scene has no [box] with a [texture]: the aligner looks for "
-                            "the texture on the box floor", file=str(sc.path or scene),
-                            field="texture")
-        if sc.texture.wall != "bottom":
-            raise UserError(f"the texture lies on the {sc.texture.wall} wall; the aligner "
-                            "expects it on the bottom wall", file=str(sc.path or scene),
-                            field="texture.placement.wall")
-        return AlignModel.from_scene(sc, walls=walls), str(sc.path or scene), sc.sha256
-    from ..calibrate.simulate import photo_scene_from
-    from ..paths import sha256_file
-    ps = photo_scene_from(scene)
-    return AlignModel.from_photo_scene(ps, walls=walls), str(scene), sha256_file(scene)
+    sc = load_scene(scene)
+    ps = photo_scene_from(sc)
+    return AlignModel.from_photo_scene(ps, walls=walls), str(sc.path or scene), sc.sha256
 
 
 def scene_focal_hint(scene, width: int, height: int) -> tuple[float, str] | None:
@@ -45,14 +32,13 @@ def scene_focal_hint(scene, width: int, height: int) -> tuple[float, str] | None
 
     The paper's protocol (section 4.3.4) sets the real lens to the virtual camera's focal
     length ``zn``, so this is a fair start and a weak prior where EXIF says nothing."""
-    try:
-        from ..scenes import load_scene  # type: ignore[attr-defined]
-        sc = load_scene(scene)
-        cam = sc.camera
-        K = cam.intrinsics()
-        Ws, Hs = cam.width_px, cam.height_px
-    except Exception:  # noqa: BLE001 -- no loader, no such camera: no hint
+    from ..scenes import load_scene
+
+    cam = load_scene(scene).camera
+    if not hasattr(cam, "intrinsics"):  # a conoscope or another camera without a pinhole form
         return None
+    K = cam.intrinsics()
+    Ws, Hs = cam.width_px, cam.height_px
     if abs((width / height) / (Ws / Hs) - 1) > 0.01 or abs(K[0, 0] / K[1, 1] - 1) > 0.01:
         return None
     return float(K[0, 0] * width / Ws), f"the scene's {cam.kind} camera ({K[0, 0]:.1f} px at {Ws} px wide)"

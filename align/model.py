@@ -99,30 +99,16 @@ class AlignModel:
 
     @classmethod
     def from_photo_scene(cls, ps, walls=None) -> "AlignModel":
-        """From the photo simulator's :class:`crystalbox.calibrate.simulate.PhotoScene`
-        (its frame: box from ``box_min``, ``[0, W] x [0, D] x [0, H]`` for its default
-        scene, the scene's frame for one read from a scene file)."""
+        """From a :class:`crystalbox.calibrate.photo_scene.PhotoScene` (its frame: the box from
+        ``box_min``, the scene's world frame for one built from a scene, ``[0, W] x [0, D] x
+        [0, H]`` for the simulator's default set-up).  ``walls``: the walls the photographed
+        box has (default: the photo scene's)."""
         lo = np.asarray(getattr(ps, "box_min", (0.0, 0.0, 0.0)), float)
         return cls.from_layout(ps.layout, box_min=tuple(lo), box_max=tuple(lo + np.asarray(ps.box_mm)),
                                texture_origin=ps.texture_origin, texture_u=ps.texture_u,
                                texture_v=ps.texture_v,
                                walls=tuple(walls if walls is not None else ps.walls),
                                source=getattr(ps, "source", None))
-
-    @classmethod
-    def from_scene(cls, scene, walls=("left", "right", "back")) -> "AlignModel":
-        """From a loaded scene (:func:`crystalbox.scenes.load_scene`): its box and texture
-        placement, in the scene's world frame.  ``walls``: the walls the photographed box
-        has (the scene's virtual box has all six, one-sided)."""
-        tex = scene.texture
-        if tex is None or scene.box is None:
-            raise ValueError("the scene has no box with a texture")
-        W, D, H = scene.box.size_mm
-        L = tex.layout
-        origin = tex.to_world(0.0, 0.0)
-        return cls.from_layout(L, box_min=(-W / 2, -D / 2, 0.0), box_max=(W / 2, D / 2, H),
-                               texture_origin=origin, texture_u=tex.e_u, texture_v=tex.e_v,
-                               walls=walls, source=str(scene.path) if scene.path else None)
 
     # -- texture plane <-> world ----------------------------------------------------------
     @property

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
-from ..paths import sha256_file, staged_output_dir
+from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
 from .photo import Photo, read_linear
@@ -353,32 +353,22 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
 # ----------------------------------------------------------------------------------
 # the whole calibration
 # ----------------------------------------------------------------------------------
-def _layout_and_scene(scene) -> tuple[TextureLayout, dict | None, Path | None]:
-    from .simulate import photo_scene_from
-
-    ps = photo_scene_from(scene)
-    raw = None
-    path = None
-    if isinstance(scene, (str, Path)):
-        import tomllib
-
-        path = Path(scene)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except Exception:  # noqa: BLE001 -- photo_scene_from already validated it
-            raw = None
-    return ps.layout, raw, path
-
-
 def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
               inner_fraction: float = 0.6) -> dict:
-    """Run the calibration (module doc) and return everything it found, in memory."""
+    """Run the calibration (module doc) and return everything it found, in memory.
+
+    ``scene``: a scene file, a loaded scene or a :class:`crystalbox.calibrate.photo_scene.PhotoScene`
+    (its texture layout is what the photos are searched for; a scene loaded from a file is also
+    written back with the recoloured texture)."""
     from .. import __version__
+    from .photo_scene import photo_scene_from
 
     if not 0.1 <= inner_fraction <= 0.9:
         raise UserError(f"expected 0.1 <= inner fraction <= 0.9, got {inner_fraction}",
                         field="inner_fraction")
-    layout, raw_scene, scene_path = _layout_and_scene(scene)
+    ps = photo_scene_from(scene)
+    layout = ps.layout
+    loaded = ps.scene if ps.scene is not None and ps.scene.path is not None else None
     white = read_linear(white_path, decode=decode, what="white sheet")
     bare = read_linear(bare_path, decode=decode, what="bare texture")
     if white.rgb.shape != bare.rgb.shape:
@@ -429,8 +419,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
     result = {
         "crystalbox_version": __version__,
         "inputs": {"white": white.metadata(), "bare": bare.metadata(),
-                   "scene": None if scene_path is None else
-                   {"path": str(scene_path), "sha256": sha256_file(scene_path)}},
+                   "scene": None if loaded is None else
+                   {"path": str(loaded.path), "sha256": loaded.sha256}},
         "settings": {"decode": decode, "inner_fraction": inner_fraction, "trim": 0.2,
                      "flat_field_sigma_px": 5.0},
         "white_balance": {"neutral_camera_rgb": neutral.tolist(),
@@ -445,7 +435,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         "cells": {"balanced_camera_rgb": b, "std": cells["std"], "stderr": cells["stderr"],
                   "count": cells["count"], "xyz_d65": xyz, "linear_srgb": srgb},
         "border": {"balanced_camera_rgb": cells["border"], "linear_srgb": border_srgb},
-        "raw_scene": raw_scene, "scene_path": scene_path,
+        "raw_scene": None if loaded is None else loaded.document,
+        "scene_path": None if loaded is None else loaded.path,
     }
     return result
 

@@ -4,10 +4,11 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
 ----------------------------------------------------------------------------------
 ::
 
-    from crystalbox.calibrate.simulate import (PhotoScene, PhotoSettings, simulate_shots,
-                                               write_shots, project_points)
+    from crystalbox.calibrate.photo_scene import PhotoScene, photo_scene_from
+    from crystalbox.calibrate.simulate import (PhotoSettings, simulate_shots, write_shots,
+                                               project_points)
 
-    scene = PhotoScene.default()                       # or PhotoScene.from_scene(path)
+    scene = PhotoScene.default()                       # or photo_scene_from(path or Scene)
     shots = simulate_shots(scene, seed=3, settings=PhotoSettings(width=600, height=400))
     shots["white"]["mosaic"], shots["bare"]["mosaic"]  # uint16 Bayer (RGGB) mosaics
     shots["bare"]["signal"]                            # noise-free camera RGB (H, W, 3)
@@ -71,247 +72,17 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import UserError
-from ..scenes.texture import TextureLayout, default_layout, layout_from_dict
 from . import colorimetry as colo
 from . import spectra
-from .camera import SimCamera, look_at, rotation_from_rodrigues
-
-WALLS = ("left", "right", "back", "front")
-
-
-# ==================================================================================
-# the physical scene the photos are taken of
-# ==================================================================================
-@dataclass(frozen=True, eq=False)
-class PhotoScene:
-    """The real scene, geometrically: box, paper sheet, texture placement, lamp, camera.
-
-    World frame (mm): the box floor is ``z = 0`` over ``x in [0, box_mm[0]]``, ``y in
-    [0, box_mm[1]]``; walls rise to ``z = box_mm[2]``: ``left`` (x = 0), ``right``
-    (x = X), ``back`` (y = Y), ``front`` (y = 0). The texture's ``(u, v)`` plane
-    (:mod:`crystalbox.scenes.texture`) is placed by ``texture_origin`` (world point of
-    ``u = v = 0``) and unit vectors ``texture_u``, ``texture_v`` in the floor.
-    """
-
-    layout: TextureLayout
-    box_mm: tuple = (340.0, 260.0, 160.0)
-    walls: tuple = ("left", "right", "back")
-    texture_origin: tuple = (70.0, 210.0, 0.0)
-    texture_u: tuple = (1.0, 0.0, 0.0)
-    texture_v: tuple = (0.0, -1.0, 0.0)
-    sheet_mm: tuple = (297.0, 210.0)          # paper size along u, v, centred on the texture
-    lamp_mm: tuple | None = None              # default: lamp_height_mm above texture centre
-    camera: SimCamera | None = None           # the scene's (nominal) camera
-    source: str = "default"
-    box_min: tuple = (0.0, 0.0, 0.0)          # world position of the box's (x, y, z) minimum
-
-    @classmethod
-    def default(cls, width: int = 1200, height: int = 800, layout: TextureLayout | None = None
-                ) -> "PhotoScene":
-        """The paper-like set-up: 200 x 160 mm texture on an A4 sheet in a black box."""
-        layout = layout or default_layout()
-        X, Y = 340.0, 260.0
-        centre = np.array([X / 2, Y / 2, 0.0])
-        origin = centre + np.array([-layout.width_mm / 2, layout.height_mm / 2, 0.0])
-        cam = default_camera(width, height, centre, layout.width_mm)
-        return cls(layout=layout, box_mm=(X, Y, 160.0), texture_origin=tuple(origin),
-                   camera=cam)
-
-    @classmethod
-    def from_scene(cls, scene, width: int | None = None, height: int | None = None
-                   ) -> "PhotoScene":
-        """Build from a scene file (path) or a loaded scene (see :func:`photo_scene_from`)."""
-        return photo_scene_from(scene, width=width, height=height)
-
-    # -- geometry helpers -----------------------------------------------------------------
-    def texture_to_world(self, uv) -> np.ndarray:
-        """World points (..., 3) of texture-plane points (..., 2) in mm."""
-        uv = np.asarray(uv, dtype=float)
-        return (np.asarray(self.texture_origin) + uv[..., :1] * np.asarray(self.texture_u)
-                + uv[..., 1:2] * np.asarray(self.texture_v))
-
-    def world_to_texture(self, P) -> np.ndarray:
-        d = np.asarray(P, dtype=float) - np.asarray(self.texture_origin)
-        return np.stack([d @ np.asarray(self.texture_u), d @ np.asarray(self.texture_v)], -1)
-
-    @property
-    def texture_center_world(self) -> np.ndarray:
-        return self.texture_to_world([self.layout.width_mm / 2, self.layout.height_mm / 2])
-
-    def texture_corners_world(self) -> dict:
-        """World positions of the texture's features (for alignment and checks)."""
-        L = self.layout
-        return {
-            "outer": self.texture_to_world(L.outer_corners_mm()),
-            "inner": self.texture_to_world(L.inner_corners_mm()),
-            "grid": self.texture_to_world(L.cell_corners_mm()),
-        }
-
-    def box_corners_world(self) -> np.ndarray:
-        """(8, 3) box corners: floor (z=0) then top (z=Z), each (0,0),(X,0),(X,Y),(0,Y)."""
-        X, Y, Z = self.box_mm
-        base = np.array([[0, 0, 0], [X, 0, 0], [X, Y, 0], [0, Y, 0]], dtype=float)
-        top = base + [0, 0, Z]
-        return np.vstack([base, top]) + np.asarray(self.box_min)
-
-    def lamp_position(self, height_mm: float) -> np.ndarray:
-        if self.lamp_mm is not None:
-            return np.asarray(self.lamp_mm, dtype=float)
-        return self.texture_center_world + np.array([0.0, 0.0, height_mm])
-
-    def to_dict(self) -> dict:
-        return {
-            "source": self.source,
-            "box_mm": list(self.box_mm), "box_min_mm": list(self.box_min),
-            "walls": list(self.walls),
-            "texture_origin_mm": list(self.texture_origin),
-            "texture_u": list(self.texture_u), "texture_v": list(self.texture_v),
-            "sheet_mm": list(self.sheet_mm),
-            "lamp_mm": None if self.lamp_mm is None else list(self.lamp_mm),
-            "texture": self.layout.to_dict(),
-            "scene_camera": None if self.camera is None else self.camera.to_dict(),
-        }
-
-
-def default_camera(width: int, height: int, target, texture_width_mm: float) -> SimCamera:
-    """A camera in front of the box, 56° above the floor, framing the texture's width in
-    about 80 % of the image (a 45 mm lens on an APS-C sensor at 1200 px)."""
-    target = np.asarray(target, dtype=float)
-    eye = target + np.array([0.0, -280.0, 420.0])
-    R, t = look_at(eye, target, up=(0.0, 1.0, 0.0))
-    dist = float(np.linalg.norm(eye - target))
-    f = 0.8 * width * dist / texture_width_mm
-    return SimCamera(width, height, f, f, (width - 1) / 2, (height - 1) / 2,
-                     (0, 0, 0, 0, 0), R, t)
-
-
-def _get(obj, *names, default=None):
-    for n in names:
-        if isinstance(obj, dict) and n in obj:
-            return obj[n]
-        if hasattr(obj, n):
-            return getattr(obj, n)
-    return default
-
-
-def photo_scene_from(scene, width: int | None = None, height: int | None = None
-                     ) -> PhotoScene:
-    """A :class:`PhotoScene` from a scene: a path to a scene TOML, or a loaded scene.
-
-    Uses :func:`crystalbox.scenes.load_scene` when it is available; otherwise reads the
-    TOML's ``[texture]`` table (:func:`crystalbox.scenes.texture.layout_from_dict`) and,
-    where present, ``[box] size_mm`` and an OpenCV ``[camera]`` (``K``, ``dist``, ``R``
-    or ``rvec``, ``t``, ``width``, ``height``). Anything missing takes the default of
-    :meth:`PhotoScene.default`.
-    """
-    if isinstance(scene, PhotoScene):
-        return scene
-    where = ""
-    data: Any = scene
-    if isinstance(scene, (str, Path)):
-        where = str(scene)
-        path = Path(scene)
-        if not path.is_file():
-            raise UserError("scene file not found", file=where)
-        loaded = None
-        try:
-            from ..scenes.loader import load_scene
-        except ImportError:  # the scene loader is not there: read the TOML ourselves
-            load_scene = None
-        if load_scene is not None:
-            loaded = load_scene(path)
-        if loaded is not None:
-            data = loaded
-        else:
-            import tomllib
-
-            try:
-                data = tomllib.loads(path.read_text())
-            except tomllib.TOMLDecodeError as exc:
-                raise UserError(f"not valid TOML: {exc}", file=where) from None
-    if hasattr(data, "texture") and hasattr(data, "box") and not isinstance(data, dict):
-        return _from_loaded(data, where, width, height)
-    tex = _get(data, "texture")
-    if tex is None:
-        raise UserError("the scene has no [texture] table (the calibration needs the "
-                        "texture layout)", file=where or None, field="texture")
-    if isinstance(tex, TextureLayout):
-        layout = tex
-    elif isinstance(tex, dict):
-        layout = layout_from_dict(tex, where, base_dir=Path(where).parent if where else None)
-    else:
-        layout = _get(tex, "layout")
-        if not isinstance(layout, TextureLayout):
-            raise UserError("cannot read the texture layout from the scene", file=where or None,
-                            field="texture")
-    box = _get(data, "box", default={}) or {}
-    size = _get(box, "size_mm", "size", default=None)
-    cam_d = _get(data, "camera", default=None)
-    width = width or int(_get(cam_d, "width", default=1200) or 1200)
-    height = height or int(_get(cam_d, "height", default=800) or 800)
-    base = PhotoScene.default(width, height, layout)
-    kw: dict = {"source": where or "scene object"}
-    if size is not None:
-        X, Y, Z = (float(v) for v in size)
-        centre = np.array([X / 2, Y / 2, 0.0])
-        kw.update(box_mm=(X, Y, Z),
-                  texture_origin=tuple(centre + [-layout.width_mm / 2, layout.height_mm / 2, 0]))
-        kw["camera"] = default_camera(width, height, centre, layout.width_mm)
-    if isinstance(cam_d, dict) and "K" in cam_d and "t" in cam_d:
-        d = dict(cam_d)
-        d.setdefault("width", width)
-        d.setdefault("height", height)
-        kw["camera"] = SimCamera.from_dict(d)
-    elif isinstance(cam_d, SimCamera):
-        kw["camera"] = cam_d
-    return replace(base, **kw)
-
-
-def _from_loaded(sc, where: str, width: int | None, height: int | None) -> PhotoScene:
-    """Adapt a :func:`crystalbox.scenes.load_scene` scene: box, texture placement, camera."""
-    tp = sc.texture
-    if tp is None:
-        raise UserError("the scene has no [texture] (the calibration needs the texture layout)",
-                        file=where or None, field="texture")
-    if tp.wall != "bottom":
-        raise UserError(f"the photo simulator images a texture on the bottom wall; this one "
-                        f"lies on the {tp.wall!r} wall", file=where or None,
-                        field="texture.placement.wall")
-    layout = tp.layout
-    W, D, Hh = (float(x) for x in sc.box.size_mm)
-    origin = tp.to_world(np.array(0.0), np.array(0.0))
-    cam = sc.camera
-    width = width or int(getattr(cam, "width_px", 1200) or 1200)
-    height = height or int(getattr(cam, "height_px", 800) or 800)
-    sim_cam = None
-    if cam is not None and hasattr(cam, "intrinsics") and getattr(cam, "pose", None) is not None:
-        K = cam.intrinsics()
-        # one scale for both axes (a crop of the same sensor: square pixels stay square); the
-        # principal point keeps its relative position. Pinhole/thin-lens put the principal point
-        # at W/2 (pixel edges); OpenCV at pixel centres.
-        sc_ = width / cam.width_px
-        half = 0.0 if getattr(cam, "kind", "") == "opencv" else 0.5
-        px = (K[0, 2] - half + 0.5) / cam.width_px * width - 0.5
-        py = (K[1, 2] - half + 0.5) / cam.height_px * height - 0.5
-        sim_cam = SimCamera(width, height, K[0, 0] * sc_, K[1, 1] * sc_, px, py,
-                            tuple(getattr(cam, "distortion", ()) or (0, 0, 0, 0, 0))[:5],
-                            cam.pose.R, cam.pose.t)
-    centre = tp.to_world(np.array(layout.width_mm / 2), np.array(layout.height_mm / 2))
-    if sim_cam is None:
-        sim_cam = default_camera(width, height, centre, layout.width_mm)
-    walls = tuple(w for w in ("left", "right", "back", "front")
-                  if w in sc.box.walls and w != "front")
-    return PhotoScene(layout=layout, box_mm=(W, D, Hh), walls=walls or ("left", "right", "back"),
-                      texture_origin=tuple(origin), texture_u=tuple(tp.e_u),
-                      texture_v=tuple(tp.e_v), camera=sim_cam, source=where or "scene",
-                      box_min=(-W / 2, -D / 2, 0.0))
+from .camera import SimCamera, rotation_from_rodrigues
+from .photo_scene import PhotoScene, default_camera, photo_scene_from
 
 
 # ==================================================================================
@@ -576,7 +347,10 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
                    settings: PhotoSettings | None = None, camera: SimCamera | None = None,
                    crystal_radiance: Callable[[dict], np.ndarray] | None = None,
                    shots: tuple = ("white", "bare", "crystal")) -> dict:
-    """Simulate the white-sheet, bare-texture and crystal shots (see the module doc)."""
+    """Simulate the white-sheet, bare-texture and crystal shots (see the module doc).
+
+    ``scene``: a :class:`PhotoScene`, a loaded scene or a scene file (:func:`photo_scene_from`);
+    None: :meth:`PhotoScene.default`."""
     from .. import __version__
 
     st = settings or PhotoSettings()

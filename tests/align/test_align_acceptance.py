@@ -24,7 +24,8 @@ W, H = 1200, 800
 
 
 def _shoot(tmp_path, seed, camera=None, defocus=1.2):
-    from crystalbox.calibrate.simulate import PhotoScene, PhotoSettings, simulate_shots, write_shots
+    from crystalbox.calibrate.photo_scene import PhotoScene
+    from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     ps = PhotoScene.default(W, H)
     st = PhotoSettings(width=W, height=H, defocus_px=defocus)
     shots = simulate_shots(ps, seed=seed, settings=st, camera=camera, shots=("bare",))
@@ -35,7 +36,7 @@ def _shoot(tmp_path, seed, camera=None, defocus=1.2):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
-    from crystalbox.calibrate.simulate import PhotoScene
+    from crystalbox.calibrate.photo_scene import PhotoScene
     cam, defocus = wide_sim_camera(seed, W, H, PhotoScene.default(W, H).box_mm)
     ps, truth, photo = _shoot(tmp_path, seed, camera=cam, defocus=defocus)
     assert photo.focal_px is None  # no EXIF: the start is the plane homography

@@ -15,9 +15,10 @@ W, H = 640, 580  # the scene camera's aspect (480 x 435), so pixels stay square
 
 @pytest.fixture(scope="module")
 def shot(tmp_path_factory):
-    from crystalbox.calibrate.simulate import PhotoScene, PhotoSettings, simulate_shots, write_shots
+    from crystalbox.calibrate.photo_scene import photo_scene_from
+    from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     d = tmp_path_factory.mktemp("align_cli")
-    ps = PhotoScene.from_scene(data_path("scenes", "calcite_box.toml"), W, H)
+    ps = photo_scene_from(data_path("scenes", "calcite_box.toml"), W, H)
     shots = simulate_shots(ps, seed=7, settings=PhotoSettings(width=W, height=H),
                            shots=("bare",))
     write_shots(shots, d / "sim")

@@ -10,10 +10,11 @@ from crystalbox.calibrate.photo import DIAG_35MM, focal_px_from_exif, read_linea
 from crystalbox.errors import UserError
 
 
-def test_model_from_scene_matches_the_scene_texture_placement():
+def test_model_from_the_photo_scene_matches_the_scene_texture_placement():
+    from crystalbox.calibrate.photo_scene import photo_scene_from
     from crystalbox.scenes import load_scene
     sc = load_scene("calcite_box")
-    m = AlignModel.from_scene(sc)
+    m = AlignModel.from_photo_scene(photo_scene_from(sc))
     L = sc.texture.layout
     np.testing.assert_allclose(m.texture_to_world(m.outer_st()), sc.texture.outer_corners_world(),
                                atol=1e-12)

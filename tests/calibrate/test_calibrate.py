@@ -15,8 +15,8 @@ import pytest
 
 from crystalbox.calibrate import colorimetry as colo
 from crystalbox.calibrate.core import calibrate, write_calibration
-from crystalbox.calibrate.simulate import (PhotoScene, PhotoSettings, simulate_shots,
-                                           write_shots)
+from crystalbox.calibrate.photo_scene import PhotoScene
+from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
 from crystalbox.errors import UserError
 
 
@@ -83,7 +83,7 @@ def test_sigma_camera_needs_more_pixels(tmp_path):
 
 
 def test_writes_outputs_and_scene_reads_back(tmp_path, photo_scene_file):
-    from crystalbox.calibrate.simulate import photo_scene_from
+    from crystalbox.calibrate.photo_scene import photo_scene_from
 
     scene = photo_scene_from(photo_scene_file, width=600, height=400)
     shots = simulate_shots(scene, seed=3, settings=PhotoSettings(width=600, height=400))

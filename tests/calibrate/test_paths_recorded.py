@@ -5,7 +5,8 @@ from pathlib import Path
 
 import crystalbox  # noqa: F401
 from crystalbox.calibrate.photo import read_linear
-from crystalbox.calibrate.simulate import PhotoScene, PhotoSettings, simulate_shots, write_shots
+from crystalbox.calibrate.photo_scene import PhotoScene
+from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
 
 
 def test_relative_photo_path_is_recorded_absolute(tmp_path, monkeypatch):
