@@ -4,7 +4,8 @@ from __future__ import annotations
 
 def _simulate(args) -> int:
     from ..errors import UserError
-    from .simulate import PhotoSettings, photo_scene_from, simulate_shots, write_shots
+    from .photo_scene import photo_scene_from
+    from .simulate import PhotoSettings, simulate_shots, write_shots
 
     overrides = {}
     for item in args.set or []:
@@ -32,19 +33,14 @@ def _simulate(args) -> int:
     args.scene = str(resolve_scene_path(args.scene))
     scene = photo_scene_from(args.scene, width=st.width, height=st.height)
     hook = None
-    if not args.no_crystal:
-        from ..scenes import load_scene
+    if not args.no_crystal and scene.scene.crystals:
+        # the crystal shot: the scene's crystals rendered by the crystal tracer at the
+        # simulated camera
+        from .crystal_shot import DEFAULT_DEFECT, make_crystal_radiance
 
-        if load_scene(args.scene).crystals:
-            # the crystal shot: the scene's crystals rendered by the crystal tracer at the
-            # simulated camera (crystalbox.compare.crystal_shot)
-            from ..compare.crystal_shot import make_crystal_radiance
-
-            from ..compare.demo import DEFAULT_DEFECT
-
-            defect = dict(DEFAULT_DEFECT) if args.twin_defect else None
-            hook = make_crystal_radiance(args.scene, st, spp=args.crystal_spp, defect=defect,
-                                         progress=True)
+        defect = dict(DEFAULT_DEFECT) if args.twin_defect else None
+        hook = make_crystal_radiance(scene.scene, st, spp=args.crystal_spp, defect=defect,
+                                     progress=True)
     shots = simulate_shots(scene, seed=args.seed, settings=st, crystal_radiance=hook)
     truth = write_shots(shots, args.output, scene_file=args.scene)
     print(f"wrote {', '.join(sorted(v['path'] for v in truth['files'].values()))} and "

@@ -49,7 +49,8 @@ def run_compare(args) -> int:
 
 
 def run_demo(args) -> int:
-    from .demo import DEFAULT_DEFECT, run_demo as demo
+    from ..calibrate.crystal_shot import DEFAULT_DEFECT
+    from .demo import run_demo as demo
 
     demo(args.output, quick=args.quick, defect=None if args.no_defect else DEFAULT_DEFECT,
          seed=args.seed)

@@ -118,14 +118,12 @@ def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 
     from ..renderer import sensors
     from ..renderer.settings import effects_record, settings_from_scene
     from ..renderer.render import render
-    from .crystal_shot import oriented
 
     rs, st, _, _ = settings_from_scene(scene)
     Rm = np.asarray(R, float)
     rs.camera = sensors.Camera(width, height, float(K[0, 0]), float(K[1, 1]),
                                float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5, Rm.T,
                                -Rm.T @ np.asarray(t, float).reshape(3), kind="opencv")
-    rs.surfaces = oriented(rs.surfaces)
     t0 = time.perf_counter()
     img, meta = render(rs, st, spp=spp, seed=seed, progress=progress,
                        effects=effects_record(scene))

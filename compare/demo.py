@@ -4,8 +4,8 @@
    OpenCV camera inside it, 330 mm above the floor, that frames the whole texture (the
    calibration needs the texture's border in frame);
 2. simulated photos (:mod:`crystalbox.calibrate.simulate`): white sheet, bare texture and
-   the crystal shot rendered by the crystal tracer (:mod:`.crystal_shot`), the real
-   crystal carrying a twin plane the virtual one lacks (by default);
+   the crystal shot rendered by the crystal tracer (:mod:`crystalbox.calibrate.crystal_shot`),
+   the real crystal carrying a twin plane the virtual one lacks (by default);
 3. ``calibrate`` (white + bare) -> texture.exr and the calibrated scene;
 4. ``align`` on the bare-texture shot (same tripod and settings as the crystal shot);
 5. ``compare`` the crystal shot with the calibrated scene's render -> report.html.
@@ -13,9 +13,10 @@
 from __future__ import annotations
 
 import re
-import sys
 import time
 from pathlib import Path
+
+from ..calibrate.crystal_shot import DEFAULT_DEFECT
 
 CAMERA = """[camera]
 kind = "opencv"
@@ -27,12 +28,6 @@ cy = 399.5
 pose = { look_at = { origin_mm = [0.0, -70.0, 330.0], target_mm = [0.0, 4.0, 0.0], up = [0.0, 0.0, 1.0] } }
 
 """
-
-#: the default defect of the simulated crystal: a slab under the face towards the camera (side-3),
-#: 5 mm thick, its optic axis turned by 8 degrees about the plane's normal
-DEFAULT_DEFECT = {"kind": "twin_plane", "parallel_to": "side-3", "depth_mm": 5.0,
-                  "angle_deg": 8.0, "interface": "contact"}
-
 
 def demo_scene_text() -> str:
     from ..paths import data_path
@@ -54,9 +49,10 @@ def run_demo(out_dir, *, quick: bool = False, defect: dict | None = DEFAULT_DEFE
     """Run the pipeline (module doc) into ``out_dir``; returns the compare record."""
     from ..align.api import align_photo, load_model
     from ..calibrate.core import calibrate, write_calibration
+    from ..calibrate.crystal_shot import make_crystal_radiance
+    from ..calibrate.photo_scene import photo_scene_from
     from ..calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     from .core import compare
-    from .crystal_shot import make_crystal_radiance
 
     t_all = time.perf_counter()
 
@@ -74,14 +70,15 @@ def run_demo(out_dir, *, quick: bool = False, defect: dict | None = DEFAULT_DEFE
     say(f"1/5 simulating the photos ({w}x{h}; crystal shot by the tracer, {n_spp} spp per "
         f"channel{', twin plane ' + str(defect['angle_deg']) + ' deg' if defect else ''})")
     rec: dict = {}
-    hook = make_crystal_radiance(scene, st, spp=n_spp, defect=defect, progress=progress,
-                                 record=rec)
-    shots = simulate_shots(scene, seed=seed, settings=st, crystal_radiance=hook)
+    photo_scene = photo_scene_from(scene, width=w, height=h)
+    hook = make_crystal_radiance(photo_scene.scene, st, spp=n_spp, defect=defect,
+                                 progress=progress, record=rec)
+    shots = simulate_shots(photo_scene, seed=seed, settings=st, crystal_radiance=hook)
     shots["truth"]["crystal_shot_render"] = rec
     photos = out / "photos"
     write_shots(shots, photos, scene_file=str(scene))
     say("2/5 calibrating (white sheet + bare texture)")
-    res = calibrate(photos / "white.dng", photos / "bare.dng", scene)
+    res = calibrate(photos / "white.dng", photos / "bare.dng", photo_scene)
     cal_dir = write_calibration(res, out / "calibration", force=True)
     say("3/5 aligning the camera on the bare-texture shot")
     model, spath, ssha = load_model(cal_dir / "scene.toml")

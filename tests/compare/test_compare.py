@@ -1,4 +1,4 @@
-"""compare: geometry regions, the crystal-shot hook, the demo pipeline and its report."""
+"""compare: geometry regions, the texture in the matched render, the demo pipeline and its report."""
 import json
 import shutil
 import subprocess
@@ -23,34 +23,39 @@ def test_crystal_hits_cube_closed_form():
     assert np.isinf(t[0, 2])
 
 
-def test_dual_basis_gives_back_the_signal():
-    from crystalbox.calibrate import spectra
-    from crystalbox.calibrate.simulate import PhotoSettings, system_sensitivity
-    from crystalbox.compare.crystal_shot import dual_basis
-
-    sens = system_sensitivity(PhotoSettings())
-    s = np.array([[0.3, 0.7, 0.1], [2.0, 0.0, 0.5]])
-    np.testing.assert_allclose(spectra.integrate(s @ dual_basis(sens).T, sens), s, atol=1e-12)
-
-
-def test_crystal_shot_equals_bare_shot_away_from_the_crystal():
-    """Where no crystal is in the way, the tracer-rendered shot is the simulator's bare shot."""
-    from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots
-    from crystalbox.compare.crystal_shot import make_crystal_radiance
+def test_matched_render_shows_each_cell_where_the_scene_puts_it(tmp_path):
+    """One render through compare's matched camera: the colour at every uncovered cell centre
+    (projected by the scene's placement, crystalbox.scenes) follows that cell's layout colour,
+    not the layout's flipped in v or in u (the renderer draws texture row 0 at v = 0)."""
+    from crystalbox.compare.core import pose_from_scene, render_matched
     from crystalbox.compare.demo import demo_scene_text
+    from crystalbox.compare.regions import TEXTURE, region_labels
+    from crystalbox.scenes.loader import loads_scene
 
-    import tempfile, pathlib
-    d = pathlib.Path(tempfile.mkdtemp())
-    scene = d / "scene.toml"
-    scene.write_text(demo_scene_text())
-    st = PhotoSettings(width=200, height=134, supersample=1, noise=False, defocus_px=0.0)
-    sh = simulate_shots(scene, seed=3, settings=st,
-                        crystal_radiance=make_crystal_radiance(scene, st, spp=2))
-    b, c = sh["bare"]["signal"], sh["crystal"]["signal"]
-    m = np.zeros(b.shape[:2], bool)
-    m[5:35, 10:190] = True   # the far part of the texture and walls
-    r = np.median(c[m] / np.maximum(b[m], 1e-9), axis=0)
-    np.testing.assert_allclose(r, 1.0, atol=0.01)
+    sc = loads_scene(demo_scene_text(), tmp_path / "scene.toml")
+    pose = pose_from_scene(sc)
+    k = 4  # a quarter of the demo camera's 1200 x 800
+    W, H = pose["width"] // k, pose["height"] // k
+    K = pose["K"].copy()
+    K[:2, :2] /= k
+    K[:2, 2] = (K[:2, 2] + 0.5) / k - 0.5
+    img, _ = render_matched(sc, K, pose["R"], pose["t"], W, H, spp=4)
+    labels, _ = region_labels(sc, K, pose["R"], pose["t"], W, H)
+    Xc = sc.texture.cell_centers_world() @ pose["R"].T + pose["t"]
+    px = Xc @ K.T
+    x = np.round(px[..., 0] / px[..., 2]).astype(int)
+    y = np.round(px[..., 1] / px[..., 2]).astype(int)
+    inside = (x >= 1) & (x < W - 1) & (y >= 1) & (y < H - 1)
+    seen = inside & (labels[np.clip(y, 0, H - 1), np.clip(x, 0, W - 1)] == TEXTURE)
+    assert seen.sum() > 50
+    got = np.stack([img[y[seen] + dy, x[seen] + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]).mean(0)
+    colors = sc.texture.layout.colors
+
+    def corr(c):
+        return np.corrcoef(got.ravel(), c[seen].ravel())[0, 1]
+
+    assert corr(colors) > 0.95
+    assert corr(colors[::-1]) < 0.6 and corr(colors[:, ::-1]) < 0.6
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +78,7 @@ def test_demo_top_face_agrees_better_than_side_faces(demo_run):
 
 @pytest.mark.slow
 def test_demo_uncovered_texture_delta_e(tmp_path):
-    """Acceptance (issue 9): after calibration the uncovered texture agrees to median ΔE2000 <= 1.5,
+    """Acceptance: after calibration the uncovered texture agrees to median ΔE2000 <= 1.5,
     and the top face better than the side faces, on the full-size demo (1200x800; about 2.5 min here).
     The quick size measures 1.6-1.7: its 800x540 cells are too few pixels for the edges' share."""
     from crystalbox.compare.demo import run_demo

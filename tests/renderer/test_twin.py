@@ -49,7 +49,7 @@ def _rhomb(edges, material="calcite"):
 
 
 def _split(poly, med, normal, offset, angle_deg=0.0, axis_turn=(0.0, 0.0, 1.0)):
-    from crystalbox.compare.crystal_shot import split_crystal
+    from crystalbox.calibrate.crystal_shot import split_crystal
 
     return split_crystal(((poly.normals, poly.offsets), med, "rhomb"), normal=normal,
                          offset_mm=offset, angle_deg=angle_deg, gap_mm=0.0, axis_turn=axis_turn)
@@ -80,7 +80,7 @@ def _settings(depth):
 def test_contacts_found_once_per_face():
     """Detection: the cut faces of the two parts, and nothing else; none with a gap;
     a partial overlap is refused with a message naming the crystals."""
-    from crystalbox.compare.crystal_shot import split_crystal
+    from crystalbox.calibrate.crystal_shot import split_crystal
     from crystalbox.errors import UserError
     from crystalbox.renderer.world import Crystal, find_contacts
     from crystalbox.scenes.geometry import box_polyhedron

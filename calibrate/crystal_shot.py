@@ -46,6 +46,11 @@ import numpy as np
 
 from ..errors import UserError
 
+#: the default defect of the simulated crystal: a slab under the face towards the camera (side-3),
+#: 5 mm thick, its optic axis turned by 8 degrees about the plane's normal
+DEFAULT_DEFECT = {"kind": "twin_plane", "parallel_to": "side-3", "depth_mm": 5.0,
+                  "angle_deg": 8.0, "interface": "contact"}
+
 
 def channel_wavelengths(sens: np.ndarray, lamp: np.ndarray, wl: np.ndarray) -> np.ndarray:
     """Centroid wavelength of each camera channel under the lamp (nm), ``(3,)``."""
@@ -55,7 +60,7 @@ def channel_wavelengths(sens: np.ndarray, lamp: np.ndarray, wl: np.ndarray) -> n
 
 def dual_basis(sens: np.ndarray) -> np.ndarray:
     """``D (n_wl, 3)`` with ``integrate(D[:, j], S) = e_j`` (see module doc)."""
-    from ..calibrate import spectra
+    from . import spectra
 
     G = spectra.integrate(sens.T, sens)  # (3, 3): row j = integral of S_j against S
     return sens @ np.linalg.inv(G).T
@@ -110,44 +115,9 @@ def split_crystal(crystal, *, normal, offset_mm: float, angle_deg: float, gap_mm
     return parts
 
 
-_FLIP_CACHE: dict = {}
-
-
-def renderer_flips_texture_rows() -> bool:
-    """Whether the renderer shows a Surface texture's row 0 at ``v = 1`` (not ``v = 0`` as
-    :class:`crystalbox.renderer.world.Surface` documents). Measured once with a 4 x 4
-    probe render of a two-row texture (row 0 red, row 1 blue) seen from above."""
-    if "flip" not in _FLIP_CACHE:
-        from ..renderer import sensors
-        from ..renderer.render import render
-        from ..renderer.tracer import TraceSettings
-        from ..renderer.world import RenderScene, Surface
-
-        tex = np.zeros((2, 2, 3), np.float32)
-        tex[0, :, 0] = 1.0
-        tex[1, :, 2] = 1.0
-        s = Surface("probe", np.array([-10.0, -10.0, 0.0]), np.array([20.0, 0.0, 0.0]),
-                    np.array([0.0, 20.0, 0.0]), texture=tex)
-        # image rows run along world -y: the bottom image rows see v = 0
-        cam = sensors.Camera(4, 4, 4.0, 4.0, 2.0, 2.0, np.diag([1.0, -1.0, -1.0]),
-                             np.array([0.0, 0.0, 10.0]))
-        img, _ = render(RenderScene([], [s], cam), TraceSettings(), spp=4)
-        bottom = img[2:, :, :3].mean((0, 1))
-        _FLIP_CACHE["flip"] = bool(bottom[2] > bottom[0])
-    return _FLIP_CACHE["flip"]
-
-
-def oriented(surfaces):
-    """Surfaces whose textures the renderer will show as documented (row 0 at v = 0)."""
-    if not renderer_flips_texture_rows():
-        return list(surfaces)
-    return [replace(s, texture=None if s.texture is None else
-                    np.ascontiguousarray(s.texture[::-1])) for s in surfaces]
-
-
 def _material_of_floor(pscene, points):
     """Material ids of the simulator (paper, border, cell, black) at floor points."""
-    from ..calibrate.simulate import MAT_BLACK, MAT_BORDER, MAT_CELL0, MAT_PAPER
+    from .simulate import MAT_BLACK, MAT_BORDER, MAT_CELL0, MAT_PAPER
 
     uv = pscene.world_to_texture(points)
     L = pscene.layout
@@ -199,13 +169,13 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
 
         import cv2
 
-        from ..calibrate import spectra
-        from ..calibrate.simulate import MAT_BLACK, system_sensitivity
         from ..renderer import sensors
         from ..renderer import spectral as sp
         from ..renderer.render import render
         from ..renderer.tracer import TraceSettings
-        from ..renderer.world import Crystal, RenderScene, from_scene
+        from ..renderer.world import RenderScene, from_scene
+        from . import spectra
+        from .simulate import MAT_BLACK, system_sensitivity
 
         t_start = time.perf_counter()
         cam = ctx["camera"]
@@ -286,8 +256,8 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
                 out.append((s, resp[mat, k] * e))
             # Mitsuba's bitmap upsampling is bounded by 1: hand it textures scaled into [0, 1]
             top = max(float(g.max()) for _, g in out) or 1.0
-            return oriented([replace(s, texture=np.repeat((g / top).astype(np.float32)[..., None], 3, -1),
-                            scale=1.0, emitting=True) for s, g in out]), top
+            return [replace(s, texture=np.repeat((g / top).astype(np.float32)[..., None], 3, -1),
+                            scale=1.0, emitting=True) for s, g in out], top
 
         def tracer_settings(lam):
             ss = sp.SpectralSettings(mode="fixed", wavelengths_nm=(float(lam),))
@@ -330,7 +300,7 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         if record is not None:
             record.update({
                 "method": "one tracer render per camera channel at its centroid wavelength; "
-                          "spectrum = camera dual basis (crystalbox.compare.crystal_shot)",
+                          "spectrum = camera dual basis (crystalbox.calibrate.crystal_shot)",
                 "channel_wavelengths_nm": lam_k.tolist(), "spp": n_spp,
                 "canvas": [Wc, Hc, x0, y0], "defect": applied_defect,
                 "crystals": [c.name for c in crystals],
