@@ -1,12 +1,11 @@
 """CLI verbs of the calibrate room: ``simulate-photo`` and ``calibrate``."""
 from __future__ import annotations
 
-import argparse
-
 
 def _simulate(args) -> int:
     from ..errors import UserError
-    from .simulate import PhotoSettings, photo_scene_from, simulate_shots, write_shots
+    from .photo_scene import photo_scene_from
+    from .simulate import PhotoSettings, simulate_shots, write_shots
 
     overrides = {}
     for item in args.set or []:
@@ -34,19 +33,14 @@ def _simulate(args) -> int:
     args.scene = str(resolve_scene_path(args.scene))
     scene = photo_scene_from(args.scene, width=st.width, height=st.height)
     hook = None
-    if not args.no_crystal:
-        from ..scenes import load_scene
+    if not args.no_crystal and scene.scene.crystals:
+        # the crystal shot: the scene's crystals rendered by the crystal tracer at the
+        # simulated camera
+        from .crystal_shot import DEFAULT_DEFECT, make_crystal_radiance
 
-        if load_scene(args.scene).crystals:
-            # the crystal shot: the scene's crystals rendered by the crystal tracer at the
-            # simulated camera (crystalbox.compare.crystal_shot)
-            from ..compare.crystal_shot import make_crystal_radiance
-
-            from ..compare.demo import DEFAULT_DEFECT
-
-            defect = dict(DEFAULT_DEFECT) if args.twin_defect else None
-            hook = make_crystal_radiance(args.scene, st, spp=args.crystal_spp, defect=defect,
-                                         progress=True)
+        defect = dict(DEFAULT_DEFECT) if args.twin_defect else None
+        hook = make_crystal_radiance(scene.scene, st, spp=args.crystal_spp, defect=defect,
+                                     progress=True)
     shots = simulate_shots(scene, seed=args.seed, settings=st, crystal_radiance=hook)
     truth = write_shots(shots, args.output, scene_file=args.scene)
     print(f"wrote {', '.join(sorted(v['path'] for v in truth['files'].values()))} and "
@@ -112,12 +106,13 @@ def register(subparsers) -> None:
                     "rectify the texture in the bare photo, measure every cell, and write the "
                     "recoloured texture, the cell colours, the white balance, the camera-to-XYZ "
                     "matrix and a scene file pointing at the new texture.")
-    c.add_argument("--white", required=True, help="RAW (or linear 16-bit TIFF) of the white sheet")
-    c.add_argument("--bare", required=True, help="RAW (or linear TIFF) of the bare texture")
+    c.add_argument("--white", required=True, help="RAW (or a TIFF, EXR, PNG, JPEG) of the white sheet")
+    c.add_argument("--bare", required=True, help="RAW (or a TIFF, EXR, ...) of the bare texture")
     c.add_argument("--scene", required=True, help="the scene file (its [texture] layout)")
     c.add_argument("-o", "--output", required=True, help="output directory (created)")
-    c.add_argument("--decode", choices=("superpixel", "libraw"), default="superpixel",
-                   help="RAW decode: 2x2 superpixels (exact, default) or LibRaw's demosaic")
+    c.add_argument("--decode", choices=("superpixel", "full"), default="superpixel",
+                   help="RAW decode: 2x2 superpixels (exact, default) or LibRaw's full-resolution "
+                        "demosaic")
     c.add_argument("--inner-fraction", type=float, default=0.6,
                    help="side of the measured inner part of a cell, as a fraction (0.6)")
     c.add_argument("--px-per-mm", type=float, default=4.0,

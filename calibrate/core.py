@@ -2,7 +2,7 @@
 
 Steps (:func:`calibrate`)
 -------------------------
-1. Decode both photos to linear camera RGB (:func:`crystalbox.calibrate.rawio.read_linear`).
+1. Decode both photos to linear camera RGB (:func:`crystalbox.calibrate.photo.read_linear`).
 2. White sheet: refuse a clipped or badly exposed sheet; smooth it (Gaussian, σ = 5 px)
    and use it as the flat field, which removes vignetting *and* the lamp's fall-off
    together: ``N = bare / white`` is the balanced camera RGB (the sheet = 1) of every
@@ -44,13 +44,13 @@ from ..errors import UserError
 from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
-from .rawio import LinearImage, read_linear, sha256_file
+from .photo import Photo, read_linear
 
 
 # ----------------------------------------------------------------------------------
 # white sheet
 # ----------------------------------------------------------------------------------
-def analyse_white(white: LinearImage, *, max_clipped_fraction: float = 1e-4,
+def analyse_white(white: Photo, *, max_clipped_fraction: float = 1e-4,
                   flat_sigma_px: float = 5.0) -> dict:
     """Flat field and white balance from the white-sheet photo."""
     from scipy.ndimage import gaussian_filter
@@ -66,10 +66,10 @@ def analyse_white(white: LinearImage, *, max_clipped_fraction: float = 1e-4,
     clipped = white.clipped & sheet
     frac = clipped.sum() / max(sheet.sum(), 1)
     if frac > max_clipped_fraction:
-        ys, xs = np.nonzero(clipped)
+        x, y = white.to_full(*np.nonzero(clipped)[::-1])
         raise UserError(f"the white sheet is clipped: {clipped.sum()} pixels "
                         f"({100 * frac:.2f} % of the sheet) reach the white level, e.g. at "
-                        f"x={int(xs[0] * white.scale)}, y={int(ys[0] * white.scale)} "
+                        f"x={int(x[0])}, y={int(y[0])} "
                         "(full-resolution pixels); shoot it with less exposure",
                         file=white.path)
     smooth = np.stack([gaussian_filter(rgb[..., k], flat_sigma_px, mode="nearest") for k in range(3)], -1)
@@ -309,7 +309,7 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
                   inner_fraction: float = 0.5, trim: float = 0.2, px_per_cell: float = 10.0):
     """Trimmed-mean colour, spread and count of every cell's inner part, and the border's."""
     n = int(max(5, np.ceil(px_per_cell * inner_fraction * 1.5)))
-    s, b = layout.cell_mm, layout.border_cells
+    s = layout.cell_mm
     t = (np.arange(n) + 0.5) / n - 0.5
     du, dv = np.meshgrid(t * inner_fraction * s, t * inner_fraction * s)
     centres = layout.cell_centers_mm()
@@ -353,32 +353,22 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
 # ----------------------------------------------------------------------------------
 # the whole calibration
 # ----------------------------------------------------------------------------------
-def _layout_and_scene(scene) -> tuple[TextureLayout, dict | None, Path | None]:
-    from .simulate import photo_scene_from
-
-    ps = photo_scene_from(scene)
-    raw = None
-    path = None
-    if isinstance(scene, (str, Path)):
-        import tomllib
-
-        path = Path(scene)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except Exception:  # noqa: BLE001 -- photo_scene_from already validated it
-            raw = None
-    return ps.layout, raw, path
-
-
 def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
               inner_fraction: float = 0.6) -> dict:
-    """Run the calibration (module doc) and return everything it found, in memory."""
+    """Run the calibration (module doc) and return everything it found, in memory.
+
+    ``scene``: a scene file, a loaded scene or a :class:`crystalbox.calibrate.photo_scene.PhotoScene`
+    (its texture layout is what the photos are searched for; a scene loaded from a file is also
+    written back with the recoloured texture)."""
     from .. import __version__
+    from .photo_scene import photo_scene_from
 
     if not 0.1 <= inner_fraction <= 0.9:
         raise UserError(f"expected 0.1 <= inner fraction <= 0.9, got {inner_fraction}",
                         field="inner_fraction")
-    layout, raw_scene, scene_path = _layout_and_scene(scene)
+    ps = photo_scene_from(scene)
+    layout = ps.layout
+    loaded = ps.scene if ps.scene is not None and ps.scene.path is not None else None
     white = read_linear(white_path, decode=decode, what="white sheet")
     bare = read_linear(bare_path, decode=decode, what="bare texture")
     if white.rgb.shape != bare.rgb.shape:
@@ -407,10 +397,9 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
                           px_per_cell=px_per_cell)
     # cells touching clipped pixels
     if bare_clip.any():
-        ys, xs = np.nonzero(bare_clip)
+        x, y = bare.to_full(*np.nonzero(bare_clip)[::-1])
         raise UserError(f"the bare texture shot is clipped ({bare_clip.sum()} pixels at the "
-                        f"white level, e.g. x={int(xs[0] * bare.scale)}, "
-                        f"y={int(ys[0] * bare.scale)})", file=str(bare_path))
+                        f"white level, e.g. x={int(x[0])}, y={int(y[0])})", file=str(bare_path))
     neutral = wa["neutral"]
     b = cells["mean"]
     if white.color_matrices:
@@ -430,8 +419,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
     result = {
         "crystalbox_version": __version__,
         "inputs": {"white": white.metadata(), "bare": bare.metadata(),
-                   "scene": None if scene_path is None else
-                   {"path": str(scene_path), "sha256": sha256_file(scene_path)}},
+                   "scene": None if loaded is None else
+                   {"path": str(loaded.path), "sha256": loaded.sha256}},
         "settings": {"decode": decode, "inner_fraction": inner_fraction, "trim": 0.2,
                      "flat_field_sigma_px": 5.0},
         "white_balance": {"neutral_camera_rgb": neutral.tolist(),
@@ -446,7 +435,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         "cells": {"balanced_camera_rgb": b, "std": cells["std"], "stderr": cells["stderr"],
                   "count": cells["count"], "xyz_d65": xyz, "linear_srgb": srgb},
         "border": {"balanced_camera_rgb": cells["border"], "linear_srgb": border_srgb},
-        "raw_scene": raw_scene, "scene_path": scene_path,
+        "raw_scene": None if loaded is None else loaded.document,
+        "scene_path": None if loaded is None else loaded.path,
     }
     return result
 
