@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..calibrate.rawio import libraw_linear, sha256_file  # noqa: F401  (sha256_file re-exported)
+from ..colour import srgb_decode
 from ..errors import UserError
 
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
@@ -37,11 +38,6 @@ class Photo:
     exif: dict = field(default_factory=dict)
     focal_px: float | None = None
     focal_source: str = "none"
-
-
-def _srgb_decode(e):
-    e = np.asarray(e, np.float32)
-    return np.where(e <= 0.04045, e / 12.92, ((e + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def _tiff_exif(path) -> dict:
@@ -171,7 +167,7 @@ def load_photo(path) -> Photo:
             rgb = img.astype(np.float32)
         else:
             scale = 65535.0 if img.dtype == np.uint16 else 255.0
-            rgb = _srgb_decode(img.astype(np.float32) / scale)
+            rgb = srgb_decode(img.astype(np.float32) / scale).astype(np.float32)
         exif = _tiff_exif(path) if suf in (".tif", ".tiff") else _pil_exif(path)
         kind = suf.lstrip(".")
     else:

@@ -1,4 +1,4 @@
-"""Camera colour: DNG colour matrices, white balance, camera RGB -> XYZ (D65), CIELAB, ΔE.
+"""Camera colour: DNG colour matrices, white balance, camera RGB -> XYZ (D65).
 
 DNG conventions (Adobe DNG Specification 1.4, chapter 6 "Mapping Camera Color Space to
 CIE XYZ Space"):
@@ -15,36 +15,21 @@ is (1, 1, 1)) and the 3x3 ``T`` with ``XYZ_D65 = T @ b``::
     W   = inv(CM) @ n,  normalised to Y = 1       (the scene white in XYZ)
     T   = CAT_Bradford(W -> D65) @ inv(CM) @ diag(n) / Y(inv(CM) @ n)
 
-so that ``T @ (1, 1, 1)`` is the D65 white with Y = 1 -- the sheet becomes the renderer's
-white, as the paper's white balance on a white sheet intends (§4.3.3).
+so that ``T @ (1, 1, 1)`` is the D65 white with Y = 1 (:data:`crystalbox.colour.D65_XYZ`,
+the white of the renderer's XYZ -> sRGB matrix) -- the sheet becomes the renderer's white,
+as the paper's white balance on a white sheet intends (§4.3.3). The colorimetry itself
+(Bradford, McCamy's CCT, CIELAB, ΔE, the sRGB matrices) is :mod:`crystalbox.colour`.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..colour import D65_XYZ, cct, chromatic_adaptation_matrix
+
 #: CCT (K) of the DNG calibration illuminants used here (EXIF LightSource codes).
 LIGHT_SOURCE_CCT = {17: 2856.0, 21: 6504.0, 23: 5003.0, 20: 5503.0, 22: 7504.0}
 LIGHT_SOURCE_NAME = {17: "A", 21: "D65", 23: "D50", 20: "D55", 22: "D75"}
 LIGHT_SOURCE_CODE = {v: k for k, v in LIGHT_SOURCE_NAME.items()}
-
-D65_XYZ = np.array([0.95047, 1.0, 1.08883])
-
-
-def bradford(src_white_xyz, dst_white_xyz) -> np.ndarray:
-    """Bradford chromatic-adaptation matrix (von Kries in the Bradford cone space)."""
-    M = np.array([[0.8951, 0.2664, -0.1614], [-0.7502, 1.7135, 0.0367],
-                  [0.0389, -0.0685, 1.0296]])
-    s = M @ np.asarray(src_white_xyz, dtype=float)
-    d = M @ np.asarray(dst_white_xyz, dtype=float)
-    return np.linalg.inv(M) @ np.diag(d / s) @ M
-
-
-def xyz_to_cct(xyz) -> float:
-    """Correlated colour temperature of an XYZ (McCamy 1992 cubic, as colour-science)."""
-    xyz = np.asarray(xyz, dtype=float)
-    x, y = xyz[0] / xyz.sum(), xyz[1] / xyz.sum()
-    n = (x - 0.3320) / (0.1858 - y)
-    return float(449.0 * n ** 3 + 3525.0 * n ** 2 + 6823.3 * n + 5520.33)
 
 
 def interpolate_color_matrix(matrices: list[tuple[int, np.ndarray]], neutral) -> np.ndarray:
@@ -59,8 +44,8 @@ def interpolate_color_matrix(matrices: list[tuple[int, np.ndarray]], neutral) ->
     cm = 0.5 * (np.asarray(m1) + np.asarray(m2))
     for _ in range(8):
         white = np.linalg.solve(cm, n)
-        cct = np.clip(xyz_to_cct(white), t1, t2)
-        w = (1 / cct - 1 / t2) / (1 / t1 - 1 / t2)
+        t = np.clip(cct(white), t1, t2)
+        w = (1 / t - 1 / t2) / (1 / t1 - 1 / t2)
         cm = w * np.asarray(m1) + (1 - w) * np.asarray(m2)
     return cm
 
@@ -71,7 +56,7 @@ def camera_to_xyz_d65(color_matrix, neutral) -> np.ndarray:
     n = np.asarray(neutral, dtype=float)
     inv = np.linalg.inv(cm)
     w = inv @ n
-    return bradford(w / w[1], D65_XYZ) @ inv @ np.diag(n) / w[1]
+    return chromatic_adaptation_matrix(w / w[1], D65_XYZ) @ inv @ np.diag(n) / w[1]
 
 
 def fit_color_matrix(camera_rgb, xyz, white_camera, white_xyz) -> np.ndarray:
@@ -95,31 +80,3 @@ def fit_color_matrix(camera_rgb, xyz, white_camera, white_xyz) -> np.ndarray:
     cm = np.linalg.inv(B)
     cm /= (cm @ (xw / xw[1])).max()
     return cm
-
-
-def xyz_to_lab(xyz, white=D65_XYZ) -> np.ndarray:
-    """CIE 1976 L*a*b* of XYZ (Y of the white = 1)."""
-    import colour
-
-    w = np.asarray(white, dtype=float)
-    return colour.XYZ_to_Lab(np.asarray(xyz, dtype=float), colour.XYZ_to_xy(w))
-
-
-def delta_e2000(lab1, lab2) -> np.ndarray:
-    """CIEDE2000 colour difference (Sharma, Wu & Dalal 2005), via colour-science."""
-    import colour
-
-    return colour.delta_E(lab1, lab2, method="CIE 2000")
-
-
-def xyz_to_linear_srgb(xyz) -> np.ndarray:
-    """IEC 61966-2-1 matrix, XYZ (D65, Y=1) -> linear sRGB."""
-    M = np.array([[3.2404542, -1.5371385, -0.4985314], [-0.9692660, 1.8760108, 0.0415560],
-                  [0.0556434, -0.2040259, 1.0572252]])
-    return np.asarray(xyz, dtype=float) @ M.T
-
-
-def linear_srgb_to_xyz(rgb) -> np.ndarray:
-    M = np.array([[0.4124564, 0.3575761, 0.1804375], [0.2126729, 0.7151522, 0.0721750],
-                  [0.0193339, 0.1191920, 0.9503041]])
-    return np.asarray(rgb, dtype=float) @ M.T

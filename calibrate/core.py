@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colour import D65_XYZ, linear_srgb_to_xyz, xyz_to_linear_srgb
 from ..errors import UserError
 from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
@@ -309,7 +310,7 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
                   inner_fraction: float = 0.5, trim: float = 0.2, px_per_cell: float = 10.0):
     """Trimmed-mean colour, spread and count of every cell's inner part, and the border's."""
     n = int(max(5, np.ceil(px_per_cell * inner_fraction * 1.5)))
-    s, b = layout.cell_mm, layout.border_cells
+    s = layout.cell_mm
     t = (np.arange(n) + 0.5) / n - 0.5
     du, dv = np.meshgrid(t * inner_fraction * s, t * inner_fraction * s)
     centres = layout.cell_centers_mm()
@@ -419,14 +420,14 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         matrix_source = ("DNG ColorMatrix (interpolated in 1/CCT between calibration "
                          "illuminants " + ", ".join(str(i) for i, _ in white.color_matrices) + ")")
     else:
-        xyz_nominal = colo.linear_srgb_to_xyz(layout.colors).reshape(-1, 3)
-        cm = colo.fit_color_matrix(b.reshape(-1, 3), xyz_nominal, np.ones(3), colo.D65_XYZ)
+        xyz_nominal = linear_srgb_to_xyz(layout.colors).reshape(-1, 3)
+        cm = colo.fit_color_matrix(b.reshape(-1, 3), xyz_nominal, np.ones(3), D65_XYZ)
         T = colo.camera_to_xyz_d65(cm, np.ones(3))
         matrix_source = ("fitted: the photo has no colour matrix, so balanced camera RGB -> "
                          "XYZ was fitted to the texture's nominal colours (white held)")
     xyz = b @ T.T
-    srgb = colo.xyz_to_linear_srgb(xyz)
-    border_srgb = colo.xyz_to_linear_srgb(T @ cells["border"])
+    srgb = xyz_to_linear_srgb(xyz)
+    border_srgb = xyz_to_linear_srgb(T @ cells["border"])
     result = {
         "crystalbox_version": __version__,
         "inputs": {"white": white.metadata(), "bare": bare.metadata(),

@@ -71,12 +71,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from ..colour import cmfs, xyz_to_linear_srgb
 from ..errors import UserError
 from ..scenes.texture import TextureLayout, default_layout, layout_from_dict
 from . import colorimetry as colo
@@ -530,17 +531,17 @@ def fitted_color_matrices(st: PhotoSettings) -> list[tuple[int, np.ndarray]]:
     import colour
 
     sens = system_sensitivity(st)
-    cmfs = spectra.cie_cmfs()
+    xyz_bar = cmfs(spectra.WAVELENGTHS)
     cc = colour.SDS_COLOURCHECKERS["BabelColor Average"]
     refl = np.stack([spectra._align(sd)[:, 0] for sd in cc.values()])
     out = []
     for code, name in ((17, "A"), (21, "D65")):
         I = spectra.illuminant(name)
-        k = 1.0 / spectra.integrate(I, cmfs)[1]
-        xyz = spectra.integrate(refl * I, cmfs) * k
+        k = 1.0 / spectra.integrate(I, xyz_bar)[1]
+        xyz = spectra.integrate(refl * I, xyz_bar) * k
         cam = spectra.integrate(refl * I, sens) * k
         cm = colo.fit_color_matrix(cam, xyz, spectra.integrate(I, sens) * k,
-                                   spectra.integrate(I, cmfs) * k)
+                                   spectra.integrate(I, xyz_bar) * k)
         out.append((code, cm))
     return out
 
@@ -660,11 +661,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     balanced = resp[MAT_CELL0:].reshape(L.rows, L.cols, 3) / paper_resp
     border_bal = resp[MAT_BORDER] / paper_resp
     xyz = balanced @ T.T
-    cmfs = spectra.cie_cmfs()
+    xyz_bar = cmfs(spectra.WAVELENGTHS)
     d65 = spectra.illuminant("D65")
-    kd = 1.0 / spectra.integrate(d65, cmfs)[1]
-    xyz_d65_colorimetric = spectra.integrate(refl["cells"] * d65, cmfs) * kd / (
-        spectra.integrate(refl["paper"] * d65, cmfs)[1] * kd)
+    kd = 1.0 / spectra.integrate(d65, xyz_bar)[1]
+    xyz_d65_colorimetric = spectra.integrate(refl["cells"] * d65, xyz_bar) * kd / (
+        spectra.integrate(refl["paper"] * d65, xyz_bar)[1] * kd)
     feats = scene.texture_corners_world()
     truth = {
         "crystalbox_version": __version__,
@@ -691,12 +692,12 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
                      "lamp; xyz_d65 / linear_srgb via camera_to_xyz_d65",
             "balanced_camera_rgb": balanced.tolist(),
             "xyz_d65": xyz.tolist(),
-            "linear_srgb": colo.xyz_to_linear_srgb(xyz).tolist(),
+            "linear_srgb": xyz_to_linear_srgb(xyz).tolist(),
             "xyz_d65_colorimetric": xyz_d65_colorimetric.tolist(),
             "virtual_linear_srgb": L.colors.tolist(),
         },
         "border": {"balanced_camera_rgb": border_bal.tolist(),
-                   "linear_srgb": colo.xyz_to_linear_srgb(T @ border_bal).tolist()},
+                   "linear_srgb": xyz_to_linear_srgb(T @ border_bal).tolist()},
         "image_points": {
             "texture_outer_px": true_cam.project(feats["outer"]).tolist(),
             "texture_inner_px": true_cam.project(feats["inner"]).tolist(),

@@ -8,13 +8,13 @@ Sources
 -------
 * Illuminants: CIE tables shipped by colour-science (``colour.SDS_ILLUMINANTS``): ``A``
   (tungsten, 2856 K), ``D65``, ``D50``, ``FL2``, ``FL11``, ``LED-B3``, ...; plus
-  ``"blackbody:T"`` (Planck's law at T kelvin).
+  ``"blackbody:T"`` (Planck's law at T kelvin, :func:`crystalbox.colour.blackbody`).
 * Camera sensitivities: the measured NPL sets in colour-science
   (``colour.MSDS_CAMERA_SENSITIVITIES``: ``"Nikon 5100 (NPL)"``, ``"Sigma SDMerill
   (NPL)"``), and ``"synthetic-rggb"``, a smooth three-Gaussian model of a Bayer CMOS
   (peaks 600/535/460 nm, with a secondary red lobe in the blue as real sensors have),
   stated as synthetic.
-* CIE 1931 2° observer for XYZ.
+* CIE 1931 2° observer for XYZ (:func:`crystalbox.colour.cmfs` on the grid).
 * Paper and inks: a *model*, not a measurement (see :func:`print_reflectance`). The print
   is made subtractively: cyan, magenta, yellow (and black) ink layers over the paper, a
   Beer-Lambert two-pass transmission ``rho(λ) = rho_paper(λ) Π_i T_i(λ)^(2 a_i)`` with the
@@ -28,6 +28,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+
+from ..colour import blackbody, srgb_encode
 
 #: The simulator's wavelength grid (nm).
 WAVELENGTHS = np.arange(380.0, 781.0, 5.0)
@@ -54,10 +56,7 @@ def _align(sd_or_msds) -> np.ndarray:
 @lru_cache(maxsize=None)
 def _illuminant_cached(name: str) -> np.ndarray:
     if name.startswith("blackbody:"):
-        T = float(name.split(":", 1)[1])
-        lam = WAVELENGTHS * 1e-9
-        h, c, k = 6.62607015e-34, 2.99792458e8, 1.380649e-23
-        spd = 1.0 / (lam ** 5 * (np.exp(h * c / (lam * k * T)) - 1.0))
+        spd = blackbody(WAVELENGTHS, float(name.split(":", 1)[1]))
     else:
         import colour
 
@@ -102,16 +101,6 @@ def _camera_cached(name: str) -> np.ndarray:
 def camera_sensitivities(name: str) -> np.ndarray:
     """(n_wavelengths, 3) relative spectral sensitivities (R, G, B) of a camera, max 1."""
     return _camera_cached(name)
-
-
-@lru_cache(maxsize=None)
-def cie_cmfs() -> np.ndarray:
-    """(n_wavelengths, 3) CIE 1931 2° colour-matching functions x̄, ȳ, z̄."""
-    import colour
-
-    cmfs = _align(colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"])
-    cmfs.setflags(write=False)
-    return cmfs
 
 
 def integrate(spectra: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -180,10 +169,7 @@ def print_reflectance(linear_rgb, *, paper: np.ndarray | None = None, gcr: float
     -------
     (..., n_wavelengths) reflectance in [0, 1].
     """
-    from ..scenes.texture import srgb_encode
-
-    rgb = np.clip(np.asarray(linear_rgb, dtype=float), 0.0, 1.0)
-    enc = srgb_encode(rgb)
+    enc = srgb_encode(linear_rgb)
     cmy = 1.0 - enc
     k = gcr * cmy.min(axis=-1, keepdims=True)
     cmy = cmy - k

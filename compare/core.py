@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colour import delta_e_2000, linear_srgb_to_lab, srgb_encode, xyz_to_linear_srgb
 from ..errors import UserError
 from ..paths import staged_output_dir
 
@@ -103,7 +104,6 @@ def photo_to_linear_srgb(photo_path, cal: dict):
     """(linear sRGB (H, W, 3), valid mask, LinearImage) of a RAW photo (step 1)."""
     from ..calibrate.core import analyse_white
     from ..calibrate.rawio import read_linear
-    from .metrics import XYZ_TO_SRGB
 
     img = read_linear(photo_path, decode=cal["decode"], what="photo")
     white = read_linear(cal["white_path"], decode=cal["decode"], what="white sheet")
@@ -113,7 +113,7 @@ def photo_to_linear_srgb(photo_path, cal: dict):
     wa = analyse_white(white)
     with np.errstate(divide="ignore", invalid="ignore"):
         bal = np.where(wa["valid"][..., None], img.rgb / wa["flat"], 0.0)
-    rgb = bal @ cal["T"].T @ XYZ_TO_SRGB.T
+    rgb = xyz_to_linear_srgb(bal @ cal["T"].T)
     return rgb.astype(np.float32), wa["valid"] & ~img.clipped, img
 
 
@@ -151,8 +151,6 @@ def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 
 def ecc_register(photo, render, mask, *, iterations: int = 200):
     """Affine warp aligning ``photo`` to ``render`` (ECC on encoded luminance), applied."""
     import cv2
-
-    from .metrics import srgb_encode
 
     def lum(x):
         return srgb_encode(x @ np.array([0.2126, 0.7152, 0.0722])).astype(np.float32)
@@ -283,7 +281,8 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
 
     t0 = time.perf_counter()
     say("compare: difference maps (CIEDE2000, SSIM, FLIP)")
-    maps = {"delta_e_2000": M.delta_e_2000(reg, ren), "ssim": M.ssim_map(reg, ren),
+    maps = {"delta_e_2000": delta_e_2000(linear_srgb_to_lab(reg), linear_srgb_to_lab(ren)),
+            "ssim": M.ssim_map(reg, ren),
             "flip": M.flip_map(reg, ren), "signed_difference": reg - ren}
     stats = M.region_stats(maps, labels, regions, ok)
     timings["metrics"] = time.perf_counter() - t0

@@ -1,7 +1,8 @@
 """Difference maps and per-region metrics between a photo and a render (linear sRGB, D65).
 
-* ``delta_e_2000``: CIEDE2000 (Sharma, Wu & Dalal 2005) per pixel, colour-science's
-  ``delta_E(..., method="CIE 2000")`` on CIELAB (D65 white, the white sheet = Y 1).
+* ``delta_e_2000``: CIEDE2000 (Sharma, Wu & Dalal 2005) per pixel,
+  :func:`crystalbox.colour.delta_e_2000` on CIELAB (:func:`crystalbox.colour.linear_srgb_to_lab`:
+  D65 white, the white sheet = Y 1).
 * ``ssim_map``: the structural-similarity map (Wang et al. 2004), scikit-image's
   ``structural_similarity(..., channel_axis=-1, full=True)`` on sRGB-encoded values,
   averaged over the channels.
@@ -13,32 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: CIE D65 white point (xy), 2-degree observer
-D65_XY = np.array([0.3127, 0.3290])
-XYZ_TO_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
-                        [-0.9692660, 1.8760108, 0.0415560],
-                        [0.0556434, -0.2040259, 1.0572252]])
-SRGB_TO_XYZ = np.linalg.inv(XYZ_TO_SRGB)
-
-
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """IEC 61966-2-1 transfer function, clipped to [0, 1]."""
-    x = np.clip(np.asarray(linear, float), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def lab_from_linear_srgb(rgb: np.ndarray) -> np.ndarray:
-    import colour
-
-    xyz = np.asarray(rgb, float) @ SRGB_TO_XYZ.T
-    return colour.XYZ_to_Lab(np.clip(xyz, 0.0, None), D65_XY)
-
-
-def delta_e_2000(photo: np.ndarray, render: np.ndarray) -> np.ndarray:
-    import colour
-
-    return colour.delta_E(lab_from_linear_srgb(photo), lab_from_linear_srgb(render),
-                          method="CIE 2000")
+from ..colour import srgb_encode
 
 
 def ssim_map(photo: np.ndarray, render: np.ndarray) -> np.ndarray:

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colour import srgb_encode_8bit
+
 DE_MAX = 20.0
 DIFF_MAX = 0.2
 
@@ -58,19 +60,16 @@ def region_image(labels: np.ndarray, base: np.ndarray) -> np.ndarray:
 
 def write_report(out: Path, record: dict, *, photo, render, maps, labels, regions, valid,
                  title: str = "crystalbox compare") -> None:
-    from .metrics import srgb_encode
-
-    enc = lambda x: (srgb_encode(x) * 255 + 0.5).astype(np.uint8)  # noqa: E731
     lum = np.array([0.2126, 0.7152, 0.0722])
     dim = lambda im: np.where(valid[..., None], im, (im * 0.25).astype(np.uint8))  # noqa: E731
     images = {
-        "photo": enc(photo),
-        "render": enc(render),
+        "photo": srgb_encode_8bit(photo),
+        "render": srgb_encode_8bit(render),
         "delta_e_2000": dim(_cmap("viridis", maps["delta_e_2000"] / DE_MAX)),
         "ssim": dim(_cmap("viridis", maps["ssim"])),
         "flip": dim(_cmap("magma", maps["flip"])),
         "difference": dim(_cmap("RdBu_r", 0.5 + (maps["signed_difference"] @ lum) / (2 * DIFF_MAX))),
-        "regions": region_image(labels, enc(render)),
+        "regions": region_image(labels, srgb_encode_8bit(render)),
     }
     blobs = {}
     for k, im in images.items():

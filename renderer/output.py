@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colour import srgb_encode_8bit
 from ..errors import UserError
 
 
@@ -67,16 +68,10 @@ def read_exr(path):
     return img, order, meta
 
 
-def srgb_encode(linear: np.ndarray) -> np.ndarray:
-    """IEC 61966-2-1 transfer function, clipped to [0, 1]."""
-    x = np.clip(linear, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
 def write_png(path, rgb_linear: np.ndarray, exposure: float = 1.0) -> None:
     from PIL import Image
 
-    img = (srgb_encode(rgb_linear * exposure) * 255 + 0.5).astype(np.uint8)
+    img = srgb_encode_8bit(rgb_linear * exposure)
     _atomic(Path(path), lambda tmp: Image.fromarray(img).save(tmp, format="PNG"))
 
 

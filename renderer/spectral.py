@@ -22,7 +22,8 @@ Image formation: a response ``r_c(lambda)`` per output channel c integrates
 the spectral radiance, ``C_c = int r_c(lambda) L(lambda) d lambda``. The CIE
 1931 2-degree observer (Mitsuba's table ``mi.cie1931_xyz``, normalised by
 ``MI_CIE_Y_NORMALIZATION`` so that a unit spectrum has luminance Y = 1) gives
-XYZ, and XYZ -> linear sRGB uses the ITU-R BT.709 matrix (IEC 61966-2-1).
+XYZ, and XYZ -> linear sRGB uses :data:`crystalbox.colour.XYZ_TO_SRGB` (BT.709
+primaries, D65 white).
 A camera's spectral sensitivities (colour-science's
 ``MSDS_CAMERA_SENSITIVITIES``) give camera RGB, normalised so that a unit
 spectrum gives G = 1 (the green channel plays the part of Y).
@@ -35,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..colour import xyz_to_linear_srgb
 from ..errors import UserError
 
 
@@ -51,13 +53,6 @@ def trapezoid_weights(wavelengths_nm) -> np.ndarray:
     return w
 
 LANES = 4
-
-#: XYZ -> linear sRGB (BT.709 primaries, D65 white), IEC 61966-2-1.
-XYZ_TO_SRGB = np.array([
-    [3.2404542, -1.5371385, -0.4985314],
-    [-0.9692660, 1.8760108, 0.0415560],
-    [0.0556434, -0.2040259, 1.0572252],
-])
 
 OBSERVERS = ("cie1931", "camera")
 
@@ -155,7 +150,13 @@ def response_table(settings: SpectralSettings, step_nm: float = 1.0):
 
 
 def cie1931_table(wl_nm: np.ndarray) -> np.ndarray:
-    """CIE 1931 xbar, ybar, zbar at ``wl_nm`` from Mitsuba's table, scaled so int ybar = 1."""
+    """CIE 1931 xbar, ybar, zbar at ``wl_nm`` from Mitsuba's table, scaled so int ybar = 1.
+
+    Mitsuba's table, not :func:`crystalbox.colour.cmfs`: Mitsuba upsamples RGB emitters
+    against it, so an RGB (1, 1, 1) emitter renders as linear sRGB (1, 1, 1). It is the
+    CIE table's 5 nm entries interpolated linearly (``tests/test_colour.py`` measures it
+    against the 1 nm table).
+    """
     from ..jit import mitsuba
 
     mi = mitsuba("llvm_ad_spectral_polarized")
@@ -224,5 +225,5 @@ class SpectralSampler:
 def to_output_colour(settings: SpectralSettings, tristimulus: np.ndarray) -> np.ndarray:
     """(..., 3) integrated responses -> output colour (linear sRGB or camera RGB)."""
     if settings.observer == "cie1931":
-        return tristimulus @ XYZ_TO_SRGB.T
+        return xyz_to_linear_srgb(tristimulus)
     return tristimulus

@@ -50,8 +50,9 @@ reflected fraction is a few per cent and its interference fringes wash out
 over the wavelength band), absorption.
 
 Colour: ``T(λ)`` integrated against the illuminant and the CIE 1931 2°
-observer (colour-science tables), trapezoid rule over the wavelengths given,
-normalised so the illuminant itself has ``Y = 1``; linear sRGB by IEC 61966-2-1.
+observer (:func:`crystalbox.colour.cmfs`), trapezoid rule over the wavelengths given,
+normalised so the illuminant itself has ``Y = 1``; linear sRGB by
+:func:`crystalbox.colour.xyz_to_linear_srgb`.
 Sørensen 2013 (Eur. J. Mineral. 25:5–10) computes the Michel-Lévy chart the
 same way from ``I = sin²(2τ) sin²(πΓ/λ)``.
 """
@@ -62,9 +63,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..colour import cmfs, xyz_to_linear_srgb
 from ..errors import UserError
-from .output import srgb_encode
-from .spectral import XYZ_TO_SRGB, trapezoid_weights
+from .spectral import trapezoid_weights
 
 #: lanes (directions × wavelengths) solved in one Dr.Jit pass (bounds memory)
 CHUNK_LANES = 1 << 18
@@ -266,16 +267,6 @@ def illuminant_spd(name: str, wavelengths_nm) -> np.ndarray:
     return np.interp(wl, np.asarray(sd.wavelengths, float), np.asarray(sd.values, float))
 
 
-def cmfs(wavelengths_nm) -> np.ndarray:
-    """CIE 1931 2° colour-matching functions (L, 3) at ``wavelengths_nm`` (colour-science, 1 nm table)."""
-    import colour
-
-    c = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
-    wl = np.asarray(wavelengths_nm, float)
-    return np.stack([np.interp(wl, np.asarray(c.wavelengths, float), np.asarray(c.values[:, j], float),
-                               left=0.0, right=0.0) for j in range(3)], -1)
-
-
 def spectra_to_xyz(T: np.ndarray, wavelengths_nm, illuminant: str = "D65") -> np.ndarray:
     """``XYZ = Σ_k w_k S(λ_k) T(λ_k) x̄(λ_k) / Σ_k w_k S(λ_k) ȳ(λ_k)`` (the illuminant has Y = 1).
 
@@ -286,15 +277,6 @@ def spectra_to_xyz(T: np.ndarray, wavelengths_nm, illuminant: str = "D65") -> np
     xb = cmfs(wl)
     wx = w[:, None] * xb
     return np.asarray(T) @ wx / float(wx[:, 1].sum())
-
-
-def xyz_to_linear_srgb(XYZ: np.ndarray) -> np.ndarray:
-    return np.asarray(XYZ) @ XYZ_TO_SRGB.T
-
-
-def encode_srgb(rgb: np.ndarray) -> np.ndarray:
-    """Linear sRGB -> 8-bit display values (IEC 61966-2-1 transfer function, clipped)."""
-    return np.round(255 * srgb_encode(rgb)).astype(np.uint8)
 
 
 # ----------------------------------------------------------------------------- conoscope

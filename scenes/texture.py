@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from ..colour import srgb_decode
 from ..errors import UserError
 
 #: Default border colour: a linear mid grey (sRGB-encoded about 124/255).
@@ -52,18 +53,6 @@ DEFAULT_BORDER_RGB = (0.2, 0.2, 0.2)
 PALETTES = ("paper", "random", "grey", "rainbow")
 
 _IMAGE_SUFFIXES = (".png", ".exr", ".tif", ".tiff", ".jpg", ".jpeg")
-
-
-def srgb_decode(encoded):
-    """IEC 61966-2-1 sRGB transfer function, encoded [0, 1] -> linear [0, 1]."""
-    e = np.asarray(encoded, dtype=float)
-    return np.where(e <= 0.04045, e / 12.92, ((e + 0.055) / 1.055) ** 2.4)
-
-
-def srgb_encode(linear):
-    """Inverse of :func:`srgb_decode`, linear [0, 1] -> encoded [0, 1]."""
-    x = np.clip(np.asarray(linear, dtype=float), 0.0, None)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
 
 
 @dataclass(frozen=True, eq=False)
@@ -419,9 +408,9 @@ def layout_from_dict(d: dict, where: str = "", base_dir: str | Path | None = Non
     palette, image, colors = d.get("palette"), d.get("image"), d.get("colors")
     if isinstance(colors, str):  # shorthands
         if colors.lower().endswith(_IMAGE_SUFFIXES):
-            image, colors, src = colors, None, "colors"
+            image, colors = colors, None
         else:
-            palette, colors, src = colors, None, "colors"
+            palette, colors = colors, None
     given = [k for k in ("colors", "palette", "image") if d.get(k) is not None]
     if len(given) > 1:
         raise _err(f"give only one of colors, palette, image (got {', '.join(given)})",

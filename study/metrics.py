@@ -8,8 +8,8 @@ luminance Y is channel 3).
     ``sqrt(mean_{pixels, channels} (x - r)^2) / mean(r)``: the noise-and-bias measure of
     Monte Carlo rendering (it falls as ``1/sqrt(spp)`` for an unbiased estimator).
 ``mean_delta_e_2000``
-    CIEDE2000 (Sharma, Wu & Dalal 2005; colour-science's ``delta_E(method="CIE 2000")``
-    through :func:`crystalbox.compare.metrics.delta_e_2000`) per pixel on CIELAB, both images
+    CIEDE2000 (Sharma, Wu & Dalal 2005; :func:`crystalbox.colour.delta_e_2000` on
+    :func:`crystalbox.colour.linear_srgb_to_lab`) per pixel on CIELAB, both images
     scaled by the same exposure ``k`` (the reference's 99th-percentile luminance maps to
     Y = 1, the Lab white), averaged over pixels.
 ``mean_flip``
@@ -20,6 +20,8 @@ luminance Y is channel 3).
 from __future__ import annotations
 
 import numpy as np
+
+from ..colour import delta_e_2000, linear_srgb_to_lab
 
 #: the reference's luminance at this percentile maps to Y = 1 for CIEDE2000 and FLIP
 EXPOSURE_PERCENTILE = 99.0
@@ -72,10 +74,9 @@ def bias_z(image: np.ndarray, var: np.ndarray | None, reference: np.ndarray,
 
 
 def mean_delta_e_2000(image: np.ndarray, reference: np.ndarray, k: float | None = None) -> float:
-    from ..compare.metrics import delta_e_2000
-
     k = exposure(reference) if k is None else k
-    return float(np.mean(delta_e_2000(reference[..., :3] * k, image[..., :3] * k)))
+    return float(np.mean(delta_e_2000(linear_srgb_to_lab(reference[..., :3] * k),
+                                      linear_srgb_to_lab(image[..., :3] * k))))
 
 
 def mean_flip(image: np.ndarray, reference: np.ndarray, k: float | None = None) -> float:

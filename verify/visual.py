@@ -3,7 +3,7 @@
 Each test renders a bundled scene (conoscopy by the thin-plate coherent model,
 :mod:`crystalbox.renderer.thinplate`; internal conical refraction by the forward light
 tracer, :mod:`crystalbox.renderer.lighttrace`), measures the image (:mod:`crystalbox.verify.visual_measure`) and
-compares with an independent value: a closed form of physics-facts.md or a
+compares with an independent value: a closed form (listed in docs/visual-tests.md) or a
 direct computation from the transmission formula. Every result carries the
 measured and the expected value, the tolerance and a verdict: ``pass``,
 ``FAIL``, or ``blocked`` when a renderer feature the test needs is missing (the
@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..colour import delta_e_2000, observer, xyz_to_lab, xyz_to_linear_srgb
 from . import visual_measure as vm
 
 
@@ -146,8 +147,6 @@ def test_calcite_rings(cfg: Config) -> Result:
 
 def test_layers(cfg: Config) -> Result:
     """Isotropic layers on/off: same rings, brightness as the Fresnel product predicts, small ΔE."""
-    import colour
-
     from ..renderer import thinplate as tp
 
     t0 = time.perf_counter()
@@ -182,10 +181,9 @@ def test_layers(cfg: Config) -> Result:
     wl = np.linspace(380, 780, cfg.colour_wl)
     won = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl)
     woff = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl, isotropic_layers=False)
-    xy_w = colour.XYZ_to_xy(tp.spectra_to_xyz(np.ones(len(wl)), wl, won.illuminant))
-    lab_on = colour.XYZ_to_Lab(won.xyz[won.valid], xy_w)
-    lab_off = colour.XYZ_to_Lab(woff.xyz[woff.valid], xy_w)
-    dE = colour.delta_E(lab_on, lab_off, method="CIE 2000")
+    white = tp.spectra_to_xyz(np.ones(len(wl)), wl, won.illuminant)
+    dE = delta_e_2000(xyz_to_lab(won.xyz[won.valid], white),
+                      xyz_to_lab(woff.xyz[woff.valid], white))
     centre_err = max(abs(T_on / T_on_th - 1), abs(T_off / T_off_th - 1))
     ok = shift <= 0.005 and centre_err <= 1e-3
     return Result("conoscopy.calcite.layers", "4.2",
@@ -305,7 +303,7 @@ def michel_levy_reference(retardations_nm, wavelengths_nm, birefringence, illumi
     dn = birefringence(wl) / birefringence(np.array([550.0]))[0]
     ill = colour.SDS_ILLUMINANTS[illuminant] if illuminant != "E" else colour.sd_ones(
         colour.SpectralShape(380, 780, 1))
-    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    cmfs = observer()
     out = []
     for g in retardations_nm:
         I = np.sin(np.pi * g * dn / wl) ** 2
@@ -316,8 +314,6 @@ def michel_levy_reference(retardations_nm, wavelengths_nm, birefringence, illumi
 
 def test_michel_levy(cfg: Config) -> Result:
     """A strip of calcite retarders (optic axis in the plate, at 45°) between crossed polarizers."""
-    import colour
-
     from ..renderer import thinplate as tp
     from ..optics import Medium, axes_from_optic_axis, load_material
 
@@ -343,13 +339,12 @@ def test_michel_levy(cfg: Config) -> Result:
     T = T_cross / (T_cross + T_par)
     xyz_model = tp.spectra_to_xyz(T, wl, "D65")
     xyz_ref = michel_levy_reference(gam, wl, dn, "D65")
-    xy_w = colour.XYZ_to_xy(tp.spectra_to_xyz(np.ones(len(wl)), wl, "D65"))
-    dE = colour.delta_E(colour.XYZ_to_Lab(xyz_model, xy_w), colour.XYZ_to_Lab(xyz_ref, xy_w),
-                        method="CIE 2000")
-    dE_raw = colour.delta_E(colour.XYZ_to_Lab(tp.spectra_to_xyz(T_cross, wl, "D65"), xy_w),
-                            colour.XYZ_to_Lab(xyz_ref, xy_w), method="CIE 2000")
-    strip = np.concatenate([np.repeat(tp.xyz_to_linear_srgb(xyz_model)[None], 12, 0),
-                            np.repeat(tp.xyz_to_linear_srgb(xyz_ref)[None], 12, 0)])
+    white = tp.spectra_to_xyz(np.ones(len(wl)), wl, "D65")
+    dE = delta_e_2000(xyz_to_lab(xyz_model, white), xyz_to_lab(xyz_ref, white))
+    dE_raw = delta_e_2000(xyz_to_lab(tp.spectra_to_xyz(T_cross, wl, "D65"), white),
+                          xyz_to_lab(xyz_ref, white))
+    strip = np.concatenate([np.repeat(xyz_to_linear_srgb(xyz_model)[None], 12, 0),
+                            np.repeat(xyz_to_linear_srgb(xyz_ref)[None], 12, 0)])
     strip = np.repeat(strip, 4, axis=1)
     return Result("colours.michel_levy", "4.2",
                   "interference colours of a strip of retardations 0-1800 nm in white light (D65) between "

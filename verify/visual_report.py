@@ -13,19 +13,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colour import srgb_encode_8bit
 from ..errors import UserError
 
 
 def _png_bytes(img: np.ndarray) -> bytes:
     from PIL import Image
 
-    from ..renderer.thinplate import encode_srgb
-
     a = np.asarray(img, float)
     if a.ndim == 2:
         a = np.repeat(a[..., None], 3, axis=2)
     buf = io.BytesIO()
-    Image.fromarray(encode_srgb(a)).save(buf, format="PNG")
+    Image.fromarray(srgb_encode_8bit(a)).save(buf, format="PNG")
     return buf.getvalue()
 
 
@@ -70,9 +69,12 @@ def write_report(results, out_dir: Path, *, size: str, elapsed: float) -> dict:
     src = Path(__file__).resolve().parent
     import hashlib
 
+    from .. import colour
+
     h = hashlib.sha256()
-    for name in ("visual.py", "visual_measure.py", "../renderer/thinplate.py"):
-        h.update((src / name).read_bytes())
+    for path in (src / "visual.py", src / "visual_measure.py", src / "../renderer/thinplate.py",
+                 Path(colour.__file__)):
+        h.update(path.read_bytes())
     from ..scenes.loader import load_scene
 
     scenes = {n: load_scene(n).sha256 for n in (

@@ -1,4 +1,4 @@
-"""Acceptance of the calibration on simulated photos with known truth (issue 7).
+"""Acceptance of the calibration on simulated photos with known truth.
 
 Compared space: CIELAB (D65 white) of the *balanced camera RGB* of each printed cell (the
 white sheet = 1) mapped to XYZ by the simulator's true ``camera_to_xyz_d65`` -- the same
@@ -13,11 +13,16 @@ import json
 import numpy as np
 import pytest
 
-from crystalbox.calibrate import colorimetry as colo
 from crystalbox.calibrate.core import calibrate, write_calibration
 from crystalbox.calibrate.simulate import (PhotoScene, PhotoSettings, simulate_shots,
                                            write_shots)
+from crystalbox.colour import D65_XYZ, delta_e_2000, xyz_to_lab
 from crystalbox.errors import UserError
+
+
+def delta_e_xyz(xyz1, xyz2):
+    """CIEDE2000 of two XYZ sets, CIELAB on the calibration's white (D65, Y = 1)."""
+    return delta_e_2000(xyz_to_lab(xyz1, D65_XYZ), xyz_to_lab(xyz2, D65_XYZ))
 
 
 def _run(tmp_path, seed, scene=None, **kw):
@@ -31,7 +36,7 @@ def _run(tmp_path, seed, scene=None, **kw):
     T = np.array(tr["camera_to_xyz_d65"])
     b = res["cells"]["balanced_camera_rgb"]
     bt = np.array(tr["cells"]["balanced_camera_rgb"])
-    de = colo.delta_e2000(colo.xyz_to_lab(b @ T.T), colo.xyz_to_lab(bt @ T.T))
+    de = delta_e_xyz(b @ T.T, bt @ T.T)
     wb = (np.array(res["white_balance"]["neutral_camera_rgb"])
           / np.array(tr["white_balance"]["neutral_camera_rgb"]) - 1)
     return de, wb, res, tr, d
@@ -77,8 +82,8 @@ def test_sigma_camera_needs_more_pixels(tmp_path):
     write_shots(shots, tmp_path / "s")
     res = calibrate(tmp_path / "s" / "white.dng", tmp_path / "s" / "bare.dng", scene)
     T = np.array(shots["truth"]["camera_to_xyz_d65"])
-    de = colo.delta_e2000(colo.xyz_to_lab(res["cells"]["balanced_camera_rgb"] @ T.T),
-                          colo.xyz_to_lab(np.array(shots["truth"]["cells"]["balanced_camera_rgb"]) @ T.T))
+    de = delta_e_xyz(res["cells"]["balanced_camera_rgb"] @ T.T,
+                     np.array(shots["truth"]["cells"]["balanced_camera_rgb"]) @ T.T)
     assert np.median(de) <= 1.0 and de.max() <= 2.0
 
 
@@ -174,12 +179,12 @@ def test_tiff_input_gets_a_fitted_matrix(tmp_path):
     res = calibrate(tmp_path / "white.tif", tmp_path / "bare.tif", scene)
     assert res["camera_to_xyz"]["source"].startswith("fitted")
     T = np.array(res["camera_to_xyz"]["matrix_balanced_camera_rgb_to_xyz_d65"])
-    assert np.allclose(T @ np.ones(3), colo.D65_XYZ, atol=1e-6)  # the sheet stays white
+    assert np.allclose(T @ np.ones(3), D65_XYZ, atol=1e-6)  # the sheet stays white
     tr = shots["truth"]
     wb = np.array(res["white_balance"]["neutral_camera_rgb"]) / np.array(
         tr["white_balance"]["neutral_camera_rgb"]) - 1
     assert np.abs(wb).max() < 0.01
     Tt = np.array(tr["camera_to_xyz_d65"])
-    de = colo.delta_e2000(colo.xyz_to_lab(res["cells"]["balanced_camera_rgb"] @ Tt.T),
-                          colo.xyz_to_lab(np.array(tr["cells"]["balanced_camera_rgb"]) @ Tt.T))
+    de = delta_e_xyz(res["cells"]["balanced_camera_rgb"] @ Tt.T,
+                     np.array(tr["cells"]["balanced_camera_rgb"]) @ Tt.T)
     assert np.median(de) <= 1.0 and de.max() <= 2.5

@@ -3,8 +3,7 @@ import numpy as np
 import pytest
 
 from crystalbox.errors import UserError
-from crystalbox.scenes.texture import (TextureLayout, default_layout, layout_from_dict,
-                                       srgb_decode, srgb_encode)
+from crystalbox.scenes.texture import TextureLayout, default_layout, layout_from_dict
 
 
 def test_layout_geometry_closed_form():
@@ -21,14 +20,6 @@ def test_layout_geometry_closed_form():
         u0, v0, u1, v1 = L.cell_rect_mm(r, c)
         assert np.allclose(img[int((v0 + v1)), int((u0 + u1))], L.colors[r, c], atol=1e-6)
     assert np.allclose(img[5, 5], L.border_rgb)
-
-
-def test_srgb_transfer_matches_colour_science():
-    import colour
-
-    x = np.linspace(0, 1, 101)
-    assert np.allclose(srgb_encode(x), colour.cctf_encoding(x, function="sRGB"), atol=1e-9)
-    assert np.allclose(srgb_decode(srgb_encode(x)), x, atol=1e-12)
 
 
 def test_layout_from_dict_errors_name_the_field():
