@@ -94,11 +94,12 @@ def _imported_top_names(path: Path) -> set[str]:
 def test_one_import_name_per_module(where):
     """No file imports a room by its folder name (``import renderer``): that would load the same
     file a second time under a second name, with its own globals and caches."""
+    # The folders at the root are importable by their own names wherever the checkout is on
+    # sys.path; the core's modules sit inside crystalbox/ and are not (and `colour` is
+    # colour-science's package, not crystalbox.colour).
     rooms = {f for f in PACKAGE_DIR.values() if f != "crystalbox"}
-    core = {p.stem for p in (ROOT / "crystalbox").glob("*.py")} - {"__init__", "__main__"}
     files = _package_sources() if where == "package" else sorted((ROOT / where).rglob("*.py"))
-    bad = {str(p.relative_to(ROOT)): sorted(_imported_top_names(p) & (rooms | core))
-           for p in files}
+    bad = {str(p.relative_to(ROOT)): sorted(_imported_top_names(p) & rooms) for p in files}
     assert not {k: v for k, v in bad.items() if v}
 
 
