@@ -99,9 +99,9 @@ class Film:
 class Camera:
     """A pinhole camera in OpenCV's terms (module doc).
 
-    ``R`` may be given as a rotation vector (3,). ``centre`` is derived from ``R, t``
-    unless given; give it (or use :meth:`at`) when the camera is placed by its centre, so
-    that the renderer's rays start exactly there.
+    ``R`` may be given as a rotation vector (3,). ``placed_at``: the centre of projection
+    of a camera placed by it (:meth:`at`), kept as given so that the renderer's rays start
+    exactly there (``-R^T t`` rounds); None: the centre is ``-R^T t``.
     """
 
     width: int
@@ -112,7 +112,7 @@ class Camera:
     t: np.ndarray = field(default_factory=lambda: np.zeros(3))
     aperture_radius: float = 0.0
     focus_distance: float | None = None
-    centre: np.ndarray | None = None
+    placed_at: np.ndarray | None = None
 
     def __post_init__(self):
         if int(self.width) != self.width or int(self.height) != self.height or not (
@@ -141,13 +141,12 @@ class Camera:
             R = cv2.Rodrigues(R.reshape(3, 1))[0]
         object.__setattr__(self, "R", R.reshape(3, 3))
         object.__setattr__(self, "t", np.array(self.t, dtype=float).reshape(3))
-        C = -self.R.T @ self.t
-        if self.centre is not None:
-            given = np.array(self.centre, dtype=float).reshape(3)
-            if not np.allclose(given, C, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(C).max())):
-                raise ValueError(f"centre {given.tolist()} is not -R^T t = {C.tolist()}")
-            C = given
-        object.__setattr__(self, "centre", C)
+        if self.placed_at is not None:
+            C = np.array(self.placed_at, dtype=float).reshape(3)
+            D = -self.R.T @ self.t
+            if not np.allclose(C, D, rtol=1e-9, atol=1e-9 * (1.0 + np.abs(D).max())):
+                raise ValueError(f"placed_at {C.tolist()} is not -R^T t = {D.tolist()}")
+            object.__setattr__(self, "placed_at", C)
         object.__setattr__(self, "aperture_radius", float(self.aperture_radius))
         if self.aperture_radius < 0:
             raise UserError("the aperture radius must be >= 0", field="camera.aperture")
@@ -161,7 +160,7 @@ class Camera:
         projection ``centre`` (``t = -R C``)."""
         cam = cls(width, height, K, R=R, **kw)  # R as a matrix
         C = np.array(centre, dtype=float).reshape(3)
-        return replace(cam, t=-cam.R @ C, centre=C)
+        return replace(cam, t=-cam.R @ C, placed_at=C)
 
     @classmethod
     def looking_at(cls, width: int, height: int, fov_x_deg: float, position, target,
@@ -173,6 +172,11 @@ class Camera:
                       look_at(position, target, up), position, **kw)
 
     # -- parameters -----------------------------------------------------------------------
+    @property
+    def centre(self) -> np.ndarray:
+        """The centre of projection (world, mm)."""
+        return -self.R.T @ self.t if self.placed_at is None else self.placed_at
+
     @property
     def fx(self) -> float:
         return float(self.K[0, 0])
@@ -224,6 +228,14 @@ class Camera:
         cy = (self.cy + FILM_OFFSET) / self.height * height - FILM_OFFSET
         return replace(self, width=width, height=height,
                        K=intrinsic_matrix(self.fx * sx, self.fy * sy, cx, cy))
+
+    def scaled(self, s: float, width: int, height: int) -> "Camera":
+        """The camera of this image resampled by the factor ``s`` on both axes (film point
+        ``x -> s x``) onto a ``width x height`` film: ``fx``, ``fy`` and the principal
+        point's film coordinates times ``s``."""
+        return replace(self, width=width, height=height, K=intrinsic_matrix(
+            self.fx * s, self.fy * s, (self.cx + FILM_OFFSET) * s - FILM_OFFSET,
+            (self.cy + FILM_OFFSET) * s - FILM_OFFSET))
 
     def crop(self, x0: float, y0: float, width: int, height: int) -> "Camera":
         """The camera's view of the ``width x height`` pixel window whose pixel ``(0, 0)`` is
@@ -323,7 +335,8 @@ class Camera:
         """Mitsuba's sensor of this camera without its distortion (module doc), for
         ``mi.load_dict`` when the ``mi`` module is given; otherwise ``to_world`` is a plain
         4x4 list (JSON-ready). Mitsuba's camera frame is x left, y up, z forward: ours
-        turned 180 degrees about z, ``to_world = [R^T diag(-1, -1, 1) | C]``."""
+        turned 180 degrees about z, ``to_world = [R^T diag(-1, -1, 1) | C]``. Mitsuba's
+        ``thinlens`` has no principal point offset: it needs a centred camera."""
         if abs(self.fx - self.fy) > 1e-6 * self.fx:
             raise UserError("Mitsuba's perspective sensor needs square pixels (fx = fy)",
                             field="camera.intrinsics")
@@ -333,11 +346,13 @@ class Camera:
         M[:3, :3] = f.camera_to_world @ np.diag([-1.0, -1.0, 1.0])
         M[:3, 3] = f.origin
         thin = f.aperture_radius > 0 and bool(f.focus_distance)
+        offset = ((W / 2 - f.cx) / W, (H / 2 - f.cy) / H)
+        if thin and max(abs(o) for o in offset) > 1e-12:
+            raise UserError("Mitsuba's thin lens needs the principal point at the image centre",
+                            field="camera.intrinsics")
         d = {
             "type": "thinlens" if thin else "perspective",
             "fov_axis": "x", "fov": self.fov_x_deg,
-            "principal_point_offset_x": (W / 2 - f.cx) / W,
-            "principal_point_offset_y": (H / 2 - f.cy) / H,
             "to_world": M.tolist() if mi is None else mi.ScalarTransform4f(M.tolist()),
             "near_clip": 1e-3, "far_clip": 1e6,
             "film": {"type": "hdrfilm", "width": W, "height": H, "rfilter": {"type": rfilter},
@@ -347,4 +362,6 @@ class Camera:
         if thin:
             d["aperture_radius"] = f.aperture_radius
             d["focus_distance"] = f.focus_distance
+        else:
+            d["principal_point_offset_x"], d["principal_point_offset_y"] = offset
         return d

@@ -212,7 +212,7 @@ def test_centre_and_translation():
     posed = Camera(640, 480, at.K, (), R, -R @ C)
     assert posed.centre.tobytes() == (-R.T @ (-R @ C)).tobytes()
     with pytest.raises(ValueError):
-        Camera(640, 480, at.K, (), R, -R @ C, centre=C + 1.0)
+        Camera(640, 480, at.K, (), R, -R @ C, placed_at=C + 1.0)
 
 
 # ---------------------------------------------------------------------- film, Mitsuba
@@ -244,9 +244,14 @@ def test_mitsuba_sensor_offsets_fov_and_frame():
     np.testing.assert_allclose(M[:3, 3], cam.centre)
     np.testing.assert_allclose(M[:3, 2], cam.R[2], atol=1e-15)   # Mitsuba looks along +z
     np.testing.assert_allclose(M[:3, 1], -cam.R[1], atol=1e-15)  # and has +y up
-    thin = Camera.at(W, H, cam.K, cam.R, cam.centre, aperture_radius=2.0, focus_distance=400.0)
+    thin = Camera.at(W, H, centred_intrinsics(W, H, 1500.0), cam.R, cam.centre,
+                     aperture_radius=2.0, focus_distance=400.0)
     t = thin.mitsuba_sensor()
     assert (t["type"], t["aperture_radius"], t["focus_distance"]) == ("thinlens", 2.0, 400.0)
+    assert "principal_point_offset_x" not in t   # Mitsuba's thinlens has none
+    with pytest.raises(UserError, match="centre"):
+        Camera.at(W, H, cam.K, cam.R, cam.centre, aperture_radius=2.0,
+                  focus_distance=400.0).mitsuba_sensor()
     with pytest.raises(UserError, match="square pixels"):
         Camera(W, H, intrinsic_matrix(1500.0, 1400.0, 600, 400)).mitsuba_sensor()
 
@@ -260,6 +265,9 @@ def test_resized_keeps_the_film_fraction_and_crop_shifts():
     assert (s.cy + 0.5) / 300 == pytest.approx((cam.cy + 0.5) / 800, abs=1e-15)
     sq = cam.resized(600, 300, square_pixels=True)
     assert sq.fy == pytest.approx(745.0)
+    u = cam.scaled(0.25, 300, 201)
+    assert (u.fx, u.fy, u.width, u.height) == (375.0, 372.5, 300, 201)
+    assert ((u.cx + 0.5) / 0.25, (u.cy + 0.5) / 0.25) == pytest.approx((cam.cx + 0.5, cam.cy + 0.5))
     c = cam.crop(-10.0, 20.0, 50, 40)
     assert (c.width, c.height, c.cx, c.cy, c.dist) == (50, 40, 614.3, 373.1, cam.dist)
     # a world point lands on the same pixel of the window, shifted by its origin
