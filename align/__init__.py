@@ -8,12 +8,14 @@ API summary (import the submodules; nothing heavy is imported here)
 ``api.align_photo(photo, model, out_json, ...) -> dict``
     the whole command: writes pose.json, the camera TOML and the overlay;
 ``core.detect_and_solve(image, model, ...) -> AlignResult``
-    features found and camera solved, in memory (``result.camera``: :class:`camera.Camera`);
+    features found and camera solved, in memory (``result.camera``: a
+    :class:`crystalbox.camera.Camera`, ``K``, ``dist``, ``R``, ``t``, ``centre``,
+    ``project``, ``undistort_image``, ``mitsuba_sensor``);
 ``model.AlignModel``
     box, walls and texture layout/placement; ``from_scene``, ``from_photo_scene``;
-``camera.Camera``
-    the OpenCV camera (``K``, ``dist``, ``R``, ``tvec``, ``centre``, ``project``,
-    ``undistort_image``) and ``camera.mitsuba_sensor_params``;
+``solve``
+    the solver: its parameters (``PARAM_NAMES``, ``params``, ``with_params``), PnP start
+    and refinement;
 ``bare.render_bare(model, camera, ...)``
     a ray-cast image of the bare box (the photometric refinement uses it).
 """

@@ -49,7 +49,7 @@ def scene_focal_hint(scene, width: int, height: int) -> tuple[float, str] | None
         from ..scenes import load_scene  # type: ignore[attr-defined]
         sc = load_scene(scene)
         cam = sc.camera
-        K = cam.intrinsics()
+        K = cam.to_camera().K
         Ws, Hs = cam.width_px, cam.height_px
     except Exception:  # noqa: BLE001 -- no loader, no such camera: no hint
         return None
@@ -127,8 +127,8 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
     cam = result.camera
     O.write_png(overlay_path, O.draw_overlay(
         photo.rgb, model, cam, result.detection, result,
-        message=(f"f = {cam.f:.1f} px  c = ({cam.cx:.1f}, {cam.cy:.1f})  k = ({cam.k1:.4f}, "
-                 f"{cam.k2:.4f})  median reprojection {stats['all']['median']:.3f} px")))
+        message=(f"f = {cam.fx:.1f} px  c = ({cam.cx:.1f}, {cam.cy:.1f})  k = ({cam.dist[0]:.4f}, "
+                 f"{cam.dist[1]:.4f})  median reprojection {stats['all']['median']:.3f} px")))
     rec["outputs"] = {"overlay_png": str(overlay_path), "camera_toml": str(toml_path)}
     O.write_atomic(toml_path, "# camera solved by crystalbox align from "
                    f"{Path(photo.path).name} (sha256 {photo.sha256[:12]}...)\n"

@@ -6,33 +6,25 @@ radiance (the paper's virtual box, section 4.3.1: one-sided walls emitting their
 texture), so a pixel's value is the radiance of the first surface its ray meets:
 the floor ``z = 0`` (texture cells, the grey border, the floor outside the texture) or a
 present wall.  Rays through each pixel are made exactly as OpenCV's distorted camera
-maps pixels: ``cv2.undistortPoints`` (iterated to 1e-10) inverts the radial model, so the image has the
-camera's lens distortion.  Vectorised over all (sub)pixels.
+maps pixels (:meth:`crystalbox.camera.Camera.pixel_rays`: OpenCV's undistortion inverts the
+radial model), so the image has the camera's lens distortion.  Vectorised over all (sub)pixels.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera
+from ..camera import Camera
 from .model import AlignModel
 
 
 def pixel_rays(cam: Camera, supersample: int = 1, shape: tuple[int, int] | None = None):
     """World ray origin (3,) and unit directions (H*s, W*s, 3) of the sub-pixel centres."""
-    import cv2
     W, H = (cam.width, cam.height) if shape is None else (shape[1], shape[0])
     s = supersample
     off = (np.arange(s) + 0.5) / s - 0.5
     u = (np.arange(W)[:, None] + off[None, :]).reshape(-1)
     v = (np.arange(H)[:, None] + off[None, :]).reshape(-1)
-    U, V = np.meshgrid(u, v)
-    pts = np.stack([U.ravel(), V.ravel()], axis=1).astype(np.float64).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
-    n = cv2.undistortPoints(pts, cam.K, cam.dist, None, None, None, crit).reshape(-1, 2)
-    d_cam = np.concatenate([n, np.ones((len(n), 1))], axis=1)
-    d = d_cam @ cam.R  # R^T d for row vectors
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return cam.centre, d.reshape(len(v), len(u), 3)
+    return cam.pixel_rays(*np.meshgrid(u, v))
 
 
 def texture_radiance(model: AlignModel, st: np.ndarray, *, floor_rgb, border_rgb, cell_rgb):
@@ -72,8 +64,7 @@ def render_bare(model: AlignModel, cam: Camera, *, cell_rgb: np.ndarray | None =
         out = np.empty((H_img, W_img, 3))
         for r0 in range(0, H_img, rows):
             r1 = min(H_img, r0 + rows)
-            band = Camera(cam.f, cam.cx, cam.cy - r0, cam.k1, cam.k2, cam.rvec, cam.tvec,
-                          W_img, r1 - r0)
+            band = cam.crop(0, r0, W_img, r1 - r0)
             out[r0:r1] = render_bare(model, band, cell_rgb=cell_rgb, border_rgb=border_rgb,
                                      floor_rgb=floor_rgb, wall_rgb=wall_rgb,
                                      background_rgb=background_rgb, supersample=supersample)

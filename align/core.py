@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from .camera import PARAM_NAMES, Camera
+from ..camera import Camera
 from .model import AlignModel
 from . import features as F
 from . import solve as S
@@ -83,7 +83,7 @@ def _free_and_priors(cam: Camera, opts: AlignOptions, f_exif: float | None, stag
         free = ("rx", "ry", "rz", "tx", "ty", "tz", "f", "k1")
         pri = {k: v for k, v in pri.items() if k in free}
     else:
-        free = PARAM_NAMES
+        free = S.PARAM_NAMES
     return free, pri
 
 
@@ -136,7 +136,7 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_sour
                                          cx0, cy0)
             if fz is not None and 0.2 * Ww < fz < 20 * Ww:
                 f0, src = fz, "plane homography (Zhang 2000)"
-        cam0 = Camera(f0, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
+        cam0 = S.aligner_camera(f0, cx0, cy0, Ww, Hh)
         try:
             c = S.initial_pose(Xg[good2], ref2[good2], cam0, model.camera_side_ok)
         except UserError:
@@ -155,7 +155,7 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_sour
     err, cam, ref, good, Hbest, q, src = next(t for t in trials if t[0] <= 1.5 * best + 0.05)
     det.quad, det.homography = q, Hbest
     det.notes.append(f"texture found: outline score {qscore:.2f}, {int(good.sum())} of "
-                     f"{len(good)} grid corners; start f = {cam.f:.1f} px from {src}")
+                     f"{len(good)} grid corners; start f = {cam.fx:.1f} px from {src}")
     return cam, ref, good
 
 
@@ -206,7 +206,7 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             fail("the texture and its cell grid were not found in the photo ("
                  + "; ".join(det.notes[1:]) + "); give at least 4 points with --points"
                  if detect else f"too few points: {len(manual)} given, at least 4 needed")
-        cam0 = Camera(f_guess, cx0, cy0, 0.0, 0.0, np.zeros(3), np.zeros(3), Ww, Hh)
+        cam0 = S.aligner_camera(f_guess, cx0, cy0, Ww, Hh)
         cam = S.initial_pose(man_world, man_px, cam0, model.camera_side_ok)
         ref = np.zeros((len(names), 2))
         good = np.zeros(len(names), bool)
@@ -301,8 +301,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             "determined by this planar view)" if held else
             "; the distortion pattern determined the principal point"))
     sf = sol.std.get("f")
-    if sf is not None and sf > 0.005 * cam.f:
-        res.notes.append(f"the focal length is poorly determined by this view: +-{100 * sf / cam.f:.1f} % "
+    if sf is not None and sf > 0.005 * cam.fx:
+        res.notes.append(f"the focal length is poorly determined by this view: +-{100 * sf / cam.fx:.1f} % "
                          "(1 sigma); a view closer to face-on to the floor couples it with the "
                          "distance -- give it with --focal-px or EXIF, or tilt the camera more")
     return res

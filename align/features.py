@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import Camera
+from ..camera import Camera
 from .model import AlignModel
 from .solve import EdgeObservation
 
@@ -572,7 +572,6 @@ def corner_candidates(grad: np.ndarray, max_n: int = 3000, rel: float = 0.005) -
     """Local maxima of the smallest eigenvalue of the multi-channel structure tensor
     (Shi & Tomasi 1994), smoothed over 1.5 px: (N, 2) pixels, strongest first."""
     import cv2
-    C = grad.shape[2] // 2
     gx, gy = grad[:, :, 0::2], grad[:, :, 1::2]
     a = cv2.GaussianBlur((gx * gx).sum(2), (0, 0), 1.5)
     b = cv2.GaussianBlur((gx * gy).sum(2), (0, 0), 1.5)

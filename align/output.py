@@ -4,14 +4,17 @@
 convention (centre of the top-left pixel at ``(0, 0)``, ``u`` right, ``v`` down):
 
 ``camera``
-    ``width``, ``height`` (pixels of the photo as decoded at full resolution);
-    ``K`` (3x3, ``fx = fy = f``, ``cx``, ``cy``); ``dist`` (OpenCV ``k1, k2, p1, p2, k3``
-    with ``p1 = p2 = k3 = 0``); ``R`` (3x3) and ``t_mm`` with ``X_cam = R X_world + t``
-    (OpenCV camera: x right, y down, z forward); ``rvec`` (Rodrigues of R);
-    ``center_mm`` (``-R^T t``); ``fov_x_deg``, ``fov_y_deg`` (of the undistorted camera);
-    ``mitsuba``: the equivalent Mitsuba ``perspective`` sensor (``fov_axis = "x"``,
-    ``fov_deg``, ``principal_point_offset_x/_y``, ``to_world`` 4x4) -- it has no lens
-    distortion: undistort the photo with ``K``, ``dist`` first (``cv2.undistort``).
+    the record of :meth:`crystalbox.camera.Camera.to_dict` (read it back with
+    ``Camera.from_dict``): ``width``, ``height`` (pixels of the photo as decoded at full
+    resolution); ``K`` (3x3, ``fx = fy = f``, ``cx``, ``cy``); ``dist`` (OpenCV ``k1, k2,
+    p1, p2, k3`` with ``p1 = p2 = k3 = 0``); ``R`` (3x3) and ``t_mm`` with ``X_cam = R
+    X_world + t`` (OpenCV camera: x right, y down, z forward); ``rvec`` (Rodrigues of R);
+    ``center_mm`` (``-R^T t``); ``aperture_radius_mm`` (0), ``focus_distance_mm`` (null);
+    and ``fov_x_deg``, ``fov_y_deg`` (of the undistorted camera); ``mitsuba``: the
+    equivalent Mitsuba ``perspective`` sensor (:meth:`~crystalbox.camera.Camera.mitsuba_sensor`:
+    ``fov_axis = "x"``, ``fov``, ``principal_point_offset_x/_y``, ``to_world`` 4x4, film,
+    sampler) -- it has no lens distortion: undistort the photo first
+    (``Camera.undistort_image``, i.e. ``cv2.undistort`` with ``K``, ``dist``).
 ``reprojection_px``
     ``points`` (point features: reprojected minus detected, Euclidean), ``edges`` (edge
     samples: distance to the projected model edge along its normal), ``all``; each with
@@ -42,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, mitsuba_sensor_params
+from ..camera import Camera
 from .model import AlignModel
 
 
@@ -66,8 +69,7 @@ def reprojection_stats(result) -> dict:
 def camera_toml(cam: Camera) -> str:
     """The scene format's OpenCV ``[camera]`` table for ``cam``
     (``crystalbox.scenes.schema``: kind, resolution, fx, fy, cx, cy, distortion, pose)."""
-    R = cam.R
-    t = np.asarray(cam.tvec, float).reshape(3)
+    R, t = cam.R, cam.t
 
     def f(x):
         return repr(float(x))
@@ -76,28 +78,19 @@ def camera_toml(cam: Camera) -> str:
         "[camera]",
         'kind = "opencv"',
         f"resolution = [{cam.width}, {cam.height}]",
-        f"fx = {f(cam.f)}",
-        f"fy = {f(cam.f)}",
+        f"fx = {f(cam.fx)}",
+        f"fy = {f(cam.fy)}",
         f"cx = {f(cam.cx)}",
         f"cy = {f(cam.cy)}",
-        f"distortion = [{f(cam.k1)}, {f(cam.k2)}, 0.0, 0.0, 0.0]",
+        f"distortion = [{', '.join(f(k) for k in cam.dist)}]",
         f"pose = {{ R = [{rows}], t_mm = [{', '.join(f(v) for v in t)}] }}",
     ]
     return "\n".join(lines) + "\n"
 
 
 def camera_record(cam: Camera) -> dict:
-    W, H = cam.width, cam.height
-    return {
-        "model": "opencv", "width": W, "height": H,
-        "K": cam.K.tolist(), "dist": cam.dist.tolist(),
-        "R": cam.R.tolist(), "t_mm": np.asarray(cam.tvec, float).reshape(3).tolist(),
-        "rvec": np.asarray(cam.rvec, float).reshape(3).tolist(),
-        "center_mm": cam.centre.tolist(),
-        "fov_x_deg": float(np.degrees(2 * np.arctan(W / (2 * cam.f)))),
-        "fov_y_deg": float(np.degrees(2 * np.arctan(H / (2 * cam.f)))),
-        "mitsuba": mitsuba_sensor_params(cam),
-    }
+    return cam.to_dict() | {"fov_x_deg": cam.fov_x_deg, "fov_y_deg": cam.fov_y_deg,
+                            "mitsuba": cam.mitsuba_sensor()}
 
 
 def pose_record(result, *, photo, model: AlignModel, scene_path, scene_sha256, points_file,

@@ -19,15 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..camera import Camera
 from .bare import render_bare
-from .camera import Camera
 from .model import AlignModel
 from . import solve as S
-
-
-def _small_camera(cam: Camera, s: float, W: int, H: int) -> Camera:
-    return Camera(cam.f * s, (cam.cx + 0.5) * s - 0.5, (cam.cy + 0.5) * s - 0.5, cam.k1, cam.k2,
-                  np.asarray(cam.rvec, float).copy(), np.asarray(cam.tvec, float).copy(), W, H)
 
 
 def _highpass(img, sigma=3.0):
@@ -60,7 +55,7 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
                            floor_rgb=(0, 0, 0), supersample=supersample).astype(np.float32)
 
     # the mask: the texture at the starting pose, eroded
-    c0 = _small_camera(cam, s, W, H)
+    c0 = cam.scaled(s, W, H)
     ind = render_bare(model, c0, cell_rgb=np.ones_like(model.cell_rgb), border_rgb=(1, 1, 1),
                       floor_rgb=(0, 0, 0), supersample=1)[..., 0]
     mask = cv2.erode((ind > 0.5).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
@@ -74,17 +69,18 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
         g = (a * b).sum(0) / np.maximum((b * b).sum(0), 1e-12)
         return float(((a - g * b) ** 2).sum() / denom)
 
-    p0 = cam.params()
+    p0 = S.params(cam)
     # rotation (rad), translation (mm), log focal length: steps about a tenth of a pixel
     dist = float(np.linalg.norm(cam.centre - model.texture_to_world(
         np.asarray(model.texture_size_mm) / 2)))
-    step = np.array([2e-4] * 3 + [0.1 * dist / cam.f * 2] * 3 + [2e-4])
+    step = np.array([2e-4] * 3 + [0.1 * dist / cam.fx * 2] * 3 + [2e-4])
 
     def cam_of(x):
         p = p0.copy()
         p[0:6] += x[0:6] * step[0:6]
         p[6] = p0[6] * np.exp(x[6] * step[6])
-        return _small_camera(cam.with_params(p), s, W, H), cam.with_params(p)
+        c = S.with_params(cam, p)
+        return c.scaled(s, W, H), c
 
     evals = [0]
 
@@ -113,7 +109,7 @@ def refine_photometric(photo_rgb: np.ndarray, model: AlignModel, result, *, scal
         "cost_start": c_start, "cost_end": c_end,
         "rotation_change_deg": float(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))),
         "centre_change_mm": float(np.linalg.norm(new_cam.centre - cam.centre)),
-        "focal_change_rel": float(new_cam.f / cam.f - 1),
+        "focal_change_rel": float(new_cam.fx / cam.fx - 1),
     }
     if not (c_end < c_start):
         rec["status"] = "kept the geometric solution (no lower photometric cost found)"

@@ -22,12 +22,49 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..camera import Camera, intrinsic_matrix
 from ..errors import UserError
-from .camera import PARAM_NAMES, Camera
+
+#: the aligner's parameters: rotation vector, translation, one focal length (square pixels,
+#: fx = fy = f), principal point, radial distortion k1, k2 (OpenCV's p1 = p2 = k3 = 0)
+PARAM_NAMES = ("rx", "ry", "rz", "tx", "ty", "tz", "f", "cx", "cy", "k1", "k2")
+
+
+def aligner_camera(f: float, cx: float, cy: float, width: int, height: int, k1: float = 0.0,
+                   k2: float = 0.0, rotation=(0.0, 0.0, 0.0), t=(0.0, 0.0, 0.0)) -> Camera:
+    """The camera the aligner solves (square pixels, radial distortion k1, k2); ``rotation``
+    a rotation vector or matrix."""
+    return Camera(width, height, intrinsic_matrix(f, f, cx, cy), (k1, k2, 0.0, 0.0, 0.0),
+                  rotation, t)
+
+
+def params(cam: Camera) -> np.ndarray:
+    """The parameter vector of ``cam`` (the order of :data:`PARAM_NAMES`)."""
+    return np.concatenate([cam.rvec, cam.t, [cam.fx, cam.cx, cam.cy, cam.dist[0], cam.dist[1]]])
+
+
+def with_params(cam: Camera, p) -> Camera:
+    """The aligner's camera of the image size of ``cam`` with parameters ``p``."""
+    p = np.asarray(p, float)
+    return aligner_camera(p[6], p[7], p[8], cam.width, cam.height, p[9], p[10], p[0:3], p[3:6])
+
+
+def project_jacobian(cam: Camera, X: np.ndarray):
+    """Pixels (N, 2) of world points ``X`` and their derivatives d(u, v)/d(params), shape
+    (2N, 11), rows u0, v0, u1, ..., columns in the order of :data:`PARAM_NAMES` (from
+    OpenCV's ``projectPoints``, with ``fx = fy = f``)."""
+    q, Jo = cam.project(X, jacobian=True)
+    # OpenCV's columns: rvec 3, tvec 3, fx, fy, cx, cy, k1, k2, p1, p2, k3
+    out = np.empty((Jo.shape[0], len(PARAM_NAMES)))
+    out[:, 0:6] = Jo[:, 0:6]
+    out[:, 6] = Jo[:, 6] + Jo[:, 7]
+    out[:, 7:9] = Jo[:, 8:10]
+    out[:, 9:11] = Jo[:, 10:12]
+    return q, out
 
 
 @dataclass
@@ -94,14 +131,13 @@ def initial_pose(X: np.ndarray, px: np.ndarray, cam0: Camera, side_ok=None) -> C
         raise UserError(f"too few points for a pose: {len(X)} found, at least 4 needed")
     candidates = []
     if is_coplanar(X):
-        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist,
+        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist_coeffs,
                                                      flags=cv2.SOLVEPNP_IPPE)
     else:
-        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist,
+        ok, rvecs, tvecs, errs = cv2.solvePnPGeneric(X, px, cam0.K, cam0.dist_coeffs,
                                                      flags=cv2.SOLVEPNP_SQPNP)
     for rv, tv in zip(rvecs, tvecs):
-        cam = Camera(cam0.f, cam0.cx, cam0.cy, cam0.k1, cam0.k2, rv.reshape(3), tv.reshape(3),
-                     cam0.width, cam0.height)
+        cam = replace(cam0, R=rv.reshape(3), t=tv.reshape(3))
         front = cam.in_front(X).all()
         side = side_ok(cam.centre) if side_ok is not None else True
         err = np.sqrt(np.mean(np.sum((cam.project(X) - px) ** 2, axis=1)))
@@ -185,18 +221,18 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
         Xe_all = np.concatenate(Xe) if Xe else np.zeros((0, 3))
         ne_all = np.concatenate(ne) if ne else np.zeros((0, 2))
         pe_all = np.concatenate(pe) if pe else np.zeros((0, 2))
-        p0 = cam.params()
+        p0 = params(cam)
         prior_idx = [(PARAM_NAMES.index(k), m, s) for k, (m, s) in priors.items()]
 
         def full_res_jac(p):
-            c = cam.with_params(p)
+            c = with_params(cam, p)
             parts, jacs = [], []
             if len(Xp):
-                q, J = c.project(Xp, jacobian=True)
+                q, J = project_jacobian(c, Xp)
                 parts.append((q - pxp).reshape(-1))
                 jacs.append(J)
             if len(Xe_all):
-                q, J = c.project(Xe_all, jacobian=True)
+                q, J = project_jacobian(c, Xe_all)
                 J = J.reshape(-1, 2, J.shape[1])
                 parts.append(((q - pe_all) * ne_all).sum(1) * we_all)
                 jacs.append((J * ne_all[:, :, None]).sum(1) * we_all[:, None])
@@ -251,7 +287,7 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
                     break
         if best["f"] < float("inf") and objective(np.asarray(x), np.zeros(0)) > best["f"]:
             x = best["x"]
-        cam = cam.with_params(to_p(np.asarray(x)))
+        cam = with_params(cam, to_p(np.asarray(x)))
         # robust noise level and outlier rejection
         rp, re = residuals(cam, X, px, edges)
         all_r = np.concatenate([np.linalg.norm(rp, axis=1)[pt_in] / np.sqrt(2)]
@@ -284,19 +320,19 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
     # parameters at the solution (the last round's inliers, weights and priors)
     std: dict = {}
     try:
-        _, Jf = full_res_jac(cam.params())
+        _, Jf = full_res_jac(params(cam))
         Jf = Jf[:, free_idx]
         cov = sigma ** 2 * np.linalg.inv(Jf.T @ Jf)
         for k, i in enumerate(free_idx):
             std[PARAM_NAMES[i]] = float(np.sqrt(max(cov[k, k], 0.0)))
         # the camera centre C = -R^T t, propagated through a numerical Jacobian
-        p = cam.params()
+        p = params(cam)
         Jc = np.zeros((3, len(free_idx)))
         for k, i in enumerate(free_idx):
             h = 1e-6 * max(1.0, abs(p[i]))
             dp = np.zeros_like(p)
             dp[i] = h
-            Jc[:, k] = (cam.with_params(p + dp).centre - cam.with_params(p - dp).centre) / (2 * h)
+            Jc[:, k] = (with_params(cam, p + dp).centre - with_params(cam, p - dp).centre) / (2 * h)
         std["centre_mm"] = np.sqrt(np.clip(np.diag(Jc @ cov @ Jc.T), 0, None)).tolist()
         rot = [k for k, i in enumerate(free_idx) if i < 3]
         if rot:

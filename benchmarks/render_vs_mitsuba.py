@@ -49,7 +49,7 @@ def main(argv=None):
     st = replace(st, dispersion=False, spectral=sp.SpectralSettings(mode="continuous"))
     tracer = Tracer(rs, st)
     scene, info = build_mitsuba(mi, rs, twin_path=True)
-    sensor = mi.load_dict(rs.camera.mitsuba_sensor(spp=a.spp))
+    sensor = mi.load_dict(rs.camera.mitsuba_sensor(mi, spp=a.spp))
     integ = mi.load_dict({"type": "path", "max_depth": a.depth + 1, "rr_depth": 1000})
     n = W * H * a.spp
 

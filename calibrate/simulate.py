@@ -11,7 +11,7 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
     shots = simulate_shots(scene, seed=3, settings=PhotoSettings(width=600, height=400))
     shots["white"]["mosaic"], shots["bare"]["mosaic"]  # uint16 Bayer (RGGB) mosaics
     shots["bare"]["signal"]                            # noise-free camera RGB (H, W, 3)
-    cam = shots["camera"]                              # the TRUE SimCamera (not the scene's)
+    cam = shots["camera"]                              # the TRUE camera (not the scene's)
     px = project_points(cam, scene.texture_corners_world())  # world mm -> distorted pixels
     truth = shots["truth"]                             # JSON-ready: everything used
     write_shots(shots, "out/")                         # white.dng bare.dng [crystal.dng] truth.json
@@ -23,10 +23,10 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
   ``bare`` and ``crystal`` (None unless ``crystal_radiance`` is given) shots -- each
   ``{"mosaic", "signal"}`` -- and ``camera``, ``scene_camera``, ``truth``.
 * ``project_points(camera, points_world)``: pixel positions through the simulated camera
-  with its lens distortion (OpenCV convention, see :mod:`crystalbox.calibrate.camera`).
+  with its lens distortion (OpenCV convention, see :mod:`crystalbox.camera`); NaN behind it.
 * ``crystal_radiance(context) -> (H, W, n_wavelengths)``: the crystal shot's *spectral*
   radiance image, from the crystal renderer. ``context`` holds ``camera`` (the true
-  SimCamera), ``wavelengths`` (nm), ``supersample``, and the floor's spectral radiance
+  Camera), ``wavelengths`` (nm), ``supersample``, and the floor's spectral radiance
   the renderer should use for the textured bottom wall: ``cell_radiance`` (rows, cols,
   n_wl), ``border_radiance``, ``paper_radiance``, ``black_radiance`` (n_wl,) -- each the
   print's reflectance times the lamp, in the units where a white diffuser of reflectance
@@ -71,17 +71,17 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from ..camera import Camera, intrinsic_matrix, look_at
 from ..errors import UserError
 from ..scenes.texture import TextureLayout, default_layout, layout_from_dict
 from . import colorimetry as colo
 from . import spectra
-from .camera import SimCamera, look_at, rotation_from_rodrigues
 
 WALLS = ("left", "right", "back", "front")
 
@@ -108,7 +108,7 @@ class PhotoScene:
     texture_v: tuple = (0.0, -1.0, 0.0)
     sheet_mm: tuple = (297.0, 210.0)          # paper size along u, v, centred on the texture
     lamp_mm: tuple | None = None              # default: lamp_height_mm above texture centre
-    camera: SimCamera | None = None           # the scene's (nominal) camera
+    camera: Camera | None = None              # the scene's (nominal) camera
     source: str = "default"
     box_min: tuple = (0.0, 0.0, 0.0)          # world position of the box's (x, y, z) minimum
 
@@ -180,16 +180,16 @@ class PhotoScene:
         }
 
 
-def default_camera(width: int, height: int, target, texture_width_mm: float) -> SimCamera:
+def default_camera(width: int, height: int, target, texture_width_mm: float) -> Camera:
     """A camera in front of the box, 56° above the floor, framing the texture's width in
     about 80 % of the image (a 45 mm lens on an APS-C sensor at 1200 px)."""
     target = np.asarray(target, dtype=float)
     eye = target + np.array([0.0, -280.0, 420.0])
-    R, t = look_at(eye, target, up=(0.0, 1.0, 0.0))
+    R = look_at(eye, target, up=(0.0, 1.0, 0.0))
     dist = float(np.linalg.norm(eye - target))
     f = 0.8 * width * dist / texture_width_mm
-    return SimCamera(width, height, f, f, (width - 1) / 2, (height - 1) / 2,
-                     (0, 0, 0, 0, 0), R, t)
+    return Camera(width, height, intrinsic_matrix(f, f, (width - 1) / 2, (height - 1) / 2),
+                  (), R, -R @ eye)
 
 
 def _get(obj, *names, default=None):
@@ -208,7 +208,7 @@ def photo_scene_from(scene, width: int | None = None, height: int | None = None
     Uses :func:`crystalbox.scenes.load_scene` when it is available; otherwise reads the
     TOML's ``[texture]`` table (:func:`crystalbox.scenes.texture.layout_from_dict`) and,
     where present, ``[box] size_mm`` and an OpenCV ``[camera]`` (``K``, ``dist``, ``R``
-    or ``rvec``, ``t``, ``width``, ``height``). Anything missing takes the default of
+    or ``rvec``, ``t_mm``, ``width``, ``height``). Anything missing takes the default of
     :meth:`PhotoScene.default`.
     """
     if isinstance(scene, PhotoScene):
@@ -264,12 +264,12 @@ def photo_scene_from(scene, width: int | None = None, height: int | None = None
         kw.update(box_mm=(X, Y, Z),
                   texture_origin=tuple(centre + [-layout.width_mm / 2, layout.height_mm / 2, 0]))
         kw["camera"] = default_camera(width, height, centre, layout.width_mm)
-    if isinstance(cam_d, dict) and "K" in cam_d and "t" in cam_d:
+    if isinstance(cam_d, dict) and "K" in cam_d and "t_mm" in cam_d:
         d = dict(cam_d)
         d.setdefault("width", width)
         d.setdefault("height", height)
-        kw["camera"] = SimCamera.from_dict(d)
-    elif isinstance(cam_d, SimCamera):
+        kw["camera"] = Camera.from_dict(d)
+    elif isinstance(cam_d, Camera):
         kw["camera"] = cam_d
     return replace(base, **kw)
 
@@ -291,18 +291,10 @@ def _from_loaded(sc, where: str, width: int | None, height: int | None) -> Photo
     width = width or int(getattr(cam, "width_px", 1200) or 1200)
     height = height or int(getattr(cam, "height_px", 800) or 800)
     sim_cam = None
-    if cam is not None and hasattr(cam, "intrinsics") and getattr(cam, "pose", None) is not None:
-        K = cam.intrinsics()
-        # one scale for both axes (a crop of the same sensor: square pixels stay square); the
-        # principal point keeps its relative position. Pinhole/thin-lens put the principal point
-        # at W/2 (pixel edges); OpenCV at pixel centres.
-        sc_ = width / cam.width_px
-        half = 0.0 if getattr(cam, "kind", "") == "opencv" else 0.5
-        px = (K[0, 2] - half + 0.5) / cam.width_px * width - 0.5
-        py = (K[1, 2] - half + 0.5) / cam.height_px * height - 0.5
-        sim_cam = SimCamera(width, height, K[0, 0] * sc_, K[1, 1] * sc_, px, py,
-                            tuple(getattr(cam, "distortion", ()) or (0, 0, 0, 0, 0))[:5],
-                            cam.pose.R, cam.pose.t)
+    if cam is not None and hasattr(cam, "to_camera") and getattr(cam, "pose", None) is not None:
+        # one scale for both axes (the same sensor: square pixels stay square); the
+        # principal point keeps its relative position
+        sim_cam = cam.to_camera().resized(width, height, square_pixels=True)
     centre = tp.to_world(np.array(layout.width_mm / 2), np.array(layout.height_mm / 2))
     if sim_cam is None:
         sim_cam = default_camera(width, height, centre, layout.width_mm)
@@ -423,7 +415,7 @@ def _lamp_irradiance(points, normals, lamp, beam_deg):
     return beam * cos_inc / dist ** 2
 
 
-def cast_rays(scene: PhotoScene, camera: SimCamera, supersample: int, *, textured: bool,
+def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
               lamp: np.ndarray, beam_deg: float):
     """Material id and lamp irradiance for every sub-pixel sample.
 
@@ -482,25 +474,22 @@ def cast_rays(scene: PhotoScene, camera: SimCamera, supersample: int, *, texture
 # ==================================================================================
 # the simulation
 # ==================================================================================
-def _perturbed_camera(nominal: SimCamera, st: PhotoSettings, rng) -> SimCamera:
+def _perturbed_camera(nominal: Camera, st: PhotoSettings, rng) -> Camera:
+    import cv2
+
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
-    dR = rotation_from_rodrigues(axis * math.radians(st.pose_jitter_deg))
+    R = cv2.Rodrigues(axis * math.radians(st.pose_jitter_deg))[0] @ nominal.R
     shift = rng.normal(size=3)
     shift *= st.pose_jitter_mm / np.linalg.norm(shift)
-    R = dR @ nominal.R
-    centre = nominal.center + shift
-    # one scale for both axes: a photo of another aspect ratio than the scene's camera is a crop
-    # of the same sensor (square pixels stay square), with the principal point kept at the same
-    # relative position; scaling fx and fy separately made pixels non-square
-    sc = st.width / nominal.width
+    centre = nominal.centre + shift
+    # a photo of another aspect ratio than the scene's camera is taken on the same sensor
+    # (square pixels stay square), with the principal point at the same relative position
+    base = nominal.resized(st.width, st.height, square_pixels=True)
     f = (1 + st.focal_jitter * rng.normal())
-    cx = (nominal.cx + 0.5) / nominal.width * st.width - 0.5
-    cy = (nominal.cy + 0.5) / nominal.height * st.height - 0.5
-    return SimCamera(st.width, st.height, nominal.fx * sc * f, nominal.fy * sc * f,
-                     cx + st.principal_jitter_px * rng.normal(),
-                     cy + st.principal_jitter_px * rng.normal(),
-                     tuple(st.distortion), R, -R @ centre)
+    K = intrinsic_matrix(base.fx * f, base.fy * f, base.cx + st.principal_jitter_px * rng.normal(),
+                         base.cy + st.principal_jitter_px * rng.normal())
+    return Camera(st.width, st.height, K, tuple(st.distortion), R, -R @ centre)
 
 
 def system_sensitivity(st: PhotoSettings) -> np.ndarray:
@@ -545,7 +534,7 @@ def fitted_color_matrices(st: PhotoSettings) -> list[tuple[int, np.ndarray]]:
     return out
 
 
-def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: SimCamera, gain_dn: float,
+def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: Camera, gain_dn: float,
                        rng, noise: bool) -> np.ndarray:
     """Blur, vignetting, Bayer sampling, noise, black level, quantisation -> uint16 mosaic."""
     from scipy.ndimage import gaussian_filter
@@ -573,7 +562,7 @@ def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: SimCamera,
 
 
 def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 0,
-                   settings: PhotoSettings | None = None, camera: SimCamera | None = None,
+                   settings: PhotoSettings | None = None, camera: Camera | None = None,
                    crystal_radiance: Callable[[dict], np.ndarray] | None = None,
                    shots: tuple = ("white", "bare", "crystal")) -> dict:
     """Simulate the white-sheet, bare-texture and crystal shots (see the module doc)."""
@@ -698,10 +687,10 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
         "border": {"balanced_camera_rgb": border_bal.tolist(),
                    "linear_srgb": colo.xyz_to_linear_srgb(T @ border_bal).tolist()},
         "image_points": {
-            "texture_outer_px": true_cam.project(feats["outer"]).tolist(),
-            "texture_inner_px": true_cam.project(feats["inner"]).tolist(),
-            "texture_grid_px": true_cam.project(feats["grid"]).tolist(),
-            "box_corners_px": true_cam.project(scene.box_corners_world()).tolist(),
+            "texture_outer_px": project_points(true_cam, feats["outer"]).tolist(),
+            "texture_inner_px": project_points(true_cam, feats["inner"]).tolist(),
+            "texture_grid_px": project_points(true_cam, feats["grid"]).tolist(),
+            "box_corners_px": project_points(true_cam, scene.box_corners_world()).tolist(),
             "box_corners_mm": scene.box_corners_world().tolist(),
         },
         "crystal_shot": crystal_note,
@@ -712,9 +701,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     return out
 
 
-def project_points(camera: SimCamera, points_world) -> np.ndarray:
-    """Pixel positions of world points through the simulated camera, with distortion."""
-    return camera.project(points_world)
+def project_points(camera: Camera, points_world) -> np.ndarray:
+    """Pixel positions of world points through the simulated camera, with distortion; NaN
+    for points behind the camera."""
+    P = np.asarray(points_world, dtype=float)
+    return np.where(camera.in_front(P)[..., None], camera.project(P), np.nan)
 
 
 def write_shots(shots: dict, out_dir, *, scene_file: str | None = None) -> dict:

@@ -22,10 +22,12 @@ from __future__ import annotations
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from ..camera import Camera
 from ..errors import UserError
 from ..paths import staged_output_dir
 
@@ -45,37 +47,31 @@ def _read_json(path: Path, what: str) -> dict:
         raise UserError(f"not valid JSON: {exc}", file=str(path)) from None
 
 
-def load_pose(path) -> dict:
-    """K, dist, R, t, width, height from a ``crystalbox align`` pose.json."""
+def load_pose(path) -> Camera:
+    """The camera of a ``crystalbox align`` pose.json."""
     rec = _read_json(Path(path), "pose")
     cam = rec.get("camera")
     if not isinstance(cam, dict):
         raise UserError("no 'camera' table (expected a pose.json written by crystalbox align)",
                         file=str(path), field="camera")
     try:
-        out = {"K": np.asarray(cam["K"], float), "dist": np.asarray(cam["dist"], float),
-               "R": np.asarray(cam["R"], float), "t": np.asarray(cam["t_mm"], float),
-               "width": int(cam["width"]), "height": int(cam["height"])}
+        return Camera.from_dict(cam)
     except KeyError as exc:
         raise UserError(f"missing {exc.args[0]!r}", file=str(path),
                         field=f"camera.{exc.args[0]}") from None
-    if out["K"].shape != (3, 3) or out["R"].shape != (3, 3) or out["t"].size != 3:
+    except UserError as exc:
+        raise UserError(exc.detail, file=str(path), field=exc.field) from None
+    except (ValueError, TypeError):
         raise UserError("expected K and R 3x3 and t_mm of 3 numbers", file=str(path),
-                        field="camera")
-    return out
+                        field="camera") from None
 
 
-def pose_from_scene(scene) -> dict:
+def pose_from_scene(scene) -> Camera:
     cam = scene.camera
-    if not hasattr(cam, "intrinsics") or getattr(cam, "pose", None) is None:
+    if not hasattr(cam, "to_camera") or getattr(cam, "pose", None) is None:
         raise UserError("give --pose: the scene's camera has no OpenCV form",
                         file=str(scene.path), field="camera")
-    half = 0.0 if cam.kind == "opencv" else 0.5
-    K = cam.intrinsics().copy()
-    K[0, 2] -= half
-    K[1, 2] -= half
-    return {"K": K, "dist": np.asarray(tuple(getattr(cam, "distortion", ()) or ()) + (0.0,) * 5)[:5],
-            "R": cam.pose.R, "t": cam.pose.t, "width": cam.width_px, "height": cam.height_px}
+    return cam.to_camera()
 
 
 def load_calibration(cal_dir: Path) -> dict:
@@ -127,19 +123,15 @@ def scaled_K(K, scale: float, offset: float) -> np.ndarray:
     return K2
 
 
-def render_matched(scene, K, R, t, width, height, *, spp: int = 16, seed: int = 0,
+def render_matched(scene, camera: Camera, *, spp: int = 16, seed: int = 0,
                    progress: bool = False):
-    """Render the (calibrated) scene through the undistorted OpenCV camera (step 3)."""
-    from ..renderer import sensors
+    """Render the (calibrated) scene through ``camera`` without its distortion (step 3)."""
     from ..renderer.settings import effects_record, settings_from_scene
     from ..renderer.render import render
     from .crystal_shot import oriented
 
     rs, st, _, _ = settings_from_scene(scene)
-    Rm = np.asarray(R, float)
-    rs.camera = sensors.Camera(width, height, float(K[0, 0]), float(K[1, 1]),
-                               float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5, Rm.T,
-                               -Rm.T @ np.asarray(t, float).reshape(3), kind="opencv")
+    rs.camera = replace(camera, dist=())
     rs.surfaces = oriented(rs.surfaces)
     t0 = time.perf_counter()
     img, meta = render(rs, st, spp=spp, seed=seed, progress=progress,
@@ -212,7 +204,6 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
             spp: int = 16, seed: int = 0, progress: bool = True, force: bool = True,
             title: str = "crystalbox compare") -> dict:
     """Run the comparison (module doc); writes ``out_dir`` atomically; returns metrics."""
-    import cv2
 
     from .. import __version__
     from ..scenes import load_scene
@@ -236,16 +227,17 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
     t0 = time.perf_counter()
     say("compare: decoding the photo (flat field, camera -> XYZ -> linear sRGB)")
     rgb, valid, img = photo_to_linear_srgb(photo, cal)
-    if (round(pose["width"] / img.scale), round(pose["height"] / img.scale)) != rgb.shape[1::-1]:
-        raise UserError(f"the pose is for a {pose['width']}x{pose['height']} photo but this one "
+    if (round(pose.width / img.scale), round(pose.height / img.scale)) != rgb.shape[1::-1]:
+        raise UserError(f"the pose is for a {pose.width}x{pose.height} photo but this one "
                         f"decodes to {rgb.shape[1]}x{rgb.shape[0]} at scale {img.scale}",
                         file=str(pose_path or scene_path), field="camera.width")
-    K = scaled_K(pose["K"], img.scale, img.offset)
-    und = cv2.undistort(rgb, K, pose["dist"], None, K)
-    und_valid = cv2.undistort(valid.astype(np.uint8) * 255, K, pose["dist"], None, K) > 254
+    H, W = rgb.shape[:2]
+    cam = replace(pose, width=W, height=H, K=scaled_K(pose.K, img.scale, img.offset))
+    und = cam.undistort_image(rgb)
+    und_valid = cam.undistort_image(valid.astype(np.uint8) * 255) > 254
+    cam = replace(cam, dist=())  # the camera of the undistorted photo
     timings["photo"] = time.perf_counter() - t0
 
-    H, W = und.shape[:2]
     t0 = time.perf_counter()
     if render_path:
         from ..renderer.output import read_exr
@@ -261,13 +253,12 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
         render_rec = {"path": str(render_path), "sha256": _sha256(render_path), "metadata": rmeta}
     else:
         say(f"compare: rendering the matched scene ({W}x{H}, {spp} spp)")
-        ren, rmeta = render_matched(sc, K, pose["R"], pose["t"], W, H, spp=spp, seed=seed,
-                                    progress=progress)
+        ren, rmeta = render_matched(sc, cam, spp=spp, seed=seed, progress=progress)
         render_rec = {"path": None, "metadata": rmeta}
     timings["render"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    labels, regions = region_labels(sc, K, pose["R"], pose["t"], W, H)
+    labels, regions = region_labels(sc, cam)
     tex0 = (labels == 1) & und_valid
     say("compare: registering (ECC) and matching the exposure")
     g0, _ = exposure_gains(und, ren, tex0)
@@ -305,7 +296,7 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
                                    "camera_to_xyz_d65": cal["T"].tolist()},
                    "render": render_rec},
         "settings": {"decode": cal["decode"], "working_size": [W, H], "spp": spp,
-                     "seed": seed, "K": K.tolist(), "dist": pose["dist"].tolist(),
+                     "seed": seed, "K": cam.K.tolist(), "dist": list(pose.dist),
                      "colour_space": "linear sRGB (BT.709, D65); CIELAB with the white "
                                      "sheet as Y = 1", "region_margin_px": 3},
         "effects": effects,

@@ -118,7 +118,7 @@ def renderer_flips_texture_rows() -> bool:
     :class:`crystalbox.renderer.world.Surface` documents). Measured once with a 4 x 4
     probe render of a two-row texture (row 0 red, row 1 blue) seen from above."""
     if "flip" not in _FLIP_CACHE:
-        from ..renderer import sensors
+        from ..camera import Camera, centred_intrinsics
         from ..renderer.render import render
         from ..renderer.tracer import TraceSettings
         from ..renderer.world import RenderScene, Surface
@@ -129,8 +129,8 @@ def renderer_flips_texture_rows() -> bool:
         s = Surface("probe", np.array([-10.0, -10.0, 0.0]), np.array([20.0, 0.0, 0.0]),
                     np.array([0.0, 20.0, 0.0]), texture=tex)
         # image rows run along world -y: the bottom image rows see v = 0
-        cam = sensors.Camera(4, 4, 4.0, 4.0, 2.0, 2.0, np.diag([1.0, -1.0, -1.0]),
-                             np.array([0.0, 0.0, 10.0]))
+        cam = Camera.at(4, 4, centred_intrinsics(4, 4, 4.0), np.diag([1.0, -1.0, -1.0]),
+                        [0.0, 0.0, 10.0])
         img, _ = render(RenderScene([], [s], cam), TraceSettings(), spp=4)
         bottom = img[2:, :, :3].mean((0, 1))
         _FLIP_CACHE["flip"] = bool(bottom[2] > bottom[0])
@@ -201,11 +201,11 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
 
         from ..calibrate import spectra
         from ..calibrate.simulate import MAT_BLACK, system_sensitivity
-        from ..renderer import sensors
+        from ..camera import Camera, centred_intrinsics
         from ..renderer import spectral as sp
         from ..renderer.render import render
         from ..renderer.tracer import TraceSettings
-        from ..renderer.world import Crystal, RenderScene, from_scene
+        from ..renderer.world import RenderScene, from_scene
 
         t_start = time.perf_counter()
         cam = ctx["camera"]
@@ -259,16 +259,11 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         # undistorted canvas holding the distorted frame
         H, W = cam.height, cam.width
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
-        xn, yn = cam.undistort((xx - cam.cx) / cam.fx, (yy - cam.cy) / cam.fy)
-        ui = xn * cam.fx + cam.cx
-        vi = yn * cam.fy + cam.cy
+        ui, vi = np.moveaxis(cam.undistort_points(np.stack([xx, yy], -1)), -1, 0)
         x0, x1 = int(math.floor(ui.min())) - 2, int(math.ceil(ui.max())) + 2
         y0, y1 = int(math.floor(vi.min())) - 2, int(math.ceil(vi.max())) + 2
         Wc, Hc = x1 - x0 + 1, y1 - y0 + 1
-        # renderer pixels have centres at i + 0.5; OpenCV's at i
-        rcam = sensors.Camera(Wc, Hc, cam.fx, cam.fy, cam.cx - x0 + 0.5, cam.cy - y0 + 0.5,
-                              np.asarray(cam.R, float).T, np.asarray(cam.center, float),
-                              kind="opencv")
+        rcam = replace(cam, dist=()).crop(x0, y0, Wc, Hc)
         n_spp = int(spp or max(1, ctx.get("supersample", 2)) ** 2)
 
         def surfaces_for(k):
@@ -302,10 +297,10 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
             floor = next(s for s in rs0.surfaces if s.name == "bottom")
             ref = RenderScene([], [replace(floor, texture=np.ones((2, 2, 3), np.float32),
                                            scale=1.0, emitting=True)],
-                              sensors.Camera(4, 4, 4.0, 4.0, 2.0, 2.0, np.diag([1.0, -1.0, -1.0]),
-                                             np.asarray(floor.origin)
-                                             + (floor.edge_u + floor.edge_v) / 2
-                                             + [0.0, 0.0, 50.0]),
+                              Camera.at(4, 4, centred_intrinsics(4, 4, 4.0),
+                                        np.diag([1.0, -1.0, -1.0]),
+                                        np.asarray(floor.origin)
+                                        + (floor.edge_u + floor.edge_v) / 2 + [0.0, 0.0, 50.0]),
                               ambient=rs0.ambient, name="unit-floor")
             ref_img, _ = render(ref, st, spp=1, seed=seed)
             unit = float(np.median(ref_img[..., 3]))

@@ -22,19 +22,6 @@ TEXTURE = 1
 FACE0 = 2
 
 
-def camera_rays(K, R, t, width: int, height: int):
-    """(centre (3,), unit directions (H, W, 3)) of an OpenCV camera, world frame."""
-    K = np.asarray(K, float)
-    R = np.asarray(R, float)
-    C = -R.T @ np.asarray(t, float).reshape(3)
-    v, u = np.mgrid[0:height, 0:width].astype(float)
-    x = (u - K[0, 2]) / K[0, 0]
-    y = (v - K[1, 2]) / K[1, 1]
-    d = np.stack([x, y, np.ones_like(x)], -1) @ R  # rows: R^T (x, y, 1)
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    return C, d
-
-
 def crystal_hits(C, d, normals, offsets):
     """(t_in, face) of rays ``C + t d`` entering the convex solid; ``t_in = inf`` on a miss."""
     N = np.asarray(normals, float)
@@ -55,15 +42,18 @@ def crystal_hits(C, d, normals, offsets):
     return np.where(hit, t_in_max, np.inf), face
 
 
-def region_labels(scene, K, R, t, width: int, height: int, *, margin_px: int = 3):
-    """Label image (H, W) int32 and the region table for ``scene`` seen by ``(K, R, t)``.
+def region_labels(scene, camera, *, margin_px: int = 3):
+    """Label image (H, W) int32 and the region table for ``scene`` seen by ``camera`` (a
+    :class:`crystalbox.camera.Camera`, undistorted).
 
     Returns ``(labels, regions)``: ``regions`` maps label -> ``{"name", "kind",
     "crystal", "face"}``; kinds are ``texture`` and ``face``.
     """
     import cv2
 
-    C, d = camera_rays(K, R, t, width, height)
+    width, height = camera.width, camera.height
+    v, u = np.mgrid[0:height, 0:width].astype(float)
+    C, d = camera.pixel_rays(u, v)
     best = np.full((height, width), np.inf)
     labels = np.zeros((height, width), np.int32)
     regions = {TEXTURE: {"name": "uncovered texture", "kind": "texture", "crystal": None,

@@ -1,201 +1,70 @@
-"""Sensors: which backward ray leaves each pixel sample.
+"""Sensors: which backward ray leaves each pixel sample (Dr.Jit, vectorised).
 
-Every perspective sensor is reduced to one form, an OpenCV camera: intrinsics
-``fx, fy, cx, cy`` (pixels), image size ``W x H``, a pose (camera-to-world
-rotation whose columns are the camera axes x = image right, y = image down,
-z = forward, and the centre of projection), and an optional aperture.
+* a :class:`crystalbox.camera.Camera` (pinhole, thin lens, the paper's camera obscura):
+  :func:`camera_rays` traces its :class:`~crystalbox.camera.Film` -- the camera in the
+  tracer's continuous pixel coordinates (pixel ``j`` covers ``[j, j + 1)``); with an
+  aperture the rays start on the lens (thin lens, focused at ``focus_distance``) or in
+  the hole (camera obscura, no focus distance);
+* :class:`Conoscope` -- an angular image: image radius ``r`` maps to the direction at
+  ``theta`` from the axis with ``sin theta = NA r / r_max``, azimuth = image azimuth,
+  rays through a small field disk around the focus.
 
-* :func:`paper_pinhole` -- Debelov & Kozlov section 4.3.4: a camera obscura
-  with a screen ``sw x sh`` at distance ``zn`` behind the hole and an
-  ``M x N`` matrix, so ``fx = zn M / sw``, ``fy = zn N / sh``, ``c = (M/2, N/2)``;
-  a hole of diameter ``R > 0`` (no lens) blurs by sampling the hole.
-* :func:`thin_lens` -- aperture radius, focus distance (a lens focused at that
-  distance, Kolb/Cook thin-lens model).
-* :func:`opencv_camera` -- ``K`` and ``R, t`` (world -> camera:
-  ``X_c = R X_w + t``), the form :mod:`crystalbox.align` estimates.
-* :class:`Conoscope` -- an angular image: image radius ``r`` maps to the
-  direction at ``theta`` from the axis with ``sin theta = NA r / r_max``,
-  azimuth = image azimuth, rays through a small field disk around the focus.
-
-:meth:`~Camera.generate` makes rays for arrays of pixel samples (Dr.Jit,
-vectorised). :meth:`Camera.mitsuba_sensor` gives the equivalent Mitsuba
-``perspective`` / ``thinlens`` sensor for parity tests, with ``fov_axis='x'``,
-``fov = 2 atan(W / 2 fx)`` and principal point offsets
-``((W/2 - cx)/W, (H/2 - cy)/H)``.
+:func:`generate` makes the rays of either for arrays of pixel samples.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..camera import Camera, look_at
 from ..errors import UserError
 
 
-def look_at(position, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Camera-to-world rotation (columns: right, down, forward) looking from ``position`` at ``target``."""
-    p, t, u = (np.asarray(v, float) for v in (position, target, up))
-    f = t - p
-    if np.linalg.norm(f) == 0:
-        raise UserError("camera position and target coincide", field="camera.target")
-    f = f / np.linalg.norm(f)
-    r = np.cross(f, u)
-    if np.linalg.norm(r) < 1e-9:
-        raise UserError("camera 'up' is parallel to the viewing direction", field="camera.up")
-    r = r / np.linalg.norm(r)
-    d = np.cross(f, r)  # image down
-    return np.stack([r, d, f], axis=1)
+def _rotate(mi, Rm, v):
+    """``Rm @ v`` for a 3x3 nested list of floats and a Dr.Jit vector."""
+    return mi.Vector3f(Rm[0][0] * v.x + Rm[0][1] * v.y + Rm[0][2] * v.z,
+                       Rm[1][0] * v.x + Rm[1][1] * v.y + Rm[1][2] * v.z,
+                       Rm[2][0] * v.x + Rm[2][1] * v.y + Rm[2][2] * v.z)
 
 
-@dataclass(frozen=True)
-class Camera:
-    """A perspective camera in OpenCV form (see module doc)."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    rotation: np.ndarray            # camera-to-world, columns x right, y down, z forward
-    position: np.ndarray            # centre of projection (mm)
-    aperture_radius: float = 0.0    # mm; 0 = pinhole
-    focus_distance: float | None = None  # thin lens focus (mm); None with aperture > 0 = pinhole hole
-    kind: str = "pinhole"
-
-    def __post_init__(self):
-        if self.width < 1 or self.height < 1:
-            raise UserError(f"image size must be positive, got {self.width}x{self.height}",
-                            field="camera.resolution")
-        if not (self.fx > 0 and self.fy > 0):
-            raise UserError("focal lengths must be > 0", field="camera.intrinsics")
-
-    def resized(self, width: int, height: int) -> "Camera":
-        """The same view at another resolution (intrinsics scaled)."""
-        sx, sy = width / self.width, height / self.height
-        return Camera(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy,
-                      self.rotation, self.position, self.aperture_radius, self.focus_distance,
-                      self.kind)
-
-    def to_dict(self) -> dict:
-        return {"kind": self.kind, "width": self.width, "height": self.height,
-                "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
-                "rotation": np.asarray(self.rotation).tolist(),
-                "position": np.asarray(self.position).tolist(),
-                "aperture_radius": self.aperture_radius, "focus_distance": self.focus_distance}
-
-    def project(self, points) -> np.ndarray:
-        """World points (N, 3) -> pixel coordinates (N, 2) (pixel centres at i + 0.5)."""
-        X = (np.atleast_2d(points) - self.position) @ self.rotation  # camera coords
-        return np.stack([self.fx * X[:, 0] / X[:, 2] + self.cx, self.fy * X[:, 1] / X[:, 2] + self.cy], 1)
-
-    # ------------------------------------------------------------------ Dr.Jit
-    def generate(self, mi, px, py, u_film, u_lens):
-        """Backward rays for pixel samples.
-
-        ``px, py``: continuous pixel coordinates (Float), ``u_lens``: Point2f in
-        [0, 1)^2. Returns ``(origin, direction, valid, e1)`` with ``e1`` the image-x
-        axis made transverse to the ray (the Stokes basis of the output: e1 = image
-        right, e2 = k x e1 with k = -direction, image up at the centre).
-        """
-        import drjit as dr
-
-        R = self.rotation
-        dx = (px - self.cx) / self.fx
-        dy = (py - self.cy) / self.fy
-        d_cam = mi.Vector3f(dx, dy, 1.0)
-        o_cam = mi.Vector3f(0.0)
-        if self.aperture_radius > 0:
-            disk = mi.warp.square_to_uniform_disk_concentric(u_lens) * self.aperture_radius
-            lens = mi.Vector3f(disk.x, disk.y, 0.0)
-            if self.focus_distance:  # thin lens: all rays of a pixel meet at the focus plane
-                focus = d_cam * self.focus_distance
-                d_cam = focus - lens
-            # camera obscura with a hole: rays from the pixel's screen point through the hole,
-            # i.e. the same direction as the pinhole ray, offset by the hole sample
-            o_cam = lens
-        d_cam = dr.normalize(d_cam)
-        Rm = [[float(R[i, j]) for j in range(3)] for i in range(3)]
-
-        def rot(v):
-            return mi.Vector3f(Rm[0][0] * v.x + Rm[0][1] * v.y + Rm[0][2] * v.z,
-                               Rm[1][0] * v.x + Rm[1][1] * v.y + Rm[1][2] * v.z,
-                               Rm[2][0] * v.x + Rm[2][1] * v.y + Rm[2][2] * v.z)
-
-        direction = rot(d_cam)
-        origin = rot(o_cam) + mi.Vector3f(*[float(x) for x in self.position])
-        xcam = mi.Vector3f(Rm[0][0], Rm[1][0], Rm[2][0])
-        e1 = dr.normalize(xcam - dr.dot(xcam, direction) * direction)
-        valid = mi.Bool(True)
-        return mi.Point3f(origin), direction, valid, e1
-
-    def mitsuba_sensor(self, spp: int = 16, rfilter: str = "box") -> dict:
-        """Equivalent Mitsuba sensor dict (perspective or thinlens), for parity renders."""
-        from ..jit import mitsuba
-
-        mi = mitsuba()
-        W, H = self.width, self.height
-        fov = math.degrees(2 * math.atan(W / (2 * self.fx)))
-        # Mitsuba's camera frame: x left, y up, z forward = ours rotated 180 deg about z
-        R = np.asarray(self.rotation) @ np.diag([-1.0, -1.0, 1.0])
-        M = np.eye(4)
-        M[:3, :3] = R
-        M[:3, 3] = self.position
-        d = {
-            "type": "thinlens" if (self.aperture_radius > 0 and self.focus_distance) else "perspective",
-            "fov_axis": "x", "fov": fov,
-            "principal_point_offset_x": (W / 2 - self.cx) / W,
-            "principal_point_offset_y": (H / 2 - self.cy) / H,
-            "to_world": mi.ScalarTransform4f(M.tolist()),
-            "near_clip": 1e-3, "far_clip": 1e6,
-            "film": {"type": "hdrfilm", "width": W, "height": H, "rfilter": {"type": rfilter},
-                     "pixel_format": "rgb"},
-            "sampler": {"type": "independent", "sample_count": spp},
-        }
-        if d["type"] == "thinlens":
-            d["aperture_radius"] = self.aperture_radius
-            d["focus_distance"] = self.focus_distance
-        if abs(self.fx - self.fy) > 1e-6 * self.fx:
-            raise UserError("Mitsuba's perspective sensor needs square pixels (fx = fy)",
-                            field="camera.intrinsics")
-        return d
+def generate(mi, camera, px, py, u_lens):
+    """Backward rays for pixel samples of a :class:`~crystalbox.camera.Camera` or a
+    :class:`Conoscope`: ``px, py`` continuous pixel coordinates (Float), ``u_lens`` a
+    Point2f in [0, 1)^2. Returns ``(origin, direction, valid, e1)`` with ``e1`` the image-x
+    axis made transverse to the ray (the Stokes basis of the output: e1 = image right,
+    e2 = k x e1 with k = -direction, image up at the centre)."""
+    if isinstance(camera, Camera):
+        return camera_rays(mi, camera.film(), px, py, u_lens)
+    return camera.generate(mi, px, py, u_lens)
 
 
-def paper_pinhole(sw: float, sh: float, zn: float, M: int, N: int, position, target,
-                  up=(0.0, 0.0, 1.0), R: float = 0.0) -> Camera:
-    """The paper's camera obscura (section 4.3.4): screen sw x sh (mm) at zn behind the hole, M x N pixels."""
-    if abs(M / N - sw / sh) > 1e-3 * (sw / sh):
-        raise UserError(f"M/N = {M}/{N} must equal sw/sh = {sw}/{sh} (the paper's condition)",
-                        field="camera.resolution")
-    if not (zn > 0 and sw > 0 and sh > 0):
-        raise UserError("sw, sh and zn must be > 0 mm", field="camera")
-    return Camera(M, N, zn * M / sw, zn * N / sh, M / 2, N / 2, look_at(position, target, up),
-                  np.asarray(position, float), aperture_radius=R / 2, focus_distance=None,
-                  kind="paper_pinhole")
+def camera_rays(mi, film, px, py, u_lens):
+    """:func:`generate` for a :class:`~crystalbox.camera.Film`."""
+    import drjit as dr
 
-
-def thin_lens(width: int, height: int, fov_x_deg: float, position, target, up=(0.0, 0.0, 1.0),
-              aperture_radius: float = 0.0, focus_distance: float | None = None) -> Camera:
-    """A thin-lens camera (pinhole when aperture_radius = 0) with a horizontal field of view."""
-    fx = width / (2 * math.tan(math.radians(fov_x_deg) / 2))
-    if aperture_radius > 0 and not focus_distance:
-        focus_distance = float(np.linalg.norm(np.asarray(target, float) - np.asarray(position, float)))
-    return Camera(width, height, fx, fx, width / 2, height / 2, look_at(position, target, up),
-                  np.asarray(position, float), aperture_radius, focus_distance,
-                  kind="thin_lens" if aperture_radius > 0 else "pinhole")
-
-
-def opencv_camera(K, R, t, width: int, height: int) -> Camera:
-    """Camera from OpenCV intrinsics ``K`` and extrinsics ``X_c = R X_w + t``."""
-    K = np.asarray(K, float)
-    R = np.asarray(R, float)
-    if R.shape == (3,) or R.size == 3:  # a Rodrigues vector
-        import cv2
-
-        R, _ = cv2.Rodrigues(np.asarray(R, float).reshape(3))
-    t = np.asarray(t, float).reshape(3)
-    return Camera(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2], R.T, -R.T @ t, kind="opencv")
+    dx = (px - film.cx) / film.fx
+    dy = (py - film.cy) / film.fy
+    d_cam = mi.Vector3f(dx, dy, 1.0)
+    o_cam = mi.Vector3f(0.0)
+    if film.aperture_radius > 0:
+        disk = mi.warp.square_to_uniform_disk_concentric(u_lens) * film.aperture_radius
+        lens = mi.Vector3f(disk.x, disk.y, 0.0)
+        if film.focus_distance:  # thin lens: all rays of a pixel meet at the focus plane
+            focus = d_cam * film.focus_distance
+            d_cam = focus - lens
+        # camera obscura with a hole: rays from the pixel's screen point through the hole,
+        # i.e. the same direction as the pinhole ray, offset by the hole sample
+        o_cam = lens
+    d_cam = dr.normalize(d_cam)
+    R = film.camera_to_world
+    Rm = [[float(R[i, j]) for j in range(3)] for i in range(3)]
+    direction = _rotate(mi, Rm, d_cam)
+    origin = _rotate(mi, Rm, o_cam) + mi.Vector3f(*[float(x) for x in film.origin])
+    xcam = mi.Vector3f(Rm[0][0], Rm[1][0], Rm[2][0])
+    e1 = dr.normalize(xcam - dr.dot(xcam, direction) * direction)
+    valid = mi.Bool(True)
+    return mi.Point3f(origin), direction, valid, e1
 
 
 @dataclass(frozen=True)
@@ -248,7 +117,7 @@ class Conoscope:
         out[np.hypot(x, y) > r_max] = np.nan
         return out
 
-    def generate(self, mi, px, py, u_film, u_lens):
+    def generate(self, mi, px, py, u_lens):
         import drjit as dr
 
         r_max = min(self.width, self.height) / 2
@@ -263,14 +132,9 @@ class Conoscope:
         d_cam = mi.Vector3f(-s * x * rs, -s * y * rs, dr.safe_sqrt(1 - s * s))
         disk = mi.warp.square_to_uniform_disk_concentric(u_lens) * self.field_radius
         Rm = [[float(self.rotation[i, j]) for j in range(3)] for i in range(3)]
-
-        def rot(v):
-            return mi.Vector3f(Rm[0][0] * v.x + Rm[0][1] * v.y + Rm[0][2] * v.z,
-                               Rm[1][0] * v.x + Rm[1][1] * v.y + Rm[1][2] * v.z,
-                               Rm[2][0] * v.x + Rm[2][1] * v.y + Rm[2][2] * v.z)
-
-        direction = rot(d_cam)
-        field_pt = rot(mi.Vector3f(disk.x, disk.y, 0.0)) + mi.Vector3f(*[float(v) for v in self.focus])
+        direction = _rotate(mi, Rm, d_cam)
+        field_pt = _rotate(mi, Rm, mi.Vector3f(disk.x, disk.y, 0.0)) + mi.Vector3f(
+            *[float(v) for v in self.focus])
         origin = field_pt - direction * self.working_distance
         xcam = mi.Vector3f(Rm[0][0], Rm[1][0], Rm[2][0])
         e1 = xcam - dr.dot(xcam, direction) * direction
@@ -282,5 +146,5 @@ def conoscope(width: int, height: int, numerical_aperture: float, focus, axis, u
               field_radius: float = 0.05, working_distance: float = 10.0) -> Conoscope:
     """Conoscope looking along ``axis`` (towards the specimen) at ``focus``."""
     focus = np.asarray(focus, float)
-    R = look_at(focus - np.asarray(axis, float), focus, up)
+    R = look_at(focus - np.asarray(axis, float), focus, up).T
     return Conoscope(width, height, numerical_aperture, focus, R, field_radius, working_distance)

@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
+from . import sensors
 from . import spectral as sp
 from .world import RenderScene, build_mitsuba
 
@@ -157,7 +158,6 @@ class Tracer:
         self.scene, info = build_mitsuba(mi, rs)
         self.crystal_of_id = info["crystal_of_id"]
         self._keepalive = info["keepalive"]
-        import drjit as dr
 
         # per registry id: 0 wall/lamp/black, 1..K crystal k, K+1..K+P polarizer p
         K = len(rs.crystals)
@@ -246,7 +246,7 @@ class Tracer:
         px = mi.Float(pix % W) + rng.next_float32()
         py = mi.Float(pix // W) + rng.next_float32()
         u_lens = mi.Point2f(rng.next_float32(), rng.next_float32())
-        o, d, valid, e1 = cam.generate(mi, px, py, None, u_lens)
+        o, d, valid, e1 = sensors.generate(mi, cam, px, py, u_lens)
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)

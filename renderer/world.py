@@ -416,7 +416,7 @@ def build_mitsuba(mi, rs: RenderScene, *, twin_path: bool = False, twin_waveleng
 def _seen_from_outside(surf: Surface, camera) -> bool:
     """The camera's centre lies on the back (outer) side of this wall's plane."""
     n = np.cross(surf.edge_u, surf.edge_v)  # the emitting, inward side
-    return float(np.dot(np.asarray(camera.position, float) - surf.origin, n)) < 0
+    return float(np.dot(np.asarray(camera.centre, float) - surf.origin, n)) < 0
 
 
 def _wall_surface(wall, placement, px_per_mm: float) -> Surface:
@@ -449,35 +449,22 @@ def _wall_surface(wall, placement, px_per_mm: float) -> Surface:
 
 
 def camera_from_scene(cam):
-    """The renderer's sensor for a scene camera (crystalbox.scenes.model)."""
+    """The renderer's camera for a scene camera (crystalbox.scenes.model): a
+    :class:`crystalbox.camera.Camera` or a :class:`~.sensors.Conoscope`."""
     from . import sensors
+    from ..camera import look_at
 
-    kind = cam.kind
-    if kind in ("pinhole", "thin_lens", "thinlens", "opencv"):
-        K = cam.intrinsics()
-        pose = cam.pose
-        if pose is None:
-            raise UserError("the camera needs a pose", field="camera.pose")
-        R_wc = np.asarray(pose.R, float).T
-        aperture = float(getattr(cam, "aperture_mm", 0.0) or 0.0) / 2
-        focus = float(getattr(cam, "focus_distance_mm", 0.0) or 0.0) or None
-        if kind == "opencv" and any(abs(x) > 0 for x in cam.distortion):
+    if hasattr(cam, "to_camera"):
+        camera = cam.to_camera()
+        if camera.has_distortion:
             raise UserError("lens distortion is not rendered; undistort the photo instead "
                             "(cv2.undistort) and give distortion = []", field="camera.distortion")
-        return sensors.Camera(cam.width_px, cam.height_px, float(K[0, 0]), float(K[1, 1]),
-                              float(K[0, 2]), float(K[1, 2]), R_wc, pose.origin,
-                              aperture_radius=aperture, focus_distance=focus,
-                              kind="paper_pinhole" if kind == "pinhole" else kind)
-    if kind == "conoscope":
-        axis = np.asarray(cam.axis, float)
-        fwd = -axis / np.linalg.norm(axis)
-        right = np.cross(fwd, cam.up)
-        right /= np.linalg.norm(right)
-        down = np.cross(fwd, right)
-        R = np.stack([right, down, fwd], axis=1)
+        return camera
+    if cam.kind == "conoscope":
+        R = look_at(np.zeros(3), -np.asarray(cam.axis, float), cam.up).T
         return sensors.Conoscope(cam.width_px, cam.height_px, float(cam.na),
                                  np.asarray(cam.focus_mm, float), R)
-    raise UserError(f"camera kind {kind!r} is not rendered by the crystal tracer yet "
+    raise UserError(f"camera kind {cam.kind!r} is not rendered by the crystal tracer yet "
                     "(pinhole, thin_lens, opencv and conoscope are)", field="camera.kind")
 
 

@@ -38,7 +38,8 @@ The :class:`Scene` (``crystalbox.scenes.model``), world frame z up, lengths in m
   ``lamps`` (:class:`Lamp`);
 * ``camera``: :class:`PinholeCamera` (the paper's sw, sh, zn, R, M x N),
   :class:`ThinLensCamera`, :class:`OpenCVCamera` (fx, fy, cx, cy, distortion) -- each
-  with ``pose`` (:class:`CameraPose`, OpenCV convention) and ``intrinsics()`` --,
+  with ``pose`` (:class:`CameraPose`, OpenCV convention) and ``to_camera()`` (a
+  :class:`crystalbox.camera.Camera`) --,
   :class:`ConoscopeCamera` (``pixel_directions()``: sin theta = NA r / r_max) or
   :class:`ScreenCamera` (irradiance on a named screen);
 * ``render``: :class:`RenderSettings` (``depth``, ``spp``, ``seed``, ``spectral``:

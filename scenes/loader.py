@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..camera import look_at
 from ..errors import UserError
 from ..paths import data_dir
 from .. import optics as media_mod
@@ -475,15 +476,14 @@ def _camera_pose(ctx, d, path) -> M.CameraPose:
     if "look_at" in d:
         la = d["look_at"]
         o = np.asarray(la["origin_mm"], dtype=float)
-        f = _unit(ctx, np.asarray(la["target_mm"], float) - o, path + ["look_at", "target_mm"])
+        target = np.asarray(la["target_mm"], float)
+        _unit(ctx, target - o, path + ["look_at", "target_mm"])
         up = _unit(ctx, la.get("up", [0.0, 0.0, 1.0]), path + ["look_at", "up"])
-        r = np.cross(f, up)
-        if np.linalg.norm(r) < 1e-9:
+        try:
+            R = look_at(o, target, up)
+        except UserError:
             raise ctx.error(path + ["look_at", "up"], "must not be parallel to the viewing "
-                                                      "direction")
-        r /= np.linalg.norm(r)
-        down = np.cross(f, r)
-        R = np.array([r, down, f])
+                                                      "direction") from None
         return M.CameraPose(R, -R @ o)
     if "t_mm" not in d:
         raise ctx.error(path + ["t_mm"], "R needs t_mm (OpenCV translation, mm)")

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from ..camera import Camera as CameraModel, centred_intrinsics, intrinsic_matrix
+from ..errors import UserError
 from ..optics import Material, Medium
 from .geometry import ConvexPolyhedron, TriangleMesh, box_polyhedron
 from .texture import TextureLayout
@@ -433,6 +435,13 @@ class Camera:
     height_px: int
 
 
+def _posed(cam, K, **kw) -> CameraModel:
+    """The :class:`crystalbox.camera.Camera` of a scene camera with intrinsics ``K``."""
+    if cam.pose is None:
+        raise UserError("the camera needs a pose", field="camera.pose")
+    return CameraModel(cam.width_px, cam.height_px, K, R=cam.pose.R, t=cam.pose.t, **kw)
+
+
 @dataclass(frozen=True, eq=False)
 class PinholeCamera(Camera):
     """The paper's camera obscura (§4.3.4): back wall ``sw x sh`` mm at distance ``zn``
@@ -453,11 +462,13 @@ class PinholeCamera(Camera):
     def fov_y_deg(self) -> float:
         return math.degrees(2 * math.atan(self.sh_mm / (2 * self.zn_mm)))
 
-    def intrinsics(self) -> np.ndarray:
-        """3x3 OpenCV matrix K (pixels): fx = zn M / sw, principal point at the centre."""
+    def to_camera(self) -> CameraModel:
+        """The camera (:mod:`crystalbox.camera`): fx = zn M / sw, fy = zn N / sh, the
+        principal point at the image centre, the hole of radius R / 2."""
         fx = self.zn_mm * self.width_px / self.sw_mm
         fy = self.zn_mm * self.height_px / self.sh_mm
-        return np.array([[fx, 0, self.width_px / 2], [0, fy, self.height_px / 2], [0, 0, 1]])
+        return _posed(self, centred_intrinsics(self.width_px, self.height_px, fx, fy),
+                      aperture_radius=self.aperture_mm / 2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -478,12 +489,15 @@ class ThinLensCamera(Camera):
         v = f * s / (s - f)
         return math.degrees(2 * math.atan(self.sensor_mm[0] / (2 * v)))
 
-    def intrinsics(self) -> np.ndarray:
+    def to_camera(self) -> CameraModel:
+        """The camera (:mod:`crystalbox.camera`): the sensor at the image distance, the
+        principal point at the image centre, the lens of radius f / 2N focused at s."""
         s, f = self.focus_distance_mm, self.focal_length_mm
         v = f * s / (s - f)
         fx = v * self.width_px / self.sensor_mm[0]
         fy = v * self.height_px / self.sensor_mm[1]
-        return np.array([[fx, 0, self.width_px / 2], [0, fy, self.height_px / 2], [0, 0, 1]])
+        return _posed(self, centred_intrinsics(self.width_px, self.height_px, fx, fy),
+                      aperture_radius=self.aperture_mm / 2, focus_distance=s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -502,8 +516,10 @@ class OpenCVCamera(Camera):
     def fov_x_deg(self) -> float:
         return math.degrees(2 * math.atan(self.width_px / (2 * self.fx)))
 
-    def intrinsics(self) -> np.ndarray:
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]])
+    def to_camera(self) -> CameraModel:
+        """The camera (:mod:`crystalbox.camera`), with its distortion."""
+        return _posed(self, intrinsic_matrix(self.fx, self.fy, self.cx, self.cy),
+                      dist=self.distortion)
 
 
 @dataclass(frozen=True, eq=False)

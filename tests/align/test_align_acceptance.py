@@ -11,7 +11,6 @@ silhouettes are in the frame (non-coplanar features fix the principal point); wi
 texture alone the principal point is unobservable and the looser bounds of the planar
 test are what one photo can give (see docs/align.md).
 """
-import numpy as np
 import pytest
 
 from align_synth import errors, wide_sim_camera
@@ -41,7 +40,7 @@ def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
     ps, truth, photo = _shoot(tmp_path, seed, camera=cam, defocus=defocus)
     assert photo.focal_px is None  # no EXIF: the start is the plane homography
     r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
-    e = errors(r.camera, truth.R, truth.center, truth.fx, ps.texture_center_world)
+    e = errors(r.camera, truth.R, truth.centre, truth.fx, ps.texture_center_world)
     assert not r.coplanar
     assert e["rot_deg"] <= 0.05, e
     assert e["pos_rel"] <= 0.001, e
@@ -58,7 +57,7 @@ def test_simulated_raw_texture_only(tmp_path, seed):
     (seeds 0-3): rotation 0.027-0.071 deg, position 0.05-0.17 %, focal length 0.05-0.18 %."""
     ps, truth, photo = _shoot(tmp_path, seed)
     r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
-    e = errors(r.camera, truth.R, truth.center, truth.fx, ps.texture_center_world)
+    e = errors(r.camera, truth.R, truth.centre, truth.fx, ps.texture_center_world)
     assert r.coplanar
     assert e["rot_deg"] <= 0.1, e
     assert e["pos_rel"] <= 0.0025, e

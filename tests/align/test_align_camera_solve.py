@@ -4,7 +4,7 @@ import pytest
 
 from align_synth import look_at_camera, rotation_error_deg
 
-from crystalbox.align.camera import PARAM_NAMES, Camera, mitsuba_sensor_params
+from crystalbox.camera import Camera
 from crystalbox.align import solve as S
 from crystalbox.align.model import AlignModel
 from crystalbox.errors import UserError
@@ -12,11 +12,12 @@ from crystalbox.errors import UserError
 
 def _project_closed_form(cam: Camera, X):
     """OpenCV's pinhole + radial model written out (independent of cv2.projectPoints)."""
-    Xc = X @ cam.R.T + cam.tvec
+    Xc = X @ cam.R.T + cam.t
     x, y = Xc[:, 0] / Xc[:, 2], Xc[:, 1] / Xc[:, 2]
     r2 = x * x + y * y
-    s = 1 + cam.k1 * r2 + cam.k2 * r2 * r2
-    return np.stack([cam.f * x * s + cam.cx, cam.f * y * s + cam.cy], 1)
+    k1, k2 = cam.dist[:2]
+    s = 1 + k1 * r2 + k2 * r2 * r2
+    return np.stack([cam.fx * x * s + cam.cx, cam.fy * y * s + cam.cy], 1)
 
 
 def _model():
@@ -32,21 +33,21 @@ CAM = look_at_camera([200, -250, 420], [170, 130, 0], 1500.0, 1200, 800, cx=604.
 def test_projection_matches_closed_form_and_jacobian_matches_differences():
     rng = np.random.default_rng(0)
     X = rng.uniform([0, 0, 0], [340, 260, 160], (50, 3))
-    q, J = CAM.project(X, jacobian=True)
+    q, J = S.project_jacobian(CAM, X)
     np.testing.assert_allclose(q, _project_closed_form(CAM, X), atol=1e-9)
-    p = CAM.params()
-    for k, name in enumerate(PARAM_NAMES):
+    p = S.params(CAM)
+    for k, name in enumerate(S.PARAM_NAMES):
         h = 1e-6 * max(1.0, abs(p[k]))
         dp = np.zeros_like(p)
         dp[k] = h
-        num = (_project_closed_form(CAM.with_params(p + dp), X)
-               - _project_closed_form(CAM.with_params(p - dp), X)) / (2 * h)
+        num = (_project_closed_form(S.with_params(CAM, p + dp), X)
+               - _project_closed_form(S.with_params(CAM, p - dp), X)) / (2 * h)
         np.testing.assert_allclose(J[:, k], num.reshape(-1), rtol=1e-4, atol=1e-4, err_msg=name)
 
 
 def test_mitsuba_fov_and_principal_point_offsets():
-    m = mitsuba_sensor_params(CAM)
-    assert m["fov_deg"] == pytest.approx(np.degrees(2 * np.arctan(1200 / 3000.0)), rel=1e-12)
+    m = CAM.mitsuba_sensor()
+    assert m["fov"] == pytest.approx(np.degrees(2 * np.arctan(1200 / 3000.0)), rel=1e-12)
     assert m["principal_point_offset_x"] == pytest.approx((599.5 - 604.3) / 1200)
     assert m["principal_point_offset_y"] == pytest.approx((399.5 - 393.1) / 800)
     M = np.array(m["to_world"])
@@ -57,16 +58,16 @@ def test_mitsuba_fov_and_principal_point_offsets():
 
 def test_focal_from_homography_closed_form():
     # plane z = 0: H = K [r1 r2 t] (Zhang 2000)
-    H = CAM.K @ np.c_[CAM.R[:, 0], CAM.R[:, 1], CAM.tvec]
-    assert S.focal_from_homography(H, CAM.cx, CAM.cy) == pytest.approx(CAM.f, rel=1e-9)
+    H = CAM.K @ np.c_[CAM.R[:, 0], CAM.R[:, 1], CAM.t]
+    assert S.focal_from_homography(H, CAM.cx, CAM.cy) == pytest.approx(CAM.fx, rel=1e-9)
 
 
 def test_ippe_keeps_the_solution_with_the_camera_above_the_floor():
     m = _model()
     X = np.array(list(m.points(include_box=False).values()))
-    ideal = Camera(CAM.f, CAM.cx, CAM.cy, 0, 0, CAM.rvec, CAM.tvec, 1200, 800)
+    ideal = S.aligner_camera(CAM.fx, CAM.cx, CAM.cy, 1200, 800, 0, 0, CAM.R, CAM.t)
     px = ideal.project(X)
-    start = Camera(CAM.f, CAM.cx, CAM.cy, 0, 0, np.zeros(3), np.zeros(3), 1200, 800)
+    start = S.aligner_camera(CAM.fx, CAM.cx, CAM.cy, 1200, 800, 0, 0, np.zeros(3), np.zeros(3))
     cam = S.initial_pose(X, px, start, m.camera_side_ok)
     assert rotation_error_deg(cam.R, CAM.R) < 1e-6
     # the same points seen from below the floor have no acceptable solution
@@ -79,9 +80,10 @@ def test_refine_recovers_every_parameter_from_noise_free_points():
     X = np.concatenate([np.array(list(m.points(include_box=False).values())),
                         np.array(list(m.box_corners().values()))])
     px = CAM.project(X)
-    start = Camera(CAM.f * 1.03, 599.5, 399.5, 0.0, 0.0, CAM.rvec + 0.01, CAM.tvec + 5, 1200, 800)
-    sol = S.refine(start, X, px, free=PARAM_NAMES)
-    np.testing.assert_allclose(sol.camera.params(), CAM.params(), rtol=1e-6, atol=1e-6)
+    start = S.aligner_camera(CAM.fx * 1.03, 599.5, 399.5, 1200, 800, 0.0, 0.0, CAM.rvec + 0.01,
+                             CAM.t + 5)
+    sol = S.refine(start, X, px, free=S.PARAM_NAMES)
+    np.testing.assert_allclose(S.params(sol.camera), S.params(CAM), rtol=1e-6, atol=1e-6)
 
 
 def test_refine_with_noise_meets_the_accuracy_it_should():
@@ -91,10 +93,11 @@ def test_refine_with_noise_meets_the_accuracy_it_should():
     X = np.concatenate([np.array(list(m.points(include_box=False).values())),
                         np.array(list(m.box_corners().values()))])
     px = CAM.project(X) + rng.normal(0, 0.1, (len(X), 2))
-    start = Camera(CAM.f * 0.97, 599.5, 399.5, 0.0, 0.0, CAM.rvec - 0.01, CAM.tvec, 1200, 800)
-    cam = S.refine(start, X, px, free=PARAM_NAMES).camera
+    start = S.aligner_camera(CAM.fx * 0.97, 599.5, 399.5, 1200, 800, 0.0, 0.0, CAM.rvec - 0.01,
+                             CAM.t)
+    cam = S.refine(start, X, px, free=S.PARAM_NAMES).camera
     assert rotation_error_deg(cam.R, CAM.R) < 0.05
-    assert abs(cam.f / CAM.f - 1) < 0.002
+    assert abs(cam.fx / CAM.fx - 1) < 0.002
     assert np.linalg.norm(cam.centre - CAM.centre) / np.linalg.norm(CAM.centre) < 0.001
 
 
@@ -109,7 +112,7 @@ def test_edge_observations_constrain_like_points():
         P = a + s[:, None] * (b - a)
         q = CAM.project(P)
         edges.append(S.EdgeObservation(name, a, b, q))
-    start = Camera(CAM.f * 1.02, 599.5, 399.5, 0.0, 0.0, CAM.rvec, CAM.tvec, 1200, 800)
-    sol = S.refine(start, X, px, edges, free=PARAM_NAMES)
-    np.testing.assert_allclose(sol.camera.params(), CAM.params(), rtol=1e-5, atol=1e-5)
+    start = S.aligner_camera(CAM.fx * 1.02, 599.5, 399.5, 1200, 800, 0.0, 0.0, CAM.rvec, CAM.t)
+    sol = S.refine(start, X, px, edges, free=S.PARAM_NAMES)
+    np.testing.assert_allclose(S.params(sol.camera), S.params(CAM), rtol=1e-5, atol=1e-5)
     assert max(np.abs(r).max() for r in sol.edge_residuals) < 1e-4

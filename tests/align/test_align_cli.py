@@ -36,8 +36,8 @@ def test_cli_writes_pose_camera_block_and_overlay(shot, capsys):
     assert rec["crystalbox_version"]
     # this scene's camera sees the floor only: looser bounds (principal point unobservable)
     assert rotation_error_deg(cam["R"], truth.R) < 0.3
-    dist = np.linalg.norm(truth.center - ps.texture_center_world)
-    assert np.linalg.norm(np.array(cam["center_mm"]) - truth.center) / dist < 0.005
+    dist = np.linalg.norm(truth.centre - ps.texture_center_world)
+    assert np.linalg.norm(np.array(cam["center_mm"]) - truth.centre) / dist < 0.005
     assert cam["K"][0][0] == pytest.approx(truth.fx, rel=0.005)
     assert rec["reprojection_px"]["all"]["median"] < 0.3
     # the start came from the scene's camera (no EXIF in simulated DNGs); 1-sigma given
@@ -46,9 +46,8 @@ def test_cli_writes_pose_camera_block_and_overlay(shot, capsys):
     assert 0 < u["f"] < 0.05 * cam["K"][0][0] and len(u["centre_mm"]) == 3
     assert len(rec["points"]) > 100 and all(len(p["world_mm"]) == 3 for p in rec["points"])
     # the reprojected pixels are the camera's projection of the world points
-    from crystalbox.align.camera import Camera
-    c = Camera(cam["K"][0][0], cam["K"][0][2], cam["K"][1][2], cam["dist"][0], cam["dist"][1],
-               np.array(cam["rvec"]), np.array(cam["t_mm"]), W, H)
+    from crystalbox.camera import Camera
+    c = Camera.from_dict(cam)
     P = np.array([p["world_mm"] for p in rec["points"]])
     np.testing.assert_allclose(c.project(P), [p["reprojected"] for p in rec["points"]], atol=1e-6)
     assert (d / "pose.overlay.png").is_file() and (d / "pose.camera.toml").is_file()
@@ -58,7 +57,7 @@ def test_cli_writes_pose_camera_block_and_overlay(shot, capsys):
     text = re.sub(r"\[camera\].*?(?=\[render\])", rec["scene_camera_toml"] + "\n", text, flags=re.S)
     sc = loads_scene(text, data_path("scenes", "calcite_box.toml"))
     assert sc.camera.kind == "opencv"
-    np.testing.assert_allclose(sc.camera.intrinsics(), cam["K"], rtol=1e-12)
+    np.testing.assert_allclose(sc.camera.to_camera().K, cam["K"], rtol=1e-12)
     np.testing.assert_allclose(sc.camera.pose.R, cam["R"], atol=1e-9)
     np.testing.assert_allclose(sc.camera.pose.origin, cam["center_mm"], atol=1e-6)
 

@@ -100,11 +100,11 @@ def test_detect_and_solve_on_ray_cast_photos(seed):
     img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.2)
     img = np.clip(img + rng.normal(0, 1, img.shape) * np.sqrt(2e-5 * img + 1e-7), 0, None)
     r = detect_and_solve(img, MODEL)
-    e = errors(r.camera, truth.R, truth.centre, truth.f, [150, 125, 0])
+    e = errors(r.camera, truth.R, truth.centre, truth.fx, [150, 125, 0])
     assert e["rot_deg"] < 0.05, e
     assert e["pos_rel"] < 0.001, e
     assert e["f_rel"] < 0.002, e
-    assert abs(r.camera.k1 - truth.k1) < 0.01
+    assert abs(r.camera.dist[0] - truth.dist[0]) < 0.01
     assert np.median(np.linalg.norm(r.solution.point_residuals, axis=1)) < 0.3
     assert any(e.name.startswith("wall.") for e in r.detection.edges)
 

@@ -3,8 +3,6 @@ import numpy as np
 
 from align_synth import look_at_camera
 
-from crystalbox.align.camera import mitsuba_sensor_params
-
 
 def test_mitsuba_perspective_sensor_sees_points_where_opencv_projects_them():
     from crystalbox.jit import mitsuba
@@ -13,20 +11,13 @@ def test_mitsuba_perspective_sensor_sees_points_where_opencv_projects_them():
     # principal point 9 px left of and 7 px below the centre: a sign or half-pixel slip in
     # the offsets would show as an error of several pixels
     cam = look_at_camera([30, -200, 150], [0, 0, 0], 190.0, W, H, cx=70.3, cy=66.8)
-    p = mitsuba_sensor_params(cam)
     X = np.array([[10.0, 5.0, 3.0], [-20.0, 10.0, 0.0], [15.0, -8.0, 12.0]])
     q = cam.project(X)
     yy, xx = np.mgrid[0:H, 0:W]
     for k, x in enumerate(X):
         scene = mi.load_dict({
             "type": "scene", "integrator": {"type": "direct"},
-            "sensor": {"type": "perspective", "fov_axis": "x", "fov": p["fov_deg"],
-                       "principal_point_offset_x": p["principal_point_offset_x"],
-                       "principal_point_offset_y": p["principal_point_offset_y"],
-                       "to_world": mi.ScalarTransform4f(np.array(p["to_world"])),
-                       "film": {"type": "hdrfilm", "width": W, "height": H,
-                                "rfilter": {"type": "box"}},
-                       "sampler": {"type": "independent", "sample_count": 64}},
+            "sensor": cam.mitsuba_sensor(mi, spp=64),
             "ball": {"type": "sphere", "center": x.tolist(), "radius": 1.0,
                      "emitter": {"type": "area", "radiance": {"type": "rgb", "value": 1.0}}}})
         img = np.array(mi.render(scene))[..., 0]

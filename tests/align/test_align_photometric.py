@@ -4,6 +4,7 @@ import pytest
 
 from align_synth import errors, look_at_camera
 
+from crystalbox.align import solve as S
 from crystalbox.align.bare import render_bare
 from crystalbox.align.core import detect_and_solve
 from crystalbox.align.model import AlignModel
@@ -27,13 +28,13 @@ def test_photometric_refinement_pulls_a_perturbed_camera_back():
     img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)
     img = np.clip(img + rng.normal(0, 1, img.shape) * np.sqrt(2e-5 * img + 1e-7), 0, None)
     r = detect_and_solve(img, M)
-    p = r.camera.params()
+    p = S.params(r.camera)
     p[0] += 0.003  # 0.17 deg about the camera's x axis
     p[4] += 2.0  # and 2 mm
-    r.camera = r.camera.with_params(p)
-    before = errors(r.camera, truth.R, truth.centre, truth.f, [150, 125, 0])
+    r.camera = S.with_params(r.camera, p)
+    before = errors(r.camera, truth.R, truth.centre, truth.fx, [150, 125, 0])
     r2, rec = refine_photometric(img, M, r)
-    after = errors(r2.camera, truth.R, truth.centre, truth.f, [150, 125, 0])
+    after = errors(r2.camera, truth.R, truth.centre, truth.fx, [150, 125, 0])
     assert rec["status"] == "applied" and rec["cost_end"] < rec["cost_start"]
     assert after["rot_deg"] < 0.8 * before["rot_deg"], (before, after)
     assert after["pos_rel"] < 0.8 * before["pos_rel"], (before, after)

@@ -58,25 +58,6 @@ def test_layout_image_round_trip(tmp_path):
     assert np.allclose(L2.border_rgb, 0.3, atol=1e-6)
 
 
-def test_projection_matches_opencv_and_rays_invert_it():
-    import cv2
-
-    from crystalbox.calibrate.camera import SimCamera, look_at
-
-    R, t = look_at([10.0, -300.0, 400.0], [0.0, 0.0, 0.0], up=(0, 1, 0))
-    cam = SimCamera(640, 480, 900.0, 905.0, 322.0, 236.0, (-0.08, 0.03, 0.001, -0.0005, 0.01),
-                    R, t)
-    P = np.random.default_rng(0).uniform([-100, -80, 0], [100, 80, 50], (200, 3))
-    ours = cam.project(P)
-    ref, _ = cv2.projectPoints(P, cv2.Rodrigues(R)[0], t, cam.K, np.array(cam.dist))
-    assert np.abs(ours - ref[:, 0, :]).max() < 1e-8
-    origin, d = cam.pixel_rays(ours[:, 0], ours[:, 1])
-    # the ray through a projected point passes through it
-    w = P - origin
-    miss = np.linalg.norm(w - (w * d).sum(-1, keepdims=True) * d, axis=-1)
-    assert miss.max() < 1e-6
-
-
 def test_dng_round_trip_and_bad_files(tmp_path):
     from crystalbox.calibrate.rawio import read_linear, write_dng
 

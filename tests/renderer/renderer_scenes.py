@@ -25,7 +25,7 @@ def small_bundled(name: str, width: int, height: int, **kw):
 
 def box_with_crystal(material: str, axes=None, *, emission=1.0, size=8, W=24, H=24):
     """A closed box (all six walls emit the same constant radiance) around a crystal (furnace)."""
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.optics import Medium, load_material
     from crystalbox.renderer.world import Crystal, RenderScene, Surface
     from crystalbox.scenes.geometry import rhombohedron
@@ -46,20 +46,22 @@ def box_with_crystal(material: str, axes=None, *, emission=1.0, size=8, W=24, H=
     for s in surfaces:  # all normals must point into the box
         centre = s.origin + (s.edge_u + s.edge_v) / 2
         assert np.dot(s.normal, o + np.array([L, L, L]) / 2 - centre) > 0, s.name
-    cam = sensors.thin_lens(W, H, 50.0, position=(0.0, -15.0, 14.0), target=tuple(V.mean(0)))
+    cam = Camera.looking_at(W, H, 50.0, position=(0.0, -15.0, 14.0), target=tuple(V.mean(0)))
     return RenderScene([Crystal("c", V, tris, med)], surfaces, cam, name=f"furnace_{material}")
 
 
 def zoom_on_crystal(rs, zoom: float):
     """The same camera pose with focal lengths times ``zoom`` and the principal point moved
     so the first crystal's centroid projects to the image centre (exercises cx, cy)."""
-    from crystalbox.renderer.sensors import Camera
+    from dataclasses import replace
+
+    from crystalbox.camera import centred_intrinsics
 
     cam = rs.camera
     u0, v0 = cam.project(rs.crystals[0].vertices.mean(axis=0))[0]
-    W, H = cam.width, cam.height
-    rs.camera = Camera(W, H, cam.fx * zoom, cam.fy * zoom, W / 2 - zoom * (u0 - cam.cx),
-                       H / 2 - zoom * (v0 - cam.cy), cam.rotation, cam.position, kind=cam.kind)
+    K = centred_intrinsics(cam.width, cam.height, cam.fx * zoom, cam.fy * zoom)
+    K[:2, 2] -= zoom * np.array([u0 - cam.cx, v0 - cam.cy])
+    rs.camera = replace(cam, K=K)
     return rs
 
 

@@ -17,7 +17,7 @@ import crystalbox  # noqa: F401
 
 
 def _render(absorbing: bool, analyzer_deg: float):
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.optics import Medium, axes_from_optic_axis, material_from_dict
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
@@ -35,7 +35,7 @@ def _render(absorbing: bool, analyzer_deg: float):
     a = math.radians(analyzer_deg)
     sheet = PolarizerSheet("analyzer", np.array([-40.0, -40.0, 20.0]), np.array([80.0, 0, 0]),
                            np.array([0, 80.0, 0]), np.array([math.cos(a), math.sin(a), 0.0]))
-    cam = sensors.thin_lens(8, 8, 2.0, (0.0, 0.0, 200.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+    cam = Camera.looking_at(8, 8, 2.0, (0.0, 0.0, 200.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
     rs = RenderScene([Crystal("plate", plate.vertices, tris, med)], [lamp], cam, polarizers=[sheet])
     img, _ = render(rs, TraceSettings(max_depth=12), spp=256, seed=4)
     return img[..., 3].mean()

@@ -19,7 +19,7 @@ from renderer_scenes import xcorr_peaks
 
 @pytest.mark.slow
 def test_texture_doubling_matches_walk_off():
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.renderer import spectral as sp
     from crystalbox.optics import Medium, axes_from_optic_axis, load_material
     from crystalbox.renderer.render import render
@@ -41,7 +41,7 @@ def test_texture_doubling_matches_walk_off():
                     np.array([0, L, 0]), texture=tex)
     W = 112
     span = 16.0  # mm seen across, at the floor, from 1500 mm
-    cam = sensors.thin_lens(W, W, math.degrees(2 * math.atan(span / 2 / 1500.0)),
+    cam = Camera.looking_at(W, W, math.degrees(2 * math.atan(span / 2 / 1500.0)),
                             position=(centre[0], centre[1], 1500.0),
                             target=(centre[0], centre[1], 0.0), up=(0.0, 1.0, 0.0))
     st = TraceSettings(max_depth=6, spectral=sp.SpectralSettings(mode="fixed", wavelengths_nm=(589.3,)))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import crystalbox  # noqa: F401
-from crystalbox.renderer import sensors
+from crystalbox.camera import Camera, centred_intrinsics
 from crystalbox.renderer import spectral as sp
 from crystalbox.renderer.render import render
 from crystalbox.renderer.tracer import TraceSettings
@@ -22,7 +22,7 @@ def test_rgb_texture_round_trip(rgb, mode, tol):
     tex = np.ones((2, 2, 3), np.float32) * np.array(rgb, np.float32)
     wall = Surface("floor", np.array([-10.0, -10, 0]), np.array([20.0, 0, 0]), np.array([0, 20.0, 0]),
                    texture=tex)
-    cam = sensors.Camera(8, 8, 8.0, 8.0, 4.0, 4.0, np.diag([1.0, -1, -1]), np.array([0, 0, 10.0]))
+    cam = Camera.at(8, 8, centred_intrinsics(8, 8, 8.0), np.diag([1.0, -1, -1]), [0, 0, 10.0])
     img, _ = render(RenderScene([], [wall], cam), TraceSettings(spectral=sp.SpectralSettings(mode=mode)),
                     spp=128, seed=1)
     got = img[..., :3].mean((0, 1))

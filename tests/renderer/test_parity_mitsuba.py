@@ -21,7 +21,7 @@ def _mitsuba_path(mi, rs, spp, seed, max_depth):
     import drjit as dr
 
     scene, info = build_mitsuba(mi, rs, twin_path=True)
-    sensor = mi.load_dict(rs.camera.mitsuba_sensor(spp=spp))
+    sensor = mi.load_dict(rs.camera.mitsuba_sensor(mi, spp=spp))
     integ = mi.load_dict({"type": "path", "max_depth": max_depth + 1, "rr_depth": 1000})
     img = mi.render(scene, sensor=sensor, integrator=integ, seed=seed, spp=spp)
     dr.sync_thread()

@@ -16,7 +16,7 @@ import crystalbox  # noqa: F401
 
 
 def _scene(angle2_deg, extinction=0.0):
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.renderer.world import PolarizerSheet, RenderScene, Surface
 
     lamp = Surface("lamp", np.array([-50.0, -50.0, -100.0]), np.array([100.0, 0, 0]),
@@ -29,7 +29,7 @@ def _scene(angle2_deg, extinction=0.0):
                                      np.array([0, 60.0, 0]), np.array([math.cos(a), math.sin(a), 0]),
                                      extinction))
     # camera above looking down, image right = world x, image up = world y
-    cam = sensors.thin_lens(8, 8, 5.0, (0.0, 0.0, 50.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+    cam = Camera.looking_at(8, 8, 5.0, (0.0, 0.0, 50.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
     return RenderScene([], [lamp], cam, polarizers=sheets)
 
 

@@ -16,7 +16,7 @@ import crystalbox  # noqa: F401
 
 
 def test_reflected_stokes_matches_fresnel():
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.optics import Medium, material_from_dict
     from crystalbox.renderer.render import render
     from crystalbox.renderer.tracer import TraceSettings
@@ -35,13 +35,13 @@ def test_reflected_stokes_matches_fresnel():
     v = 30.0 * v / np.linalg.norm(v)  # u x v points back to the origin
     panel = Surface("panel", c - u / 2 - v / 2, u, v, rgb=(1.0, 1.0, 1.0))
     assert np.dot(panel.normal, -refl) > 0.999
-    cam = sensors.thin_lens(16, 16, 1.0, position=tuple(300.0 * np.array([0.0, -s45, s45])),
+    cam = Camera.looking_at(16, 16, 1.0, position=tuple(300.0 * np.array([0.0, -s45, s45])),
                             target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0))
     st = TraceSettings(max_depth=6)
     spp = 1024
     img, _ = render(RenderScene([Crystal("slab", V, tris, glass)], [panel], cam), st,
                     spp=spp, seed=0)
-    direct_cam = sensors.thin_lens(8, 8, 1.0, position=(0.0, 0.0, 0.0), target=tuple(c),
+    direct_cam = Camera.looking_at(8, 8, 1.0, position=(0.0, 0.0, 0.0), target=tuple(c),
                                    up=(0.0, 0.0, 1.0))
     direct, _ = render(RenderScene([], [panel], direct_cam), st, spp=256, seed=1)
     Rs, Rp = 0.092013, 0.008466

@@ -4,7 +4,7 @@ which. The estimate itself is checked against the actual error of the image agai
 import numpy as np
 
 import crystalbox  # noqa: F401
-from crystalbox.renderer import sensors
+from crystalbox.camera import Camera, centred_intrinsics
 from crystalbox.renderer.render import render
 from crystalbox.renderer.tracer import TraceSettings
 from crystalbox.renderer.world import Crystal, RenderScene, Surface
@@ -26,7 +26,7 @@ def _scene():
         if np.dot(n, V[t].mean(0) - c) < 0:
             F[i] = t[[0, 2, 1]]
     cube = Crystal("cube", V, F, Medium(load_material("bk7")))
-    cam = sensors.Camera(24, 24, 30.0, 30.0, 12.0, 12.0, np.diag([1.0, -1, -1]), np.array([0, 0, 30.0]))
+    cam = Camera.at(24, 24, centred_intrinsics(24, 24, 30.0), np.diag([1.0, -1, -1]), [0, 0, 30.0])
     return RenderScene([cube], [floor], cam)
 
 

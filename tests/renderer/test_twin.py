@@ -58,14 +58,14 @@ def _split(poly, med, normal, offset, angle_deg=0.0, axis_turn=(0.0, 0.0, 1.0)):
 def _oblique_scene(crystals, W=42):
     """A textured floor, the rhomb on it, a camera looking obliquely at it (top and two
     side faces visible: paths cross the twin plane after refraction and reflections)."""
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.renderer.world import RenderScene, Surface
 
     rng = np.random.default_rng(0)
     tex = rng.uniform(0.05, 1.0, (80, 80, 1)).repeat(3, axis=2).astype(np.float32)
     floor = Surface("floor", np.array([-40.0, -40.0, -0.01]), np.array([80.0, 0, 0]),
                     np.array([0, 80.0, 0]), texture=tex)
-    cam = sensors.thin_lens(W, W, 34.0, position=(12.0, -38.0, 40.0), target=(0.0, 0.0, 5.0))
+    cam = Camera.looking_at(W, W, 34.0, position=(12.0, -38.0, 40.0), target=(0.0, 0.0, 5.0))
     return RenderScene(list(crystals), [floor], cam)
 
 
@@ -163,7 +163,7 @@ def test_turned_twin_changes_only_what_is_seen_through_it():
     hull = Delaunay(proj)
     H, W = img_w.shape[:2]
     yy, xx = np.mgrid[0:H, 0:W]
-    centres = np.stack([xx + 0.5, yy + 0.5], -1).reshape(-1, 2)
+    centres = np.stack([xx, yy], -1).reshape(-1, 2)  # OpenCV's pixel centres
     # grow the silhouette by a pixel (pixel footprints, not centres)
     inside = np.zeros(H * W, bool)
     for dx in (-1, 0, 1):
@@ -194,7 +194,7 @@ def test_turned_twin_changes_only_what_is_seen_through_it():
 def test_crossed_twin_swaps_o_and_e_images():
     """Straight down through the top face; the upper half's optic axis turned 90 deg about
     the (horizontal) twin plane's normal: two images, separated by (h/2) tan w (p_B - p_A)."""
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.optics import load_material
     from crystalbox.renderer.render import render
     from crystalbox.renderer.world import RenderScene, Surface
@@ -215,7 +215,7 @@ def test_crossed_twin_swaps_o_and_e_images():
                     np.array([0, L, 0]), texture=tex)
     W = 112
     span = 16.0
-    cam = sensors.thin_lens(W, W, math.degrees(2 * math.atan(span / 2 / 1500.0)),
+    cam = Camera.looking_at(W, W, math.degrees(2 * math.atan(span / 2 / 1500.0)),
                             position=(centre[0], centre[1], 1500.0),
                             target=(centre[0], centre[1], 0.0), up=(0.0, 1.0, 0.0))
     st = _settings(8)

@@ -36,19 +36,16 @@ import mitsuba as mi  # noqa: E402
 
 mi.set_variant("scalar_rgb")
 img = np.array(mi.render(mi.load_file(str(out / "top.xml")), spp=4))
-cam = scene_top.camera
-K = cam.intrinsics() * np.array([[1, 1, 1], [1, 1, 1], [1, 1, 1]])
+cam = scene_top.camera.to_camera()
 H, W = img.shape[:2]
-jj, ii = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
-rays = np.stack([(jj - K[0, 2]) / K[0, 0], (ii - K[1, 2]) / K[1, 1], np.ones_like(jj)], -1)
-d = rays @ cam.pose.R  # camera -> world directions
-o = cam.pose.origin
+jj, ii = np.meshgrid(np.arange(W), np.arange(H))  # pixel centres (OpenCV's integers)
+o, d = cam.pixel_rays(jj, ii)
 p = o + (-o[2] / d[..., 2])[..., None] * d
 u, v = scene_top.texture.from_world(p)
 expected = scene_top.texture.layout.sample(u, v)
 # ignore pixels within half a pixel footprint of a cell edge (box filter mixes there)
 s = scene_top.texture.layout.cell_mm
-foot = 1.0 * abs(o[2]) / K[0, 0]
+foot = 1.0 * abs(o[2]) / cam.fx
 fu, fv = np.mod(u, s), np.mod(v, s)
 clean = (np.minimum(fu, s - fu) > foot) & (np.minimum(fv, s - fv) > foot)
 diff = float(np.abs(img - expected)[clean].mean())

@@ -54,7 +54,7 @@ def test_calcite_box_matches_the_paper_settings():
     u, v = tp.from_world(tp.to_world(12.5, 33.0))
     assert (float(u), float(v)) == pytest.approx((12.5, 33.0))
     # the pinhole's focal length in pixels, from sw and zn
-    assert cam.intrinsics()[0, 0] == pytest.approx(26.0 * 480 / 36.0)
+    assert cam.to_camera().fx == pytest.approx(26.0 * 480 / 36.0)
 
 
 def test_glass_twin_differs_only_in_material():

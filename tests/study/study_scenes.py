@@ -24,14 +24,16 @@ def bundled(name: str, width: int, height: int, zoom: float | None = None):
 def zoomed(rs, zoom: float):
     """Same pose, focal lengths times ``zoom``, principal point moved so that the first
     crystal's centroid projects to the image centre."""
-    from crystalbox.renderer.sensors import Camera
+    from dataclasses import replace
+
+    from crystalbox.camera import centred_intrinsics
 
     cam = rs.camera
     (u0, v0), = cam.project(rs.crystals[0].vertices.mean(axis=0))
-    W, H = cam.width, cam.height
+    K = centred_intrinsics(cam.width, cam.height, cam.fx * zoom, cam.fy * zoom)
+    K[:2, 2] -= zoom * np.array([u0 - cam.cx, v0 - cam.cy])
     out = copy.copy(rs)
-    out.camera = Camera(W, H, cam.fx * zoom, cam.fy * zoom, W / 2 - zoom * (u0 - cam.cx),
-                        H / 2 - zoom * (v0 - cam.cy), cam.rotation, cam.position, kind=cam.kind)
+    out.camera = replace(cam, K=K)
     return out
 
 
@@ -42,7 +44,7 @@ def furnace(material_name: str = "bk7", *, W: int = 24, H: int = 24, emission: f
     In such an isothermal enclosure with lossless media the radiance is ``emission`` in
     every direction and unpolarized (Kirchhoff; energy conservation plus reciprocity), so
     nothing in the image can reveal polarization: the scene lacks the effect."""
-    from crystalbox.renderer import sensors
+    from crystalbox.camera import Camera
     from crystalbox.optics import Medium, load_material
     from crystalbox.renderer.world import Crystal, RenderScene, Surface
     from crystalbox.scenes.geometry import rhombohedron
@@ -61,6 +63,6 @@ def furnace(material_name: str = "bk7", *, W: int = 24, H: int = 24, emission: f
     centre = o + L / 2
     for s in walls:
         assert np.dot(s.normal, centre - (s.origin + (s.edge_u + s.edge_v) / 2)) > 0, s.name
-    cam = sensors.thin_lens(W, H, 40.0, position=(0.0, -12.0, 10.0), target=tuple(V.mean(0)))
+    cam = Camera.looking_at(W, H, 40.0, position=(0.0, -12.0, 10.0), target=tuple(V.mean(0)))
     return RenderScene([Crystal("rhomb", V, tris, Medium(load_material(material_name)))], walls,
                        cam, name=f"furnace_{material_name}")
