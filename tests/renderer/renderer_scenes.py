@@ -58,7 +58,7 @@ def zoom_on_crystal(rs, zoom: float):
     from crystalbox.camera import centred_intrinsics
 
     cam = rs.camera
-    u0, v0 = cam.project(rs.crystals[0].vertices.mean(axis=0))[0]
+    u0, v0 = cam.project(rs.crystals[0].vertices.mean(axis=0))
     K = centred_intrinsics(cam.width, cam.height, cam.fx * zoom, cam.fy * zoom)
     K[:2, 2] -= zoom * np.array([u0 - cam.cx, v0 - cam.cy])
     rs.camera = replace(cam, K=K)

@@ -159,7 +159,7 @@ def test_turned_twin_changes_only_what_is_seen_through_it():
     from scipy.spatial import Delaunay
 
     cam = rs_w.camera
-    proj = np.array([cam.project(v)[0] for v in poly.vertices])
+    proj = cam.project(poly.vertices)
     hull = Delaunay(proj)
     H, W = img_w.shape[:2]
     yy, xx = np.mgrid[0:H, 0:W]

@@ -29,7 +29,7 @@ def zoomed(rs, zoom: float):
     from crystalbox.camera import centred_intrinsics
 
     cam = rs.camera
-    (u0, v0), = cam.project(rs.crystals[0].vertices.mean(axis=0))
+    u0, v0 = cam.project(rs.crystals[0].vertices.mean(axis=0))
     K = centred_intrinsics(cam.width, cam.height, cam.fx * zoom, cam.fy * zoom)
     K[:2, 2] -= zoom * np.array([u0 - cam.cx, v0 - cam.cy])
     out = copy.copy(rs)
