@@ -12,9 +12,10 @@ crystal scene, and every approximation is returned as a warning (the CLI prints 
   (they absorb and do not reflect, as in the paper); textures are written as linear
   OpenEXR bitmaps (nearest filtering keeps cell edges sharp). Mitsuba's walls are opaque
   from outside too, so a camera outside the box is flagged;
-* the paper's pinhole and the OpenCV camera become ``perspective`` (field of view along
-  x from ``sw / zn`` or ``W / fx``); lens distortion, ``fx != fy`` and an off-centre
-  principal point are not exported (warned); a thin lens becomes ``thinlens``;
+* the paper's pinhole and the OpenCV camera become ``perspective``, a thin lens
+  ``thinlens`` (:meth:`crystalbox.camera.Camera.mitsuba_sensor`: field of view along x
+  ``2 atan(W / 2 fx)``, the principal point as Mitsuba's offsets); lens distortion and
+  ``fx != fy`` are not exported (warned);
 * conoscope and screen cameras have no Mitsuba sensor: they become ``orthographic``
   views of the specimen / screen (warned);
 * polarizers become rectangles with Mitsuba's ``polarizer`` BSDF (effective only in the
@@ -30,12 +31,13 @@ relative to the XML so the pair can be moved together.
 """
 from __future__ import annotations
 
-import math
+from dataclasses import replace
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ..camera import intrinsic_matrix
 from ..errors import UserError
 from . import model as M
 from .geometry import write_ply
@@ -293,45 +295,30 @@ def _film(cam, spp, seed):
             '<rfilter type="box"/></film>']
 
 
-def _mitsuba_to_world(pose: M.CameraPose) -> np.ndarray:
-    """Mitsuba camera frame (x left, y up, z forward) to world."""
-    T = np.eye(4)
-    T[:3, 0] = -pose.right
-    T[:3, 1] = pose.up
-    T[:3, 2] = pose.forward
-    T[:3, 3] = pose.origin
-    return T
-
-
 def _sensor(scene, warnings) -> list[str]:
     cam, r = scene.camera, scene.render
     x = []
-    if isinstance(cam, (M.PinholeCamera, M.OpenCVCamera)):
+    if isinstance(cam, (M.PinholeCamera, M.OpenCVCamera, M.ThinLensCamera)):
         if isinstance(cam, M.PinholeCamera) and cam.aperture_mm > 0:
             warnings.append("pinhole aperture R > 0 (forward tracing) is exported as an ideal "
                             "pinhole")
-        if isinstance(cam, M.OpenCVCamera):
-            if any(abs(k) > 0 for k in cam.distortion):
-                warnings.append("lens distortion is not exported (Mitsuba's perspective "
-                                "sensor has none)")
-            if abs(cam.fx / cam.fy - 1) > 1e-6:
-                warnings.append(f"fx = {cam.fx:g} != fy = {cam.fy:g}: Mitsuba assumes square "
-                                "pixels; fov is taken from fx")
-            if abs(cam.cx - cam.width_px / 2) > 0.5 or abs(cam.cy - cam.height_px / 2) > 0.5:
-                warnings.append("the principal point is off-centre; it is not exported")
-        x.append('  <sensor type="perspective">')
-        x.append(f'    <float name="fov" value="{_fmt(cam.fov_x_deg)}"/>')
+        c = cam.to_camera()
+        if c.has_distortion:
+            warnings.append("lens distortion is not exported (Mitsuba's perspective sensor has "
+                            "none)")
+        if abs(c.fx / c.fy - 1) > 1e-6:
+            warnings.append(f"fx = {c.fx:g} != fy = {c.fy:g}: Mitsuba assumes square pixels; "
+                            "fov is taken from fx")
+            c = replace(c, K=intrinsic_matrix(c.fx, c.fx, c.cx, c.cy))
+        m = c.mitsuba_sensor()
+        x.append(f'  <sensor type="{m["type"]}">')
+        x.append(f'    <float name="fov" value="{_fmt(m["fov"])}"/>')
         x.append('    <string name="fov_axis" value="x"/>')
-        x.append('    <float name="near_clip" value="0.01"/><float name="far_clip" value="100000"/>')
-        x.append(f'    <transform name="to_world"><matrix value="{_matrix(_mitsuba_to_world(cam.pose))}"/>'
-                 "</transform>")
-    elif isinstance(cam, M.ThinLensCamera):
-        x.append('  <sensor type="thinlens">')
-        x.append(f'    <float name="fov" value="{_fmt(cam.fov_x_deg)}"/>')
-        x.append('    <string name="fov_axis" value="x"/>')
-        x.append(f'    <float name="aperture_radius" value="{_fmt(cam.aperture_mm / 2)}"/>')
-        x.append(f'    <float name="focus_distance" value="{_fmt(cam.focus_distance_mm)}"/>')
-        x.append(f'    <transform name="to_world"><matrix value="{_matrix(_mitsuba_to_world(cam.pose))}"/>'
+        for k in ("principal_point_offset_x", "principal_point_offset_y", "aperture_radius",
+                  "focus_distance", "near_clip", "far_clip"):
+            if k in m:
+                x.append(f'    <float name="{k}" value="{_fmt(m[k])}"/>')
+        x.append(f'    <transform name="to_world"><matrix value="{_matrix(m["to_world"])}"/>'
                  "</transform>")
     elif isinstance(cam, M.ScreenCamera):
         s = scene.screen(cam.screen)

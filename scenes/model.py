@@ -410,21 +410,6 @@ class CameraPose:
     def forward(self) -> np.ndarray:
         return self.R[2].copy()
 
-    @property
-    def right(self) -> np.ndarray:
-        return self.R[0].copy()
-
-    @property
-    def up(self) -> np.ndarray:
-        return -self.R[1]
-
-    def camera_to_world(self) -> np.ndarray:
-        """4x4 matrix mapping camera (OpenCV) coordinates to world."""
-        M = np.eye(4)
-        M[:3, :3] = self.R.T
-        M[:3, 3] = self.origin
-        return M
-
 
 @dataclass(frozen=True, eq=False)
 class Camera:
