@@ -169,7 +169,7 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
 
         import cv2
 
-        from ..renderer import sensors
+        from ..camera import Camera, centred_intrinsics
         from ..renderer import spectral as sp
         from ..renderer.render import render
         from ..renderer.tracer import TraceSettings
@@ -229,16 +229,11 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         # undistorted canvas holding the distorted frame
         H, W = cam.height, cam.width
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
-        xn, yn = cam.undistort((xx - cam.cx) / cam.fx, (yy - cam.cy) / cam.fy)
-        ui = xn * cam.fx + cam.cx
-        vi = yn * cam.fy + cam.cy
+        ui, vi = np.moveaxis(cam.undistort_points(np.stack([xx, yy], -1)), -1, 0)
         x0, x1 = int(math.floor(ui.min())) - 2, int(math.ceil(ui.max())) + 2
         y0, y1 = int(math.floor(vi.min())) - 2, int(math.ceil(vi.max())) + 2
         Wc, Hc = x1 - x0 + 1, y1 - y0 + 1
-        # renderer pixels have centres at i + 0.5; OpenCV's at i
-        rcam = sensors.Camera(Wc, Hc, cam.fx, cam.fy, cam.cx - x0 + 0.5, cam.cy - y0 + 0.5,
-                              np.asarray(cam.R, float).T, np.asarray(cam.center, float),
-                              kind="opencv")
+        rcam = replace(cam, dist=()).crop(x0, y0, Wc, Hc)
         n_spp = int(spp or max(1, ctx.get("supersample", 2)) ** 2)
 
         def surfaces_for(k):
@@ -272,10 +267,10 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
             floor = next(s for s in rs0.surfaces if s.name == "bottom")
             ref = RenderScene([], [replace(floor, texture=np.ones((2, 2, 3), np.float32),
                                            scale=1.0, emitting=True)],
-                              sensors.Camera(4, 4, 4.0, 4.0, 2.0, 2.0, np.diag([1.0, -1.0, -1.0]),
-                                             np.asarray(floor.origin)
-                                             + (floor.edge_u + floor.edge_v) / 2
-                                             + [0.0, 0.0, 50.0]),
+                              Camera.at(4, 4, centred_intrinsics(4, 4, 4.0),
+                                        np.diag([1.0, -1.0, -1.0]),
+                                        np.asarray(floor.origin)
+                                        + (floor.edge_u + floor.edge_v) / 2 + [0.0, 0.0, 50.0]),
                               ambient=rs0.ambient, name="unit-floor")
             ref_img, _ = render(ref, st, spp=1, seed=seed)
             unit = float(np.median(ref_img[..., 3]))

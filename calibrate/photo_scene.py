@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..scenes.texture import TextureLayout, default_layout
-from .camera import SimCamera, look_at
+from ..camera import Camera, intrinsic_matrix, look_at
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,7 +42,7 @@ class PhotoScene:
     texture_v: tuple = (0.0, -1.0, 0.0)
     sheet_mm: tuple = (297.0, 210.0)          # paper size along u, v, centred on the texture
     lamp_mm: tuple | None = None              # default: lamp_height_mm above texture centre
-    camera: SimCamera | None = None           # the scene's (nominal) camera
+    camera: Camera | None = None              # the scene's (nominal) camera
     source: str = "default"
     box_min: tuple = (0.0, 0.0, 0.0)          # world position of the box's (x, y, z) minimum
     scene: Any = None                         # the loaded Scene it was built from, if any
@@ -109,16 +109,16 @@ class PhotoScene:
         }
 
 
-def default_camera(width: int, height: int, target, texture_width_mm: float) -> SimCamera:
+def default_camera(width: int, height: int, target, texture_width_mm: float) -> Camera:
     """A camera in front of the box, 56° above the floor, framing the texture's width in
     about 80 % of the image (a 45 mm lens on an APS-C sensor at 1200 px)."""
     target = np.asarray(target, dtype=float)
     eye = target + np.array([0.0, -280.0, 420.0])
-    R, t = look_at(eye, target, up=(0.0, 1.0, 0.0))
+    R = look_at(eye, target, up=(0.0, 1.0, 0.0))
     dist = float(np.linalg.norm(eye - target))
     f = 0.8 * width * dist / texture_width_mm
-    return SimCamera(width, height, f, f, (width - 1) / 2, (height - 1) / 2,
-                     (0, 0, 0, 0, 0), R, t)
+    return Camera(width, height, intrinsic_matrix(f, f, (width - 1) / 2, (height - 1) / 2),
+                  (), R, -R @ eye)
 
 
 def photo_scene_from(scene, width: int | None = None, height: int | None = None
@@ -155,18 +155,10 @@ def photo_scene_from(scene, width: int | None = None, height: int | None = None
     width = width or int(getattr(cam, "width_px", 1200) or 1200)
     height = height or int(getattr(cam, "height_px", 800) or 800)
     sim_cam = None
-    if cam is not None and hasattr(cam, "intrinsics") and getattr(cam, "pose", None) is not None:
-        K = cam.intrinsics()
+    if cam is not None and hasattr(cam, "to_camera") and getattr(cam, "pose", None) is not None:
         # one scale for both axes (a crop of the same sensor: square pixels stay square); the
-        # principal point keeps its relative position. Pinhole/thin-lens put the principal point
-        # at W/2 (pixel edges); OpenCV at pixel centres.
-        sc_ = width / cam.width_px
-        half = 0.0 if getattr(cam, "kind", "") == "opencv" else 0.5
-        px = (K[0, 2] - half + 0.5) / cam.width_px * width - 0.5
-        py = (K[1, 2] - half + 0.5) / cam.height_px * height - 0.5
-        sim_cam = SimCamera(width, height, K[0, 0] * sc_, K[1, 1] * sc_, px, py,
-                            tuple(getattr(cam, "distortion", ()) or (0, 0, 0, 0, 0))[:5],
-                            cam.pose.R, cam.pose.t)
+        # principal point keeps its relative position
+        sim_cam = cam.to_camera().resized(width, height, square_pixels=True)
     centre = tp.to_world(np.array(layout.width_mm / 2), np.array(layout.height_mm / 2))
     if sim_cam is None:
         sim_cam = default_camera(width, height, centre, layout.width_mm)

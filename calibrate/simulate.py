@@ -12,7 +12,7 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
     shots = simulate_shots(scene, seed=3, settings=PhotoSettings(width=600, height=400))
     shots["white"]["mosaic"], shots["bare"]["mosaic"]  # uint16 Bayer (RGGB) mosaics
     shots["bare"]["signal"]                            # noise-free camera RGB (H, W, 3)
-    cam = shots["camera"]                              # the TRUE SimCamera (not the scene's)
+    cam = shots["camera"]                              # the TRUE camera (not the scene's)
     px = project_points(cam, scene.texture_corners_world())  # world mm -> distorted pixels
     truth = shots["truth"]                             # JSON-ready: everything used
     write_shots(shots, "out/")                         # white.dng bare.dng [crystal.dng] truth.json
@@ -24,10 +24,10 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
   ``bare`` and ``crystal`` (None unless ``crystal_radiance`` is given) shots -- each
   ``{"mosaic", "signal"}`` -- and ``camera``, ``scene_camera``, ``truth``.
 * ``project_points(camera, points_world)``: pixel positions through the simulated camera
-  with its lens distortion (OpenCV convention, see :mod:`crystalbox.calibrate.camera`).
+  with its lens distortion (OpenCV convention, see :mod:`crystalbox.camera`); NaN behind it.
 * ``crystal_radiance(context) -> (H, W, n_wavelengths)``: the crystal shot's *spectral*
   radiance image, from the crystal renderer. ``context`` holds ``camera`` (the true
-  SimCamera), ``wavelengths`` (nm), ``supersample``, and the floor's spectral radiance
+  Camera), ``wavelengths`` (nm), ``supersample``, and the floor's spectral radiance
   the renderer should use for the textured bottom wall: ``cell_radiance`` (rows, cols,
   n_wl), ``border_radiance``, ``paper_radiance``, ``black_radiance`` (n_wl,) -- each the
   print's reflectance times the lamp, in the units where a white diffuser of reflectance
@@ -78,11 +78,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..camera import Camera, intrinsic_matrix
 from ..colour import cmfs, xyz_to_linear_srgb
 from ..errors import UserError
 from . import colorimetry as colo
 from . import spectra
-from .camera import SimCamera, rotation_from_rodrigues
 from .photo_scene import PhotoScene, default_camera, photo_scene_from
 
 
@@ -195,7 +195,7 @@ def _lamp_irradiance(points, normals, lamp, beam_deg):
     return beam * cos_inc / dist ** 2
 
 
-def cast_rays(scene: PhotoScene, camera: SimCamera, supersample: int, *, textured: bool,
+def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
               lamp: np.ndarray, beam_deg: float):
     """Material id and lamp irradiance for every sub-pixel sample.
 
@@ -254,25 +254,22 @@ def cast_rays(scene: PhotoScene, camera: SimCamera, supersample: int, *, texture
 # ==================================================================================
 # the simulation
 # ==================================================================================
-def _perturbed_camera(nominal: SimCamera, st: PhotoSettings, rng) -> SimCamera:
+def _perturbed_camera(nominal: Camera, st: PhotoSettings, rng) -> Camera:
+    import cv2
+
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
-    dR = rotation_from_rodrigues(axis * math.radians(st.pose_jitter_deg))
+    R = cv2.Rodrigues(axis * math.radians(st.pose_jitter_deg))[0] @ nominal.R
     shift = rng.normal(size=3)
     shift *= st.pose_jitter_mm / np.linalg.norm(shift)
-    R = dR @ nominal.R
-    centre = nominal.center + shift
-    # one scale for both axes: a photo of another aspect ratio than the scene's camera is a crop
-    # of the same sensor (square pixels stay square), with the principal point kept at the same
-    # relative position; scaling fx and fy separately made pixels non-square
-    sc = st.width / nominal.width
+    centre = nominal.centre + shift
+    # a photo of another aspect ratio than the scene's camera is taken on the same sensor
+    # (square pixels stay square), with the principal point at the same relative position
+    base = nominal.resized(st.width, st.height, square_pixels=True)
     f = (1 + st.focal_jitter * rng.normal())
-    cx = (nominal.cx + 0.5) / nominal.width * st.width - 0.5
-    cy = (nominal.cy + 0.5) / nominal.height * st.height - 0.5
-    return SimCamera(st.width, st.height, nominal.fx * sc * f, nominal.fy * sc * f,
-                     cx + st.principal_jitter_px * rng.normal(),
-                     cy + st.principal_jitter_px * rng.normal(),
-                     tuple(st.distortion), R, -R @ centre)
+    K = intrinsic_matrix(base.fx * f, base.fy * f, base.cx + st.principal_jitter_px * rng.normal(),
+                         base.cy + st.principal_jitter_px * rng.normal())
+    return Camera(st.width, st.height, K, tuple(st.distortion), R, -R @ centre)
 
 
 def system_sensitivity(st: PhotoSettings) -> np.ndarray:
@@ -317,7 +314,7 @@ def fitted_color_matrices(st: PhotoSettings) -> list[tuple[int, np.ndarray]]:
     return out
 
 
-def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: SimCamera, gain_dn: float,
+def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: Camera, gain_dn: float,
                        rng, noise: bool) -> np.ndarray:
     """Blur, vignetting, Bayer sampling, noise, black level, quantisation -> uint16 mosaic."""
     from scipy.ndimage import gaussian_filter
@@ -345,7 +342,7 @@ def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: SimCamera,
 
 
 def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 0,
-                   settings: PhotoSettings | None = None, camera: SimCamera | None = None,
+                   settings: PhotoSettings | None = None, camera: Camera | None = None,
                    crystal_radiance: Callable[[dict], np.ndarray] | None = None,
                    shots: tuple = ("white", "bare", "crystal")) -> dict:
     """Simulate the white-sheet, bare-texture and crystal shots (see the module doc).
@@ -473,10 +470,10 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
         "border": {"balanced_camera_rgb": border_bal.tolist(),
                    "linear_srgb": xyz_to_linear_srgb(T @ border_bal).tolist()},
         "image_points": {
-            "texture_outer_px": true_cam.project(feats["outer"]).tolist(),
-            "texture_inner_px": true_cam.project(feats["inner"]).tolist(),
-            "texture_grid_px": true_cam.project(feats["grid"]).tolist(),
-            "box_corners_px": true_cam.project(scene.box_corners_world()).tolist(),
+            "texture_outer_px": project_points(true_cam, feats["outer"]).tolist(),
+            "texture_inner_px": project_points(true_cam, feats["inner"]).tolist(),
+            "texture_grid_px": project_points(true_cam, feats["grid"]).tolist(),
+            "box_corners_px": project_points(true_cam, scene.box_corners_world()).tolist(),
             "box_corners_mm": scene.box_corners_world().tolist(),
         },
         "crystal_shot": crystal_note,
@@ -487,9 +484,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     return out
 
 
-def project_points(camera: SimCamera, points_world) -> np.ndarray:
-    """Pixel positions of world points through the simulated camera, with distortion."""
-    return camera.project(points_world)
+def project_points(camera: Camera, points_world) -> np.ndarray:
+    """Pixel positions of world points through the simulated camera, with distortion; NaN
+    for points behind the camera."""
+    P = np.asarray(points_world, dtype=float)
+    return np.where(camera.in_front(P)[..., None], camera.project(P), np.nan)
 
 
 def write_shots(shots: dict, out_dir, *, scene_file: str | None = None) -> dict:
