@@ -48,7 +48,7 @@ vacuum wavenumber, so ``|k| = n`` (the phase index) for a propagating wave.
   amplitudes, one right-hand side per incident basis state, solved by Gaussian
   elimination with partial pivoting in every lane (float64, incidence from a
   crystal: plus one step of iterative refinement). Each wave enters through its
-  tangential components ψ (:func:`_psi`; closed forms for waves on a sphere).
+  tangential components ψ (:func:`wave_psi`; closed forms for waves on a sphere).
 * **Powers** are normal energy fluxes ``Re(E × H*) · N`` (from ψ) relative to
   the incident one. The cross term between the two waves of one side (zero for
   exact eigenmodes of distinct ``q``, by the Lorentz reciprocity argument, but
@@ -73,7 +73,6 @@ the power. Helpers :func:`power`, :func:`power_row`, :func:`iso_stokes` and
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import drjit as dr
@@ -162,10 +161,6 @@ class MediumArrays:
     def apply_eta(self, v):
         return cm.tensor_apply(self.eta, self.axes, v)
 
-    def is_iso(self):
-        """Per-lane Bool (or Python bool) for 'isotropic'."""
-        return self.isotropic
-
 
 def medium(P, n, axes=None, isotropic=None, uniaxial=None) -> MediumArrays:
     """Medium from principal indices ``n = (n_alpha, n_beta, n_gamma)`` (ascending) and their axes.
@@ -213,7 +208,7 @@ class Wave:
     amplitudes: list = field(default_factory=list)  # one C per incident basis state
     power_cross: object = None  # the pair's cross flux coefficient (shared half-half)
     incident_cross: list = field(default_factory=list)  # reflected waves: cross flux with each incident state
-    psi: list = None      # tangential components (E·t1, E·t2, H·t1, H·t2), see _psi
+    psi: list = None      # tangential components (E·t1, E·t2, H·t1, H·t2), see wave_psi
     #: share of the pair's cross term this wave carries: ½ where both propagate, 1 where it takes the
     #: evanescent partner's terms (Settings.evanescent_terms), 0 otherwise
     cross_weight: object = 0.5
@@ -241,7 +236,7 @@ class Solution:
         return self.waves[SIDES.index(side) * 2 + SLOTS.index(slot)]
 
 
-def _o_sheet(med: MediumArrays, sigma: int):
+def ordinary_sheet(med: MediumArrays, sigma: int):
     """Uniaxial media: Bool per lane, sheet σ is the ordinary sphere λ = η_o (η_o = eta[1] always:
     the slow sheet of a negative crystal, eta = (η_e, η_o, η_o), the fast one of a positive one)."""
     return (med.eta[1] == med.eta[2]) if sigma < 0 else (med.eta[0] == med.eta[1])
@@ -256,7 +251,7 @@ def sheet_eigenvalue(med: MediumArrays, s, sigma: int):
         # the ordinary sheet exactly (the general formula returns η_o only to rounding, which an
         # o-wave at grazing incidence onto the same crystal would turn into a transmitted q of
         # sqrt(eps) instead of q_in)
-        lam = dr.select(_o_sheet(med, sigma), med.eta[1], lam)
+        lam = dr.select(ordinary_sheet(med, sigma), med.eta[1], lam)
     return lam
 
 
@@ -265,7 +260,7 @@ def phase_index(med: MediumArrays, s, sigma: int):
     return dr.rsqrt(sheet_eigenvalue(med, s, sigma))
 
 
-def _sheet(med, kt, N, q, sigma, kt2):
+def sheet_function(med, kt, N, q, sigma, kt2):
     """F_σ(q) = λ_σ|k|² − 1 and dF/dq on the line k = k_t + q N (``kt2`` = |k_t|², k_t ⊥ N)."""
     k = cm.madd(kt, N, q)
     ek = med.apply_eta(k)
@@ -287,7 +282,7 @@ def _sheet(med, kt, N, q, sigma, kt2):
     if med.uniaxial:
         # both sheets in closed form, with fewer and smaller terms than the general expression: the
         # ordinary sphere η_o|k|² − 1 and the extraordinary ellipsoid η_e|k|² − (η_e − η_o)(k·c)² − 1
-        o = _o_sheet(med, sigma)
+        o = ordinary_sheet(med, sigma)
         eta_e, d_eta = _extraordinary(med)
         kc = cm.dot(k, med.b1)
         Fe = dr.fma(eta_e, k2, -1) - d_eta * kc * kc
@@ -304,7 +299,7 @@ def _extraordinary(med):
     return eta_e, eta_e - med.eta[1]
 
 
-def _vertex(med, kt, N, sigma, kt2, settings):
+def sheet_vertex(med, kt, N, sigma, kt2, settings):
     """A point of (near-)minimal F_σ on the line: (q_v, F(q_v), curvature a_σ ≈ F''/2).
 
     Starts from the vertex of the average sheet's quadratic ½T − 1 and takes secant
@@ -319,16 +314,16 @@ def _vertex(med, kt, N, sigma, kt2, settings):
     a = 0.5 * (med.trace - cm.dot(N, eN))
     if med.isotropic is True:
         q = 0 * a
-        F, _ = _sheet(med, kt, N, q, sigma, kt2)
+        F, _ = sheet_function(med, kt, N, q, sigma, kt2)
         return q, F, a
     b = -cm.dot(N, med.apply_eta(kt))
     q0 = -b / (2 * a)
-    F0, d0 = _sheet(med, kt, N, q0, sigma, kt2)
+    F0, d0 = sheet_function(med, kt, N, q0, sigma, kt2)
     best_q, best_F = q0, F0
     q1 = q0 - d0 / (2 * a)
     curv = a
     for _ in range(settings.split_iterations):
-        F1, d1 = _sheet(med, kt, N, q1, sigma, kt2)
+        F1, d1 = sheet_function(med, kt, N, q1, sigma, kt2)
         better = F1 < best_F
         best_q = dr.select(better, q1, best_q)
         best_F = dr.select(better, F1, best_F)
@@ -341,7 +336,7 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         curv = 0.5 * slope
         q0, d0 = q1, d1
         q1 = q1 - d1 / slope
-    F1, _ = _sheet(med, kt, N, q1, sigma, kt2)
+    F1, _ = sheet_function(med, kt, N, q1, sigma, kt2)
     better = F1 < best_F
     best_q = dr.select(better, q1, best_q)
     best_F = dr.select(better, F1, best_F)
@@ -350,7 +345,7 @@ def _vertex(med, kt, N, sigma, kt2, settings):
         nb2 = cm.norm2(nb)
         ok = nb2 > 1e-12
         qc = -cm.dot(cm.cross(kt, bn), nb) / dr.select(ok, nb2, 1)
-        Fc, _ = _sheet(med, kt, N, qc, sigma, kt2)
+        Fc, _ = sheet_function(med, kt, N, qc, sigma, kt2)
         better = ok & (Fc < best_F)
         best_q = dr.select(better, qc, best_q)
         best_F = dr.select(better, Fc, best_F)
@@ -366,7 +361,7 @@ def _vertex_uniaxial(med, kt, N, sigma, kt2):
     terms (a secant search would take whichever point's F rounds lowest where F is flat, and the
     vertex's q is the real part of an evanescent root).
     """
-    o = _o_sheet(med, sigma)
+    o = ordinary_sheet(med, sigma)
     eta_e, d_eta = _extraordinary(med)
     nc = cm.dot(N, med.b1)
     tc = cm.dot(kt, med.b1)
@@ -377,7 +372,7 @@ def _vertex_uniaxial(med, kt, N, sigma, kt2):
             dr.select(o, med.eta[1], A))
 
 
-def _quartic(med, kt, N):
+def booker_quartic(med, kt, N):
     """Coefficients c4..c0 of the Booker quartic det(k k^T − |k|² I + epsilon) in q.
 
     In the principal frame, det M = |k|² Σ ε_i k_i² − c₂|k|² + Σ (det ε / ε_i) k_i² + det ε
@@ -413,15 +408,11 @@ def _complex_newton_quartic(coef, q: C, iterations: int) -> C:
         dp = ((q * (4 * c4) + 3 * c3) * q + 2 * c2) * q + c1
         ok = dp.abs2() > 0
         step = p / dp
-        q = cselect_c(ok, q - step, q)
+        q = cm.cselect(ok, q - step, q)
     return q
 
 
-def cselect_c(mask, a, b):
-    return cm.cselect(mask, a, b)
-
-
-def _sheet_quotient(med, line, kt, N, q, q0, sigma):
+def sheet_quotient(med, line, kt, N, q, q0, sigma):
     """G(q) = (F_σ(q) − F_σ(q0)) / (q − q0), in closed form without cancellation.
 
     With F_σ = a q² + b q + c + ½σ(η_α−η_γ) g₁g₂ − 1 on the line (g_i = |k × b_i|, whose
@@ -429,7 +420,7 @@ def _sheet_quotient(med, line, kt, N, q, q0, sigma):
     (g_i²(q) − g_i²(q0)) / (q − q0) = (q + q0)|N × b_i|² + 2 (k_t × b_i)·(N × b_i), and
     g₁g₂(q) − g₁g₂(q0) = (g₁²g₂²(q) − g₁²g₂²(q0)) / (g₁g₂(q) + g₁g₂(q0)). So G is accurate to
     rounding even in float32 and even as q → q0, which makes the reflected partner of the
-    incident wave as precise as the incident wave itself. ``line``: :func:`_sheet_line`.
+    incident wave as precise as the incident wave itself. ``line``: :func:`sheet_line`.
     """
     a, b, _, G_coef = line
     G = a * (q + q0) + b
@@ -450,7 +441,7 @@ def _sheet_quotient(med, line, kt, N, q, q0, sigma):
     return G + 0.5 * sigma * med.split * split
 
 
-def _sheet_line(med, kt, N, kt2):
+def sheet_line(med, kt, N, kt2):
     """Real coefficients of sheet σ on the line: F_σ(q) = a q² + b q + c + ½σ(η_α−η_γ) sqrt(G₁(q) G₂(q)),
     with G_i(q) = |k × b_i|² = A0_i + A1_i q + A2_i q² (A0_i from the cross product itself). Shared by
     the difference quotient G, the second divided differences and the complex sheet function."""
@@ -467,7 +458,7 @@ def _sheet_line(med, kt, N, kt2):
     return a, b, c, G
 
 
-def _sheet_complex(med, poly, q: C, sigma: int):
+def sheet_complex(med, poly, q: C, sigma: int):
     """F_σ(q) and F_σ'(q) continued to complex q (principal square root of G₁G₂)."""
     a, b, c, ((p0, p1, p2), (r0, r1, r2)) = poly
     g1 = (q * p2 + p1) * q + p0
@@ -487,18 +478,18 @@ def _polish_evanescent(med, poly, q: C, side, iterations=2):
     evaluation near a close pair q_v ± iκ cancels ~100x more: biaxial roots were off by ~200 ulp).
     The root lies on whichever branch vanishes there; a step is kept only if it lowers |F| and keeps
     the root decaying to its side."""
-    Fp, _ = _sheet_complex(med, poly, q, +1)
-    Fm, _ = _sheet_complex(med, poly, q, -1)
+    Fp, _ = sheet_complex(med, poly, q, +1)
+    Fm, _ = sheet_complex(med, poly, q, -1)
     plus = Fp.abs2() <= Fm.abs2()
     for _ in range(iterations):
-        Fp, dFp = _sheet_complex(med, poly, q, +1)
-        Fm, dFm = _sheet_complex(med, poly, q, -1)
+        Fp, dFp = sheet_complex(med, poly, q, +1)
+        Fm, dFm = sheet_complex(med, poly, q, -1)
         F = cm.cselect(plus, Fp, Fm)
         dF = cm.cselect(plus, dFp, dFm)
         step = F / dF
         qn = q - step
-        Fnp, _ = _sheet_complex(med, poly, qn, +1)
-        Fnm, _ = _sheet_complex(med, poly, qn, -1)
+        Fnp, _ = sheet_complex(med, poly, qn, +1)
+        Fnm, _ = sheet_complex(med, poly, qn, -1)
         Fn = cm.cselect(plus, Fnp, Fnm)
         ok = (dF.abs2() > 0) & (Fn.abs2() < F.abs2()) & (qn.im * side > 0) & (
             step.abs2() < 1e-12 * (1 + q.abs2()))
@@ -521,7 +512,7 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     # the index surface lies inside the sphere |k| <= n_gamma: |q| <= sqrt(n_gamma^2 - |k_t|^2)
     # (with a margin well above the rounding of n_gamma^2 - |k_t|^2, which cancels near grazing)
     ng2 = 1.0 / med.eta[2]
-    R = dr.sqrt(dr.maximum(ng2 - kt2, 0) + 1e3 * _eps(ng2) * ng2) * (1 + 1e-3)
+    R = dr.sqrt(dr.maximum(ng2 - kt2, 0) + 1e3 * cm.machine_eps(ng2) * ng2) * (1 + 1e-3)
     lo = q_v if side > 0 else dr.minimum(-R, q_v)
     hi = dr.maximum(R, q_v) if side > 0 else q_v
     deflate = None
@@ -540,22 +531,22 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         return q, propagating
     if deflate is not None:
         mask, q_known = deflate
-        line = _sheet_line(med, kt, N, kt2)
+        line = sheet_line(med, kt, N, kt2)
     # safeguarded Newton: a step that leaves the bracket, or one from a slope of the wrong sign,
     # bisects the bracket instead (near a conical point the slow sheet is not convex and G is not
     # monotone: Newton with a substitute slope would crawl there for many steps)
     for _ in range(2 if med.uniaxial else settings.newton_iterations):
-        F, dF = _sheet(med, kt, N, q, sigma, kt2)
+        F, dF = sheet_function(med, kt, N, q, sigma, kt2)
         if deflate is not None:
             # the incident sheet: Newton steps on the quotient G (root above q_in)
-            G = _sheet_quotient(med, line, kt, N, q, q_known, sigma)
+            G = sheet_quotient(med, line, kt, N, q, q_known, sigma)
             # G' = (F' − G) / (q − q_in), exact; it loses digits only where q − q_in is small
             # against the scale of q, and there the curvature estimate serves (G is linear with
             # slope a_σ for quadratic sheets)
             dq = q - q_known
             # (float64: from 1e-8 of the scale, where the quotient still has ~8 digits; a partner
             # across a conical point can lie that close to q_in)
-            d_ok = dr.abs(dq) > (1e-8 if _is_f64(q) else 1e-4) * (dr.abs(q) + dr.abs(q_known) + 1e-3)
+            d_ok = dr.abs(dq) > (1e-8 if cm.is_f64(q) else 1e-4) * (dr.abs(q) + dr.abs(q_known) + 1e-3)
             dG = dr.select(d_ok, (dF - G) / dr.select(d_ok, dq, 1), curv)
             # a measured slope of the wrong sign (G not monotone) gives 0: bisect below
             dG = dr.select(dG > 1e-3 * curv, dG, dr.select(d_ok, 0, curv))
@@ -575,16 +566,12 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
         if deflate is not None:
             # the partner across a conical point can lie within 1e-7 of q_in, where G is flat until
             # very close: bisect geometrically in q − q_in while the bracket spans decades
-            d_lo = dr.maximum(lo - q_known, 64 * _eps(q) * (dr.abs(q_known) + 1))
+            d_lo = dr.maximum(lo - q_known, 64 * cm.machine_eps(q) * (dr.abs(q_known) + 1))
             d_hi = hi - q_known
             geo = mask & (d_hi > 1e3 * d_lo)
             mid = dr.select(geo, q_known + dr.sqrt(d_lo * d_hi), mid)
         q = dr.select(inside, q_new, mid)
     return q, propagating
-
-
-def _is_f64(x) -> bool:
-    return "64" in type(x).__name__
 
 
 def _deflate2(coef, r1, r2):
@@ -619,7 +606,7 @@ def _quadratic_complex_root(d2, d1, d0, side):
     return C(re, im)
 
 
-def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None, line=None):
+def outgoing_q(med, kt, N, side, kt2, settings, known=None, line=None):
     """The two sheets' q on one side: {σ: (q as C, propagating)}.
 
     Evanescent q come from the Booker quartic deflated by the other sheet's two
@@ -627,7 +614,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
     iteration and deflation by the pair it finds. Deflation keeps a sheet's
     evanescent root from converging onto the other sheet's real one.
     """
-    vert = {sg: _vertex(med, kt, N, sg, kt2, settings) for sg in (+1, -1)}
+    vert = {sg: sheet_vertex(med, kt, N, sg, kt2, settings) for sg in (+1, -1)}
     real = {}
     for sg in (+1, -1):
         kn, km = known.get(sg, (None, None)) if known else (None, None)
@@ -662,7 +649,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
             if line is not None:
                 # the ordinary sphere as an isotropic medium: q² = (n_o − n_in)(n_o + n_in) + q_in²,
                 # no cancellation near its cut-off, and q_r = −q_in exactly for an o-wave's partner
-                o = _o_sheet(med, sg)
+                o = ordinary_sheet(med, sg)
                 n_in, q_in = line
                 n_o = dr.rsqrt(med.eta[1])
                 q2 = dr.fma(n_o - n_in, n_o + n_in, q_in * q_in)
@@ -677,7 +664,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
                 im = dr.select(o, side * root, im)
             out[sg] = (C(dr.select(prop, q_r, q_v), dr.select(prop, 0, im)), prop, None, (q_v, curv))
         return out
-    coef = _quartic(med, kt, N)
+    coef = booker_quartic(med, kt, N)
     other_side = {}
     for sg in (+1, -1):
         q_o, _ = _real_root(med, kt, N, sg, -side, kt2, settings, vert[sg])
@@ -727,8 +714,8 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         sq = dr.sqrt(dr.maximum(disc, 0))
         cand = []
         for r in ((-d1 + sq) / (2 * d2), (-d1 - sq) / (2 * d2)):
-            Fs, dFs = _sheet(med, kt, N, r, sg, kt2)
-            Fo, dFo = _sheet(med, kt, N, r, -sg, kt2)
+            Fs, dFs = sheet_function(med, kt, N, r, sg, kt2)
+            Fo, dFo = sheet_function(med, kt, N, r, -sg, kt2)
             own = dr.abs(Fs) <= dr.abs(Fo)
             slope = dr.select(own, dFs, dFo)
             cand.append((r, own, slope * side > 0))
@@ -736,7 +723,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         if known:
             q_known = next(iter(known.values()))[0]
             # (a partner across a conical point can lie within ~1e-8 of q_in: the bar is rounding)
-            tol = (1e-12 if _is_f64(q_known) else 1e-6) * (dr.abs(q_known) + 1)
+            tol = (1e-12 if cm.is_f64(q_known) else 1e-6) * (dr.abs(q_known) + 1)
             up1 = up1 & (dr.abs(r1 - q_known) > tol)
             up2 = up2 & (dr.abs(r2 - q_known) > tol)
         r = dr.select(up1, r1, r2)
@@ -744,11 +731,11 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         # a root shared with the other sheet's wave on this side is a (near-)degenerate pair, not
         # a second crossing of the other sheet: it belongs to sheet σ too (keeps the pair distinct)
         q_o = real[-sg][0]
-        shared = dr.abs(r - q_o) <= 1e-3 * (dr.abs(q_o) + 1) * (1e-4 if _is_f64(q_o) else 1.0)
+        shared = dr.abs(r - q_o) <= 1e-3 * (dr.abs(q_o) + 1) * (1e-4 if cm.is_f64(q_o) else 1.0)
         own = own | shared
         for _ in range(3):  # polish on the sheet it belongs to
-            Fs, dFs = _sheet(med, kt, N, r, sg, kt2)
-            Fo, dFo = _sheet(med, kt, N, r, -sg, kt2)
+            Fs, dFs = sheet_function(med, kt, N, r, sg, kt2)
+            Fo, dFo = sheet_function(med, kt, N, r, -sg, kt2)
             Fx = dr.select(own, Fs, Fo)
             dFx = dr.select(own, dFs, dFo)
             r = dr.select(dFx != 0, r - Fx / dr.select(dFx != 0, dFx, 1), r)
@@ -758,7 +745,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
         flipped = fix & ~own
         out[sg] = (C(dr.select(prop, q_r, q_ev.re), dr.select(prop, 0, q_ev.im)), prop, flipped)
     if settings.evanescent_polish:
-        poly = _sheet_line(med, kt, N, kt2)
+        poly = sheet_line(med, kt, N, kt2)
         for sg in (+1, -1):
             q, prop, flipped = out[sg]
             qp = _polish_evanescent(med, poly, q, side, settings.evanescent_polish)
@@ -766,7 +753,7 @@ def _medium_waves_q(med, kt, N, side, kt2, settings, known=None, known_mask=None
     return out
 
 
-def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
+def mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
     """Unit E (real) for a propagating wave of sheet σ (−σ where ``flipped``) with real k."""
     khat = cm.normalize(k)
     u = cm.normalize(cm.madd(u_ref, khat, -cm.dot(khat, u_ref)))
@@ -782,7 +769,7 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
         Auv = cm.dot(u, ev)
         # how well the splitting resolves the pair, in units of the rounding of A's entries
         split = dr.sqrt(dr.square(Auu - Avv) + 4 * dr.square(Auv))
-        resolved = split > (1e5 if _is_f64(split) else 3e2) * _eps(split) * med.trace
+        resolved = split > (1e5 if cm.is_f64(split) else 3e2) * cm.machine_eps(split) * med.trace
         phi = 0.5 * dr.atan2(2 * Auv, Auu - Avv)
         sn, cs = dr.sincos(phi)
         D_fast = cm.add(cm.scale(u, cs), cm.scale(v, sn))
@@ -799,11 +786,11 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
             ok_e = cm.norm2(pe) > 0
             De = cm.vselect(ok_e, cm.normalize(pe), u)
             Do = cm.cross(khat, De)
-            o_fast = _o_sheet(med, +1)
+            o_fast = ordinary_sheet(med, +1)
             D_fast = cm.vselect(o_fast, Do, De)
             D_slow = cm.vselect(o_fast, De, Do)
             # resolved where the projection's direction is known to ~1e-3 relative or better
-            resolved = resolved | (cm.norm2(pe) > dr.square(1e3 * _eps(pe[0])))
+            resolved = resolved | (cm.norm2(pe) > dr.square(1e3 * cm.machine_eps(pe[0])))
         D = D_fast if sigma > 0 else D_slow
         if flipped is not None:
             D = cm.vselect(flipped, D_slow if sigma > 0 else D_fast, D)
@@ -815,11 +802,7 @@ def _mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
     return E
 
 
-def _eps(x) -> float:
-    return 2.0**-52 if _is_f64(x) else 2.0**-23
-
-
-def _mode_field_complex(med, k, sigma, u_ref):
+def mode_field_complex(med, k, sigma, u_ref):
     """Unit complex E for an evanescent wave (complex k) of sheet σ."""
     kk = cm.cv_dot(k, k)
     # isotropic closed form: s = u_ref, p = (k x s)/n
@@ -828,7 +811,7 @@ def _mode_field_complex(med, k, sigma, u_ref):
     p = cm.cv_scale(cm.cv_cross(k, s), C(1 + 0 * kk.re) / n_iso)
     E_iso = s if sigma > 0 else p
     if med.isotropic is True:
-        return _cv_normalize(E_iso)
+        return cm.cv_normalize(E_iso)
     if med.uniaxial:
         # uniaxial: in closed form, D_o = k × c and D_e = k × D_o (complex k), E = η D. The null
         # vector carries eps over the pair's separation, which vanishes where the ordinary and the
@@ -838,12 +821,12 @@ def _mode_field_complex(med, k, sigma, u_ref):
         c_ax = cm.cv(med.b1)
         Do = cm.cv_cross(k, c_ax)
         De = cm.cv_cross(k, Do)
-        o = _o_sheet(med, sigma)
-        E = _cv_normalize(cm.cv_select(o, Do, cm.cv_tensor_apply(med.eta, med.axes, De)))
+        o = ordinary_sheet(med, sigma)
+        E = cm.cv_normalize(cm.cv_select(o, Do, cm.cv_tensor_apply(med.eta, med.axes, De)))
         ok = cm.cv_norm2(Do) > 0
         if med.isotropic is not False:
             ok = ok & ~med.isotropic
-        return cm.cv_select(ok, E, _cv_normalize(E_iso))
+        return cm.cv_select(ok, E, cm.cv_normalize(E_iso))
     # null vector of M = k k^T - (k.k) I + epsilon, from cross products of its rows
     eps_axes = med.axes
     inv = [1.0 / e for e in med.eta]
@@ -863,37 +846,31 @@ def _mode_field_complex(med, k, sigma, u_ref):
         take = nn > bn
         best = cm.cv_select(take, c, best)
         bn = dr.select(take, nn, bn)
-    E = _cv_normalize(best)
+    E = cm.cv_normalize(best)
     if med.isotropic is not False:
-        E = cm.cv_select(med.isotropic, _cv_normalize(E_iso), E)
+        E = cm.cv_select(med.isotropic, cm.cv_normalize(E_iso), E)
     return E
 
 
-def _cv_normalize(v):
-    n2 = cm.cv_norm2(v)
-    inv = dr.select(n2 > 0, dr.rsqrt(dr.select(n2 > 0, n2, 1)), 0)
-    return cm.cv_scale(v, inv)
-
-
-def _tangential(E, H, t1, t2):
+def psi_from_fields(E, H, t1, t2):
     return [cm.cv_dot_real(E, t1), cm.cv_dot_real(E, t2), cm.cv_dot_real(H, t1), cm.cv_dot_real(H, t2)]
 
 
-def _spherical(med, sigma, resolved=True):
+def spherical_sheet(med, sigma, resolved=True):
     """Bool per lane (or a Python bool): sheet σ is a sphere |k| = n (isotropic media; the ordinary
     sheet of a uniaxial one, where its polarization is resolved), whose waves have E ⊥ k."""
     if med.isotropic is True:
         return True
     if med.uniaxial:
-        o = _o_sheet(med, sigma) if isinstance(sigma, int) else dr.select(
-            sigma > 0, _o_sheet(med, +1), _o_sheet(med, -1))
-        return o & _as_bool(resolved, o)
+        o = ordinary_sheet(med, sigma) if isinstance(sigma, int) else dr.select(
+            sigma > 0, ordinary_sheet(med, +1), ordinary_sheet(med, -1))
+        return o & cm.as_bool(resolved, o)
     if med.isotropic is False:
         return False
     return med.isotropic
 
 
-def _psi(med, k, q: C, E, H, sphere, t1, t2):
+def wave_psi(med, k, q: C, E, H, sphere, t1, t2):
     """Tangential components (E·t1, E·t2, H·t1, H·t2) of a wave, which the boundary solve and
     every normal flux use (S·N = Re(E_1 H_2* − E_2 H_1*), as t1 × t2 = N).
 
@@ -904,7 +881,7 @@ def _psi(med, k, q: C, E, H, sphere, t1, t2):
     ``k``: complex wave vector; the sphere's n is real even for an evanescent wave (k·k = n²).
     """
     if sphere is False:
-        return _tangential(E, H, t1, t2)
+        return psi_from_fields(E, H, t1, t2)
     n = dr.rsqrt(med.eta[1])
     inv_n = 1.0 / n
     p = cm.cv_scale(cm.cv_cross(k, cm.cv(t1)), inv_n)
@@ -913,27 +890,27 @@ def _psi(med, k, q: C, E, H, sphere, t1, t2):
     sph = [a, b * q * inv_n, -(b * n), a * q]
     if sphere is True:
         return sph
-    return [cm.cselect(sphere, x, y) for x, y in zip(sph, _tangential(E, H, t1, t2))]
+    return [cm.cselect(sphere, x, y) for x, y in zip(sph, psi_from_fields(E, H, t1, t2))]
 
 
-def _psi_flux(psi):
+def psi_flux(psi):
     """Re(E_1 H_2* − E_2 H_1*): the normal energy flux of a field with tangential components ψ."""
     return psi[0].mul_conj(psi[3]).re - psi[1].mul_conj(psi[2]).re
 
 
-def _psi_cross(pa, pb):
+def psi_cross(pa, pb):
     """X with Re(a conj(b) X) the cross term of the normal flux of a ψa + b ψb."""
     x = pa[0].mul_conj(pb[3]) - pa[1].mul_conj(pb[2])
     y = pa[3].mul_conj(pb[0]) - pa[2].mul_conj(pb[1])
     return x + y
 
 
-def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None):
+def make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None):
     k_re = cm.madd(kt, N, q.re)
     k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
-    E_r, D_r, resolved = _mode_field_real(med, k_re, sigma, u_ref, flipped, with_info=True)
+    E_r, D_r, resolved = mode_field_real(med, k_re, sigma, u_ref, flipped, with_info=True)
     E_prop = cm.cv(E_r)
-    E_ev = _mode_field_complex(med, k, sigma, u_ref)
+    E_ev = mode_field_complex(med, k, sigma, u_ref)
     E = cm.cv_select(prop, E_prop, E_ev)
     H = cm.cv_cross(k, E)
     S = cm.poynting(E, H)
@@ -950,16 +927,16 @@ def _make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=Non
         # Re(E × H*)·N keeps only an absolute one
         # (used for grazing rays only, and only where the splitting resolves the polarization: near an
         # optic axis E may be a mix of the two sheets' modes, for which the Poynting flux is the one)
-        use = _as_bool(resolved, prop) & _grazing(vertex, q.re, cm.norm(k_re))
+        use = cm.as_bool(resolved, prop) & _grazing(vertex, q.re, cm.norm(k_re))
         flux_n = dr.select(use, _quadratic_flux(k_re, E_r, q.re, vertex), flux_n)
     t2 = cm.cross(N, u_ref)
-    sphere = _spherical(med, sigma, resolved) if flipped is None else False
-    psi = _psi(med, k, q, E, H, sphere, u_ref, t2)
+    sphere = spherical_sheet(med, sigma, resolved) if flipped is None else False
+    psi = wave_psi(med, k, q, E, H, sphere, u_ref, t2)
     # on a sphere E ⊥ k: the flux q(|α|² + |β|²) from ψ, relative precision as q -> 0
     if sphere is True:
-        flux_n = dr.abs(_psi_flux(psi))
+        flux_n = dr.abs(psi_flux(psi))
     elif sphere is not False:
-        flux_n = dr.select(sphere, dr.abs(_psi_flux(psi)), flux_n)
+        flux_n = dr.select(sphere, dr.abs(psi_flux(psi)), flux_n)
     flux = dr.select(prop, flux_n, 0)
     return Wave(
         side="reflected" if side > 0 else "transmitted",
@@ -995,13 +972,13 @@ def _grazing(vertex, q, n, delta=None):
     return curv * d * n < GRAZING_RAY_COS
 
 
-def _dd2(med, line, kt, N, x0, x1, sigma):
+def second_divided_difference(med, line, kt, N, x0, x1, sigma):
     """Second divided difference F_σ[x0, x0, x1] of a sheet on the line, in closed form.
 
     F = a q² + b q + c + h S with S = sqrt(X Y), X, Y = |k × b_i|² quadratics in q. With the Leibniz
     rule for divided differences of X Y and S[x0, x1] = P[x0, x1] / (S1 + S0) (P = X Y),
     S[x0, x0, x1] = (2 S0 P[x0, x0, x1] − P[x0, x1] P'(x0) / (S1 + S0)) / (2 S0 (S1 + S0)): nothing in it
-    cancels as x1 → x0. ``line``: :func:`_sheet_line`.
+    cancels as x1 → x0. ``line``: :func:`sheet_line`.
     """
     a, _, _, G_coef = line
     vals = []
@@ -1021,7 +998,7 @@ def _dd2(med, line, kt, N, x0, x1, sigma):
     return a + 0.5 * sigma * med.split * dr.select(ok, Sdd, 0)
 
 
-def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
+def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
     """Normal fluxes of the incident wave and its mirror partner (the reflected wave on the incident
     sheet) where both rays graze, from the sheet's slope: S = ½|k × E|² ∇F, so the flux is
     ½|k × E|² |F'(q)|, and both slopes are taken from one difference so that their ratio keeps full
@@ -1030,8 +1007,9 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
     Quadratic sheets (uniaxial): F'(q) = 2a(q − q_v), with the incident wave's |q − q_v| for both.
     Biaxial sheets: with D = q_r − q_in (the root of the exact quotient G, precise as q_r → q_in) and
     F(q_in) = F(q_r), F'(q_in) = −D F[q_in, q_in, q_r] and F'(q_r) = D F[q_in, q_r, q_r] (second
-    divided differences in closed form, :func:`_dd2`); used only where the sheet is smooth between the
-    roots (not next to a conical point) and both rays graze (a far partner would gain nothing).
+    divided differences in closed form, :func:`second_divided_difference`); used only where the sheet is smooth
+    between the roots (not next to a conical point) and both rays graze (a far partner would gain
+    nothing).
     Sets the partner's flux in place. Returns ({σ: lanes where the wave of sheet σ is the partner
     taking this flux}, the incident flux).
     """
@@ -1040,7 +1018,7 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
     if isinstance(mode, int):
         w_r = part[mode]
         q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
-        ok = w_r.propagating & _as_bool(w_r.resolved, w_r.propagating)
+        ok = w_r.propagating & cm.as_bool(w_r.resolved, w_r.propagating)
         ok = ok & (w_r.sheet == mode) if not isinstance(w_r.sheet, int) else ok
         sig = mode
     else:
@@ -1049,13 +1027,13 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
         q_r = dr.select(pick, f.q.re, sl.q.re)
         E_r = cm.vselect(pick, cm.cv_re(f.E), cm.cv_re(sl.E))
         k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
-        ok = dr.select(pick, f.propagating & _as_bool(f.resolved, pick) & (f.sheet == 1),
-                       sl.propagating & _as_bool(sl.resolved, pick) & (sl.sheet == -1))
+        ok = dr.select(pick, f.propagating & cm.as_bool(f.resolved, pick) & (f.sheet == 1),
+                       sl.propagating & cm.as_bool(sl.resolved, pick) & (sl.sheet == -1))
         sig = dr.select(pick, P.Float(1.0), P.Float(-1.0))
-    ok = ok & _as_bool(res_in, ok)
-    # not on a spherical sheet (ordinary waves): their ψ and fluxes are precise as they stand (_psi)
+    ok = ok & cm.as_bool(res_in, ok)
+    # not on a spherical sheet (ordinary waves): their ψ and fluxes are precise as they stand (wave_psi)
     if incident.uniaxial:
-        ok = ok & ~_spherical(incident, sig, res_in)
+        ok = ok & ~spherical_sheet(incident, sig, res_in)
     # not where the other reflected wave's ray grazes too: its Poynting flux and its cross term with
     # the incident wave carry the fields' rounding (~eps / ray-cos), which only the fields' own
     # fluxes balance (measured: (1.3, 1.4, 1.5) slow wave, incident and fast reflected ray-cos
@@ -1075,9 +1053,9 @@ def _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_
         flux_in = _quadratic_flux(k_in, E_in, q_in, vin, delta)
         flux_r = _quadratic_flux(k_r, E_r, q_r, vin, delta)
     else:
-        line = _sheet_line(incident, kt, N, kt2)
-        dd_in = _dd2(incident, line, kt, N, q_in, q_r, sig)
-        dd_r = _dd2(incident, line, kt, N, q_r, q_in, sig)
+        line = sheet_line(incident, kt, N, kt2)
+        dd_in = second_divided_difference(incident, line, kt, N, q_in, q_r, sig)
+        dd_r = second_divided_difference(incident, line, kt, N, q_r, q_in, sig)
         D = dr.abs(q_r - q_in)
         a_n = line[0]
         tame = (dd_in * dd_r > 0) & (dr.abs(dd_in) < 8 * a_n) & (dr.abs(dd_r) < 8 * a_n)
@@ -1101,14 +1079,14 @@ def _quadratic_flux(k, E, q, vertex, delta=None):
     return cm.norm2(cm.cross(k, E)) * curv * d
 
 
-def _join_unresolved_pair(med, N, t1, wf: Wave, ws: Wave):
+def join_unresolved_pair(med, N, t1, wf: Wave, ws: Wave):
     """Near a degeneracy the eigenvector angle of each wave is rounding noise, and two waves
     computed independently may come out with the same polarization (a singular boundary
     system). Where the splitting does not resolve them, build the slow wave's D as the
     complement of the fast one's, D_s = k̂_s × D_f: any orthogonal pair is then a valid choice
     to within the unresolved splitting."""
-    both = wf.propagating & ws.propagating & ~(_as_bool(wf.resolved, wf.propagating)
-                                                & _as_bool(ws.resolved, ws.propagating))
+    both = wf.propagating & ws.propagating & ~(cm.as_bool(wf.resolved, wf.propagating)
+                                                & cm.as_bool(ws.resolved, ws.propagating))
     k_s = cm.cv_re(ws.k)
     khat = cm.normalize(k_s)
     D = cm.normalize(cm.cross(khat, wf.D))
@@ -1120,9 +1098,9 @@ def _join_unresolved_pair(med, N, t1, wf: Wave, ws: Wave):
     S = cm.poynting(Ec, H)
     ws.E, ws.H = Ec, H
     ws.D = cm.vselect(both, D, ws.D)
-    gen = _tangential(Ec, H, t1, cm.cross(N, t1))
+    gen = psi_from_fields(Ec, H, t1, cm.cross(N, t1))
     ws.psi = [cm.cselect(both, g, p) for g, p in zip(gen, ws.psi)]
-    ws.flux = dr.select(both, dr.abs(_psi_flux(gen)), ws.flux)
+    ws.flux = dr.select(both, dr.abs(psi_flux(gen)), ws.flux)
     ws.ray = cm.vselect(both, cm.normalize(S), ws.ray)
 
 
@@ -1201,11 +1179,11 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         E_inc = [cm.cv(b1), cm.cv(b2)]
     else:
         if isinstance(mode, int):
-            Ei, _, res_in = _mode_field_real(incident, k_in, mode, u_ref, with_info=True)
+            Ei, _, res_in = mode_field_real(incident, k_in, mode, u_ref, with_info=True)
             E_inc = [cm.cv(Ei)]
         else:
-            Ef, _, res_in = _mode_field_real(incident, k_in, +1, u_ref, with_info=True)
-            Es = _mode_field_real(incident, k_in, -1, u_ref)
+            Ef, _, res_in = mode_field_real(incident, k_in, +1, u_ref, with_info=True)
+            Es = mode_field_real(incident, k_in, -1, u_ref)
             E_inc = [cm.cv(cm.vselect(mode > 0, Ef, Es))]
         b1 = b2 = None
     kc_in = cm.cv(k_in)
@@ -1214,12 +1192,12 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     inc_normal_flux = cm.dot(S_inc, N)
     inc_flux = dr.abs(inc_normal_flux)
     q_in = cm.dot(k_in, N)
-    sphere_in = True if iso_in else _spherical(incident, mode, res_in)
-    psi_inc = [_psi(incident, kc_in, C(q_in), E, H, sphere_in, t1, t2) for E, H in zip(E_inc, H_inc)]
+    sphere_in = True if iso_in else spherical_sheet(incident, mode, res_in)
+    psi_inc = [wave_psi(incident, kc_in, C(q_in), E, H, sphere_in, t1, t2) for E, H in zip(E_inc, H_inc)]
     if iso_in:
-        inc_flux = dr.abs(q_in)  # exact for isotropic media (see _make_wave)
+        inc_flux = dr.abs(q_in)  # exact for isotropic media (see make_wave)
     elif sphere_in is not False:
-        inc_flux = dr.select(sphere_in, dr.abs(_psi_flux(psi_inc[0])), inc_flux)
+        inc_flux = dr.select(sphere_in, dr.abs(psi_flux(psi_inc[0])), inc_flux)
     inc_flux = dr.maximum(inc_flux, 1e-300 if P.name == "float64" else 1e-37)
 
     # outgoing waves
@@ -1232,13 +1210,13 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         elif not isinstance(mode, int):
             known[sigma] = (q_in, (mode > 0) if sigma > 0 else (mode < 0))
     for side, med, kn in ((+1, incident, known), (-1, transmitted, None)):
-        qs = _medium_waves_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
-        pair = [_make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
+        qs = outgoing_q(med, kt, N, side, kt2, settings, kn, line=(n_in, q_in))
+        pair = [make_wave(med, kt, N, sigma, side, u_ref, *qs[sigma]) for sigma in (+1, -1)]
         if side > 0 and not iso_in and incident.isotropic is False:
-            partner, inc_flux = _grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in,
+            partner, inc_flux = grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in,
                                                        cm.cv_re(E_inc[0]), res_in, mode, pair, qs, inc_flux)
         if med.isotropic is not True:
-            _join_unresolved_pair(med, N, t1, *pair)
+            join_unresolved_pair(med, N, t1, *pair)
         waves.extend(pair)
 
     # boundary conditions: [psi_rf, psi_rs, -psi_tf, -psi_ts] x = -psi_inc
@@ -1258,10 +1236,10 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
         wf, ws = waves[2 * side_idx], waves[2 * side_idx + 1]
         both = wf.propagating & ws.propagating
         if side_idx == 0:
-            both = both & ~_as_bool(incident.isotropic, both)
+            both = both & ~cm.as_bool(incident.isotropic, both)
         else:
-            both = both & ~_as_bool(transmitted.isotropic, both)
-        Xc = _psi_cross(wf.psi, ws.psi)
+            both = both & ~cm.as_bool(transmitted.isotropic, both)
+        Xc = psi_cross(wf.psi, ws.psi)
         sgn = 1.0 if side_idx == 0 else -1.0
         Xc = C(dr.select(both, Xc.re * sgn, 0), dr.select(both, Xc.im * sgn, 0))
         wf.power_cross = Xc
@@ -1277,11 +1255,11 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     # of biaxial media got 10x worse.)
     for sg, w in zip((+1, -1), waves[:2] if not iso_in else ()):
         w.incident_cross = []
-        use = w.propagating & ~_as_bool(incident.isotropic, w.propagating)
+        use = w.propagating & ~cm.as_bool(incident.isotropic, w.propagating)
         if sg in partner:
             use = use & ~partner[sg]
         for pi in psi_inc:
-            Xi = _psi_cross(w.psi, pi)
+            Xi = psi_cross(w.psi, pi)
             w.incident_cross.append(C(dr.select(use, Xi.re, 0), dr.select(use, Xi.im, 0)))
 
     if settings.evanescent_terms:
@@ -1306,17 +1284,17 @@ def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc):
             continue
         sgn = 1.0 if side_idx == 0 else -1.0
         pair = waves[2 * side_idx:2 * side_idx + 2]
-        Xc = _psi_cross(pair[0].psi, pair[1].psi)
+        Xc = psi_cross(pair[0].psi, pair[1].psi)
         for j in range(2):
             w, o = pair[j], pair[1 - j]
             take = w.propagating & ~o.propagating
             if med.isotropic is not False:
                 take = take & ~med.isotropic
-            own = sgn * _psi_flux(o.psi)
+            own = sgn * psi_flux(o.psi)
             inc = []
             if side_idx == 0 and not iso_in:
                 for pi in psi_inc:
-                    Xi = _psi_cross(o.psi, pi)
+                    Xi = psi_cross(o.psi, pi)
                     inc.append(C(dr.select(take, Xi.re, 0), dr.select(take, Xi.im, 0)))
             w.absorbed = (dr.select(take, own, 0), inc)
             w.cross_weight = dr.select(take, 1.0, 0.5)
@@ -1335,14 +1313,6 @@ def _incident_cross_power(amplitudes, J, crosses):
         u = (t * Xc).re
         acc = u if acc is None else acc + u
     return acc
-
-
-def _as_bool(flag, like):
-    if flag is True:
-        return like | True
-    if flag is False:
-        return like & False
-    return flag
 
 
 # ----------------------------------------------------------------------------- derived quantities

@@ -7,11 +7,36 @@ Dr.Jit ``Float`` arrays; a complex number is a :class:`C`; a complex 3-vector
 is a tuple of three :class:`C`.
 
 Nothing here branches on data: every choice is a ``dr.select``, so the code
-traces into a single vectorised kernel.
+traces into a single vectorised kernel. What may differ between precisions
+(tolerances scaled by the machine epsilon) is decided at trace time from the
+array type (:func:`is_f64`, :func:`machine_eps`).
 """
 from __future__ import annotations
 
 import drjit as dr
+
+# ----------------------------------------------------------------------------- lanes and precision
+
+
+def is_f64(x) -> bool:
+    """Whether ``x`` is a float64 array (decided at trace time, from its type)."""
+    return "64" in type(x).__name__
+
+
+def machine_eps(x) -> float:
+    """The machine epsilon of ``x``'s precision: 2^-52 for float64, else 2^-23 (float32)."""
+    return 2.0**-52 if is_f64(x) else 2.0**-23
+
+
+def as_bool(flag, like):
+    """A flag known statically for all lanes (a Python bool) or per lane (a Bool), as a per-lane Bool
+    shaped like the Bool ``like``."""
+    if flag is True:
+        return like | True
+    if flag is False:
+        return like & False
+    return flag
+
 
 # ----------------------------------------------------------------------------- real vectors
 
@@ -178,6 +203,13 @@ def cv_cross(a, b):
 def cv_norm2(a):
     """Hermitian norm squared."""
     return a[0].abs2() + a[1].abs2() + a[2].abs2()
+
+
+def cv_normalize(v):
+    """v / |v| (Hermitian norm), zero for a zero vector."""
+    n2 = cv_norm2(v)
+    inv = dr.select(n2 > 0, dr.rsqrt(dr.select(n2 > 0, n2, 1)), 0)
+    return cv_scale(v, inv)
 
 
 def cv_select(mask, a, b):
