@@ -86,7 +86,7 @@ def make_inputs(rng, n):
 def local_call(P, case, inp, checked=False, report=None):
     """One timed unit of work: build media, solve, powers of all four waves, eval + sync.
 
-    ``checked``: through ``interface.solve_checked`` (float32 with the lanes that fail the energy
+    ``checked``: through ``localmodel.solve_checked`` (float32 with the lanes that fail the energy
     check re-solved in float64; ``report`` receives how many).
 
     Returns (trace seconds, eval seconds, kernel-history records).
@@ -226,13 +226,17 @@ def bench_pyelli_batched(case, inp, n_lanes):
 
 
 def _code_version() -> str:
-    """git HEAD and the hash of the local model's source (it may be uncommitted work)."""
+    """git HEAD and a hash of the local model's source, every module of the package in sorted order
+    (the run may be of uncommitted work)."""
     import hashlib
     import subprocess
+    from pathlib import Path
 
-    from crystalbox.renderer import localmodel as interface
+    from crystalbox.renderer import localmodel
 
-    src = open(interface.__file__, "rb").read()
+    digest = hashlib.sha256()
+    for path in sorted(Path(localmodel.__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
         head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -242,8 +246,8 @@ def _code_version() -> str:
                                timeout=10).returncode != 0
     except (OSError, subprocess.SubprocessError):
         head, dirty = "?", False
-    return (f"git {head}{' + uncommitted changes to interface.py/cmath.py' if dirty else ''}, "
-            f"interface.py sha256 {hashlib.sha256(src).hexdigest()[:12]}")
+    return (f"git {head}{' + uncommitted changes to renderer/localmodel' if dirty else ''}, "
+            f"renderer/localmodel sha256 {digest.hexdigest()[:12]}")
 
 
 def main(argv=None) -> int:
@@ -327,7 +331,7 @@ def main(argv=None) -> int:
           f"and extrapolated to a rate; pyElli batch: its Solver4x4 building blocks over "
           f"2^{args.pyelli_batch_log2} lanes with NumPy. pyElli needs an isotropic front medium: no anisotropic "
           "incidence (n/a). Ratios: the local model's median rate over pyElli's rate.")
-    print("f32 checked: interface.solve_checked (float32; lanes whose powers miss 1 by > 2e-6 re-solved in float64), "
+    print("f32 checked: localmodel.solve_checked (float32; lanes whose powers miss 1 by > 2e-6 re-solved in float64), "
           "median rate; chk/f32: its ratio to plain float32 (medians of this run).")
     print("First-call (trace + JIT compile) times are listed above the table and are not in the rates.")
     try:

@@ -198,7 +198,7 @@ class Tracer:
 
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
-        """interface.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
+        """localmodel.MediumArrays of medium ``m`` at hero wavelength ``lam`` (Float per lane)."""
         from . import localmodel as itf
 
         med = self.media[m]
