@@ -30,7 +30,8 @@ from .waves import SIDES, SLOTS, Wave, grazing_mirror_fluxes, join_unresolved_pa
 
 @dataclass
 class Settings:
-    """Iteration counts of the root finders (fixed, so kernels have no data-dependent loops)."""
+    """The solve's fixed iteration counts (so kernels have no data-dependent loops) and its
+    precision-dependent choices; :meth:`for_precision` gives those of float32 and float64."""
 
     newton_iterations: int = 16
     split_iterations: int = 4
@@ -42,16 +43,15 @@ class Settings:
     #: terms with the propagating wave of its side and with the incident wave) is counted in that
     #: propagating wave's power. For exact eigenmodes these terms vanish; for computed ones they are
     #: the rounding of the field (eps over the pair's conditioning, ~1e-13 of |S| near a cut-off),
-    #: which the amplitudes of the boundary solve already contain: dropping them left the sum off
-    #: by up to 3e-12 where the incident flux was small. float32 keeps them out, so that
+    #: which the amplitudes of the boundary solve already contain: without them the sum is off where
+    #: the incident flux is small (docs/local-model.md, step 7). float32 keeps them out, so that
     #: solve_checked's energy check still sees an inaccurate evanescent field.
     evanescent_terms: bool = True
     #: steps of iterative refinement of the 4x4 boundary solve (cmath.solve_complex). float64: one
     #: step, which makes the solve componentwise backward stable, so that the fields' small
-    #: tangential components (∝ q at grazing incidence) keep their relative precision: an ordinary
-    #: wave grazing into calcite again (index-matched, every column nearly parallel) went from
-    #: 2e-11 (q = 3e-7) and 1.4e-10 (q = 7e-9) off in the power sum to <= 1.6e-13. float32: no
-    #: measurable gain (its error is the fields'), so none.
+    #: tangential components (∝ q at grazing incidence) keep their relative precision, which an
+    #: ordinary wave grazing into calcite again needs (index-matched, every column nearly parallel:
+    #: docs/local-model.md, step 6). float32: no measurable gain (its error is the fields'), so none.
     refine_steps: int = 1
 
     @staticmethod
@@ -64,6 +64,8 @@ class Settings:
 
 @dataclass
 class Solution:
+    """What :func:`solve` returns: the four outgoing waves and the incident wave's data."""
+
     waves: list          # [r_fast, r_slow, t_fast, t_slow]
     incident_flux: object
     incident_ray: tuple  # unit Poynting direction of the incident wave
@@ -227,9 +229,8 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
     # (isotropic incident media: exactly zero, so skipped; evaluating it would only add rounding.
     # A mirror partner that took its grazing flux from the sheet's slope: skipped too, as the two
     # fluxes are consistent there, and the cross term of the two nearly equal fields is rounding
-    # divided by q_in − q_r: measured, it was the whole error, e.g. verify cases 1e-6 from grazing
-    # went from 1e-11..1e-10 to ~1e-15. Elsewhere it stays: dropped on every lane, the float64 sums
-    # of biaxial media got 10x worse.)
+    # divided by q_in − q_r, the whole error of the sum next to grazing. Elsewhere it stays: it
+    # balances the fields' rounding in their own fluxes. Figures: docs/local-model.md, step 5.)
     for sg, w in zip((+1, -1), waves[:2] if not iso_in else ()):
         w.incident_cross = []
         use = w.propagating & ~cm.as_bool(incident.isotropic, w.propagating)
@@ -253,9 +254,9 @@ def _absorb_evanescent_terms(waves, incident, transmitted, iso_in, psi_inc):
     """Where one wave of a side propagates and the other is evanescent, the propagating one takes the
     evanescent wave's normal-flux terms: its own flux, the pair's whole cross term and (reflected
     side) its cross terms with the incident wave (see Settings.evanescent_terms). Also where the
-    incident wave and its mirror partner took their fluxes from the sheet's slope (measured over
-    4.2e6 cases per pair: two grazing biaxial TIR cases, a strongly excited evanescent fast wave
-    beside a slope-flux partner, went from 1.2e-12 and 1.7e-12 to 2.2e-13 and 6e-15)."""
+    incident wave and its mirror partner took their fluxes from the sheet's slope: a strongly excited
+    evanescent wave beside a slope-flux partner (grazing biaxial TIR) needs its terms there too
+    (docs/local-model.md, step 7)."""
     for side_idx, med in ((0, incident), (1, transmitted)):
         if med.isotropic is True:
             continue

@@ -45,8 +45,8 @@ def mode_field_real(med, k, sigma, u_ref, flipped=None, with_info=False):
         if med.uniaxial:
             # uniaxial: D_e along the optic axis' projection onto the wavefront, D_o = k̂ × D_e, in
             # closed form (error ~eps / |k̂ × c|, where the eigenvector of the restricted η carries
-            # eps / splitting and the splitting vanishes as |k̂ × c|²: at 3e-6 rad from the axis
-            # that left wave-equation residuals of 1.5e-12)
+            # eps / splitting and the splitting vanishes as |k̂ × c|²: at 3e-6 rad from the axis the
+            # eigenvector leaves wave-equation residuals of 1.5e-12)
             c_ax = med.b1
             pe = cm.madd(c_ax, khat, -cm.dot(c_ax, khat))
             # (a second pass: near the axis the first leaves a k̂ component of ~eps / |k̂ × c|)

@@ -41,7 +41,7 @@ def _complex_newton_quartic(coef, q: C, iterations: int) -> C:
 
 def _polish_evanescent(med, poly, q: C, side, iterations=2):
     """Newton steps for an evanescent root on the sheet function itself (not the Booker quartic, whose
-    evaluation near a close pair q_v ± iκ cancels ~100x more: biaxial roots were off by ~200 ulp).
+    evaluation near a close pair q_v ± iκ cancels ~100x more: its biaxial roots are ~200 ulp off).
     The root lies on whichever branch vanishes there; a step is kept only if it lowers |F| and keeps
     the root decaying to its side."""
     Fp, _ = sheet_complex(med, poly, q, +1)

@@ -2,10 +2,11 @@
 
 A wave's normal flux is ``Re(E × H*) · N``, taken from ψ where that keeps relative precision (waves
 on a sphere). Where a ray grazes the interface that difference of O(1) terms keeps only an absolute
-precision (~eps / ray-cos); on a quadratic sheet, and for the incident wave and its mirror partner on
-any sheet, the flux is taken from the sheet's slope instead (``S = ½|k × E|² ∇F``). Near a
-degeneracy, where the splitting does not resolve the pair's polarizations, the second wave of a side
-is built as the complement of the first (:func:`join_unresolved_pair`).
+precision (~eps / ray-cos), so a grazing ray on a quadratic sheet (uniaxial media), and the incident
+wave and its mirror partner on any sheet but a sphere, take the flux from the sheet's slope instead
+(``S = ½|k × E|² ∇F``). Near a degeneracy, where the splitting does not resolve the pair's
+polarizations, the second wave of a side is built as the complement of the first
+(:func:`join_unresolved_pair`).
 """
 from __future__ import annotations
 
@@ -25,6 +26,9 @@ SIDES = ("reflected", "transmitted")
 
 @dataclass
 class Wave:
+    """One outgoing wave, a slot of :class:`~.boundary.Solution`: its ``q``, fields and normal flux,
+    and the amplitudes and cross-term coefficients its power is made of (:func:`.powers.power`)."""
+
     side: str            # 'reflected' | 'transmitted'
     slot: str            # 'fast' | 'slow'  (isotropic: 's' | 'p' component)
     propagating: object  # Bool
@@ -52,6 +56,9 @@ class Wave:
 
 
 def make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None):
+    """The :class:`Wave` of sheet σ (−σ where ``flipped``) on ``side`` with normal component ``q``
+    (complex; ``prop``: where it propagates): its field, ψ on the frame (``u_ref``, N × ``u_ref``) and
+    its normal flux. ``vertex`` (uniaxial media): the sheet's (q_v, a_σ), for grazing rays' slope flux."""
     k_re = cm.madd(kt, N, q.re)
     k = (C(k_re[0], N[0] * q.im), C(k_re[1], N[1] * q.im), C(k_re[2], N[2] * q.im))
     E_r, D_r, resolved = mode_field_real(med, k_re, sigma, u_ref, flipped, with_info=True)
@@ -104,9 +111,8 @@ def make_wave(med, kt, N, sigma, side, u_ref, q, prop, flipped=None, vertex=None
 
 
 #: ray-cos below which a wave on a quadratic sheet takes its normal flux from the sheet's slope
-#: (2e-3 since the float64 solve is refined and evanescent terms are kept: above it the fields' own
-#: fluxes are the consistent ones; 1e-2 left 1.9e-12 in one of 4.2e6 aragonite -> calcite cases,
-#: 2e-3 keeps every pair <= 2.8e-13 over 2^20 cases)
+#: (with the float64 solve refined and the evanescent terms kept, the fields' own fluxes are the
+#: consistent ones above it; docs/local-model.md, step 5, compares bars)
 GRAZING_RAY_COS = 2e-3
 
 

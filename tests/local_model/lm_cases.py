@@ -53,7 +53,7 @@ def solve_np(P, n_inc, R_inc, n_trn, R_trn, s, mode=None, stokes=(1.0, 0.0, 0.0,
              checked=False, report=None):
     """Solve for arrays; returns (sol, powers[4, m] as NumPy, total as NumPy).
 
-    ``checked``: through ``interface.solve_checked`` (lanes failing the energy check re-solved in
+    ``checked``: through ``localmodel.solve_checked`` (lanes failing the energy check re-solved in
     float64); ``sol`` then carries ``valid`` and ``incident_ray`` only.
     """
     import drjit as dr

@@ -1,4 +1,5 @@
-"""The local model in float64 against closed forms (Born & Wolf ch. 1 and 15) and physics-facts values."""
+"""The local model in float64 against closed forms (Born & Wolf ch. 1 and 15) and the values they give
+for glass and calcite (calcite's indices: Ghosh 1999, data/materials/calcite.toml)."""
 from __future__ import annotations
 
 import math
@@ -6,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from lm_cases import (ARAGONITE, BIAXIAL, CALCITE_589, binormal_axes, f64, lanes, random_rotations,
-                      solve_np)
+from lm_cases import ARAGONITE, BIAXIAL, CALCITE_589, binormal_axes, f64, solve_np
 
 REL = 1e-12
 N_O, N_E = CALCITE_589[1], CALCITE_589[0]
@@ -49,7 +49,7 @@ def test_isotropic_fresnel(n1, n2):
 
 
 def test_glass_45_published_values():
-    # physics-facts.md: glass n = 1.5 from air at 45 deg: R_s = 0.092013, R_p = 0.008466
+    # Fresnel's equations (Born & Wolf §1.5): glass n = 1.5 from air at 45 deg: R_s = 0.092013, R_p = 0.008466
     th = np.radians([45.0])
     _, pw, _ = iso_case(1.0, 1.5, th, (1, 1, 0, 0))
     assert abs(pw[0, 0] + pw[1, 0] - 0.092013) < 5e-7
@@ -104,7 +104,7 @@ def test_total_internal_reflection_polarization():
 
 
 def test_brewster_angle():
-    # theta_B = arctan(n2/n1): no reflected p; s is reflected with R_s = 0.1479 for n = 1.5 (physics-facts)
+    # theta_B = arctan(n2/n1): no reflected p; s is reflected with R_s = 0.1479 for n = 1.5 (Born & Wolf §1.5)
     for n1, n2 in ((1.0, 1.5), (1.5, 1.0), (1.0, 1.6584)):
         th = np.array([math.atan(n2 / n1)])
         _, pw, _ = iso_case(n1, n2, th, (1, -1, 0, 0))
@@ -160,7 +160,8 @@ def test_uniaxial_o_wave_snell_and_e_wave_index():
 
 
 def test_calcite_walk_off_published():
-    # physics-facts: walk-off 6.232 deg at 589.3 nm for a wave normal at 45 deg to the optic axis
+    # walk-off 6.232 deg at 589.3 nm for a wave normal at 45 deg to the optic axis (tan ρ =
+    # (n_o² − n_e²) / (n_o² + n_e²) there, Born & Wolf ch. 15, with Ghosh 1999's indices)
     c = np.array([math.sin(math.radians(45)), 0, math.cos(math.radians(45))])
     R = _uniaxial_axes(c)[None]
     I = np.eye(3)[None]
@@ -180,12 +181,11 @@ def test_internal_conical_refraction_cone(n, chi_deg):
     tan χ = n_β² √((n_α⁻² − n_β⁻²)(n_β⁻² − n_γ⁻²)); linear input puts all power in one wave; the
     incident polarization angle moves the ray around the cone."""
     chi = math.atan(n[1] ** 2 * math.sqrt((n[0] ** -2 - n[1] ** -2) * (n[1] ** -2 - n[2] ** -2)))
-    assert abs(math.degrees(chi) - chi_deg) < 5e-3  # physics-facts.md
+    assert abs(math.degrees(chi) - chi_deg) < 5e-3  # the cone's apex to the digits quoted
     R = binormal_axes(n)
     m = 181
     psi = np.linspace(0, math.pi, m)
     e1 = np.stack([np.cos(psi), np.sin(psi), np.zeros(m)], 1)
-    s = np.tile([0, 0, -1.0], (m, 1))
     # use the protocol server's degenerate handling, which diagonalises the coherency
     import json
 

@@ -1,9 +1,9 @@
 """Energy conservation of the local model over many random cases, hard ones included.
 
-The issue's bar: lossless powers sum to 1 within 1e-12 (float64) and 1e-5 (float32) over >= 1e6
+The bar: lossless powers sum to 1 within 1e-12 (float64) and 1e-5 (float32) over >= 1e6
 random cases, near-degenerate ones included, with no NaN or Inf. CI runs 13 media pairs x 2^18
 float64 cases (3.4e6) plus the hard sets, every one at the bar. Float32 inside crystals meets its
-bar through interface.solve_checked (lanes failing the energy check are re-solved in float64); the
+bar through localmodel.solve_checked (lanes failing the energy check are re-solved in float64); the
 plain float32 kernel's level is bounded as a regression guard.
 """
 from __future__ import annotations
@@ -49,9 +49,9 @@ def test_energy_float64(name, a, b, mode):
     tot, valid, _ = run(f64(), a, b, mode, M, zlib.crc32(name.encode()))
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
-    # measured 2026-12-15 over 2^20..2^21 cases per pair (seeds off these): isotropic incidence <= 1.3e-15,
-    # anisotropic <= 2.8e-13 (aragonite -> calcite slow); the slow modes were the hard ones (cut-offs,
-    # grazing rays, an index-matched ordinary wave) up to 2.6e-11 and, at a conical point, 0.69
+    # measured over 2^20..2^21 cases per pair (seeds off these): isotropic incidence <= 1.3e-15,
+    # anisotropic <= 2.8e-13 (aragonite -> calcite slow); the slow modes are the hard ones (cut-offs,
+    # grazing rays, an index-matched ordinary wave, conical points)
     assert err.max() <= 1e-12, f"{name}: max |sum - 1| = {err.max():.3g}"
 
 
@@ -82,7 +82,7 @@ def test_energy_float32_anisotropic_incidence(name, a, b, mode):
     assert np.all(np.isfinite(tot))
     err = np.abs(tot - 1)[valid]
     assert err.max() <= 1e-5, f"{name}: max |sum - 1| = {err.max():.3g}"
-    # measured 2026-12-14: 0.01 % (fast modes) .. 1.7 % (aragonite -> calcite slow) re-solved
+    # measured: 0.01 % (fast modes) .. 1.7 % (aragonite -> calcite slow) re-solved
     assert 0 < rep["resolved_in_float64"] < 0.04 * m, rep
 
 
@@ -224,7 +224,7 @@ def test_grazing_incidence_inside_uniaxial(b):
         err = np.abs(tot - 1)[valid]
         # into calcite again (another orientation) the o-wave is index-matched: the transmitted o-wave
         # grazes too and every column of the boundary system is nearly parallel; measured <= 1.3e-13
-        # (it was 2.8e-9 with projected fields and a plain solve: see interface._psi, refine_steps)
+        # (projected fields and an unrefined solve leave 2.8e-9: see modes.wave_psi, Settings.refine_steps)
         assert err.max() <= 1e-12, f"mode {mode}: max |sum - 1| = {err.max():.3g}"
 
 

@@ -75,8 +75,8 @@ from elli.solver4x4 import Solver4x4  # noqa: E402
 EPS = 2.0 ** -52
 WAVELENGTH_NM = 589.3
 
-# physics-facts.md: calcite at 589.3 nm (n_o, n_e); aragonite n = 1.530, 1.680, 1.685;
-# the hypothetical biaxial crystal of the paper's tests, (1.3, 1.4, 1.5).
+# calcite at 589.3 nm (n_o, n_e; Ghosh 1999); aragonite n = 1.530, 1.680, 1.685 (Deer, Howie & Zussman);
+# the hypothetical biaxial crystal of the paper's tests, (1.3, 1.4, 1.5) (data/materials/ gives the sources).
 CALCITE = ("uniaxial", (1.65834, 1.48613))          # (n_o, n_e), e along crystal z
 BIAXIAL = ("biaxial", (1.3, 1.4, 1.5))              # n along crystal x, y, z
 ARAGONITE = ("biaxial", (1.530, 1.680, 1.685))
@@ -304,8 +304,8 @@ def test_reflection_matches_pyelli(n_ambient, substrate):
 
 def test_total_internal_reflection_both_evanescent():
     """Ambient n = 1.5 over the (1.3, 1.4, 1.5) crystal, only the lanes where both transmitted waves are
-    evanescent. (An xfail until the evanescent roots of biaxial media were polished on the sheet
-    function: from the Booker quartic alone they were ~200 ulp off and r missed by up to 1.1e-12.)"""
+    evanescent. (It needs the evanescent roots of biaxial media polished on the sheet function: from
+    the Booker quartic alone they are ~200 ulp off and r misses by up to 1.1e-12.)"""
     sub = BIAXIAL
     rng = np.random.default_rng(7)
     ang = rng.uniform(0, [360, 180, 360], size=(6000, 3))
@@ -318,22 +318,22 @@ def test_total_internal_reflection_both_evanescent():
     assert not failures, "\n".join(failures) + f"\nworst differences: {worst}"
 
 
-# Cases that failed grossly in earlier versions of the local model (both transmitted waves
-# evanescent, the complex Newton solve missing the Booker quartic's roots), ambient n = 1.5 over
-# the (1.3, 1.4, 1.5) crystal, normal z, incidence in the x-z plane:
+# Cases where complex Newton iteration can miss the Booker quartic's roots (both transmitted waves
+# evanescent; in brackets what a missed root gives), ambient n = 1.5 over the (1.3, 1.4, 1.5)
+# crystal, normal z, incidence in the x-z plane:
 TIR_REGRESSIONS = [
-    # before ef2c54f: n_alpha axis (1, 1, 0)/sqrt2, n_beta along the normal, n_gamma (1, -1, 0)/sqrt2;
-    # exact k_z = +-0.0926740 + 0.1745189i; the model returned q = 9e-14 - 0.734i and a real q ~ 0
-    # (Newton started on the symmetry line Re q = 0 stays there) and reflected R_s = 40.04.
+    # n_alpha axis (1, 1, 0)/sqrt2, n_beta along the normal, n_gamma (1, -1, 0)/sqrt2;
+    # exact k_z = +-0.0926740 + 0.1745189i; Newton started on the symmetry line Re q = 0 stays there
+    # (q = 9e-14 - 0.734i and a real q ~ 0: reflected R_s = 40.04).
     dict(euler=(45.0, 90.0, 0.0), theta=70.0),
-    # before 1e8bf29: axes n_alpha (0.556670, 0.663414, 0.5), n_beta (-0.321394, -0.383022, 0.866025),
-    # n_gamma (0.766044, -0.642788, 0); exact k_z = 0.1206481 + 0.6631736i and -0.0613103 + 0.4676825i;
-    # the model returned k_z = 0.1546 + 0.8219i and a real 0.1417 and reflected R_s = 0.123, R_p = 0.901.
+    # axes n_alpha (0.556670, 0.663414, 0.5), n_beta (-0.321394, -0.383022, 0.866025),
+    # n_gamma (0.766044, -0.642788, 0); exact k_z = 0.1206481 + 0.6631736i and -0.0613103 + 0.4676825i
+    # (k_z = 0.1546 + 0.8219i and a real 0.1417: reflected R_s = 0.123, R_p = 0.901).
     dict(euler=(50.0, 90.0, 30.0), theta=85.0),
-    # before 1e8bf29: off by 1.5e-4 in r (R_s by 3e-4)
+    # (off by 1.5e-4 in r, R_s by 3e-4)
     dict(euler=(44.5883, 93.3978, 25.4772), theta=80.0589),
-    dict(euler=(90.0, 130.0, 80.0), theta=70.0),     # R_s was 1.0095
-    dict(euler=(80.0, 80.0, 0.0), theta=85.0),       # R_p was 1.00018
+    dict(euler=(90.0, 130.0, 80.0), theta=70.0),     # (R_s 1.0095)
+    dict(euler=(80.0, 80.0, 0.0), theta=85.0),       # (R_p 1.00018)
 ]
 MINIMAL_TIR = TIR_REGRESSIONS[1]
 
