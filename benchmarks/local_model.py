@@ -226,16 +226,17 @@ def bench_pyelli_batched(case, inp, n_lanes):
 
 
 def _code_version() -> str:
-    """git HEAD and the hash of the local model's source (it may be uncommitted work)."""
+    """git HEAD and a hash of the local model's source, every module of the package in sorted order
+    (the run may be of uncommitted work)."""
     import hashlib
     import subprocess
+    from pathlib import Path
 
     from crystalbox.renderer import localmodel
 
-    from pathlib import Path
-
-    pkg = Path(localmodel.__file__).resolve().parent
-    src = b"".join(p.read_bytes() for p in sorted(pkg.glob("*.py")))
+    digest = hashlib.sha256()
+    for path in sorted(Path(localmodel.__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
         head = subprocess.run(["git", "-C", root, "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -246,7 +247,7 @@ def _code_version() -> str:
     except (OSError, subprocess.SubprocessError):
         head, dirty = "?", False
     return (f"git {head}{' + uncommitted changes to renderer/localmodel' if dirty else ''}, "
-            f"renderer/localmodel/*.py sha256 {hashlib.sha256(src).hexdigest()[:12]}")
+            f"renderer/localmodel sha256 {digest.hexdigest()[:12]}")
 
 
 def main(argv=None) -> int:
