@@ -66,6 +66,11 @@ def look_at(position, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return np.stack([r, np.cross(f, r), f])
 
 
+def field_of_view_deg(extent: float, focal: float) -> float:
+    """The full angle (degrees) a film of ``extent`` subtends at ``focal`` (same units)."""
+    return math.degrees(2 * math.atan(extent / (2 * focal)))
+
+
 def intrinsic_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """OpenCV's ``K``."""
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
@@ -177,21 +182,11 @@ class Camera:
         """The centre of projection (world, mm)."""
         return -self.R.T @ self.t if self.placed_at is None else self.placed_at
 
-    @property
-    def fx(self) -> float:
-        return float(self.K[0, 0])
-
-    @property
-    def fy(self) -> float:
-        return float(self.K[1, 1])
-
-    @property
-    def cx(self) -> float:
-        return float(self.K[0, 2])
-
-    @property
-    def cy(self) -> float:
-        return float(self.K[1, 2])
+    # K's four entries by name (OpenCV's pixel units; cx, cy with pixel centres on integers)
+    fx = property(lambda self: float(self.K[0, 0]))
+    fy = property(lambda self: float(self.K[1, 1]))
+    cx = property(lambda self: float(self.K[0, 2]))
+    cy = property(lambda self: float(self.K[1, 2]))
 
     @property
     def rvec(self) -> np.ndarray:
@@ -211,11 +206,11 @@ class Camera:
 
     @property
     def fov_x_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.width / (2 * self.fx)))
+        return field_of_view_deg(self.width, self.fx)
 
     @property
     def fov_y_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.height / (2 * self.fy)))
+        return field_of_view_deg(self.height, self.fy)
 
     def resized(self, width: int, height: int, *, square_pixels: bool = False) -> "Camera":
         """The same view on a film of ``width x height`` pixels: the principal point keeps

@@ -198,21 +198,9 @@ def xyz_to_linear_srgb(xyz) -> np.ndarray:
 
 
 def linear_srgb_to_xyz(rgb) -> np.ndarray:
-    """
-    Convert linear sRGB to CIE XYZ (D65, Y of the white = 1) with :data:`SRGB_TO_XYZ`.
+    """The inverse of :func:`xyz_to_linear_srgb`: linear sRGB (..., 3) to CIE XYZ (D65, Y of
+    the white = 1) with :data:`SRGB_TO_XYZ`.
 
-    Parameters
-    ----------
-    rgb
-        Linear sRGB, shape (..., 3).
-
-    Returns
-    -------
-    :class:`numpy.ndarray`
-        Tristimulus values, shape (..., 3).
-
-    Examples
-    --------
     >>> linear_srgb_to_xyz([1.0, 1.0, 1.0]).round(5).tolist()
     [0.95047, 1.0, 1.08883]
     """

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..camera import Camera as CameraModel, centred_intrinsics, intrinsic_matrix
+from ..camera import Camera as CameraModel, centred_intrinsics, field_of_view_deg, intrinsic_matrix
 from ..errors import UserError
 from ..optics import Material, Medium
 from .geometry import ConvexPolyhedron, TriangleMesh, box_polyhedron
@@ -441,11 +441,11 @@ class PinholeCamera(Camera):
 
     @property
     def fov_x_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.sw_mm / (2 * self.zn_mm)))
+        return field_of_view_deg(self.sw_mm, self.zn_mm)
 
     @property
     def fov_y_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.sh_mm / (2 * self.zn_mm)))
+        return field_of_view_deg(self.sh_mm, self.zn_mm)
 
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`): fx = zn M / sw, fy = zn N / sh, the
@@ -472,7 +472,7 @@ class ThinLensCamera(Camera):
         # the sensor sits at the image distance v = f s / (s - f) for focus distance s
         s, f = self.focus_distance_mm, self.focal_length_mm
         v = f * s / (s - f)
-        return math.degrees(2 * math.atan(self.sensor_mm[0] / (2 * v)))
+        return field_of_view_deg(self.sensor_mm[0], v)
 
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`): the sensor at the image distance, the
@@ -499,7 +499,7 @@ class OpenCVCamera(Camera):
 
     @property
     def fov_x_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.width_px / (2 * self.fx)))
+        return field_of_view_deg(self.width_px, self.fx)
 
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`), with its distortion."""
