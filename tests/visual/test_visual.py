@@ -1,4 +1,4 @@
-"""Visual tests (issue 6): the thin-plate model against closed forms, the measurements on known images."""
+"""Visual tests: the thin-plate model against closed forms, the measurements on known images."""
 from __future__ import annotations
 
 import math
