@@ -35,14 +35,12 @@ def test_matched_render_shows_each_cell_where_the_scene_puts_it(tmp_path):
     sc = loads_scene(demo_scene_text(), tmp_path / "scene.toml")
     pose = pose_from_scene(sc)
     k = 4  # a quarter of the demo camera's 1200 x 800
-    W, H = pose["width"] // k, pose["height"] // k
-    K = pose["K"].copy()
-    K[:2, :2] /= k
-    K[:2, 2] = (K[:2, 2] + 0.5) / k - 0.5
-    img, _ = render_matched(sc, K, pose["R"], pose["t"], W, H, spp=4)
-    labels, _ = region_labels(sc, K, pose["R"], pose["t"], W, H)
-    Xc = sc.texture.cell_centers_world() @ pose["R"].T + pose["t"]
-    px = Xc @ K.T
+    W, H = pose.width // k, pose.height // k
+    cam = pose.scaled(1 / k, W, H)
+    img, _ = render_matched(sc, cam, spp=4)
+    labels, _ = region_labels(sc, cam)
+    Xc = sc.texture.cell_centers_world() @ cam.R.T + cam.t
+    px = Xc @ cam.K.T
     x = np.round(px[..., 0] / px[..., 2]).astype(int)
     y = np.round(px[..., 1] / px[..., 2]).astype(int)
     inside = (x >= 1) & (x < W - 1) & (y >= 1) & (y < H - 1)
