@@ -132,8 +132,8 @@ def summary(scene) -> dict:
     out["lamps"] = [f"{l.name}: {l.kind}, {l.spectrum}, {l.polarization}" for l in scene.lamps]
     cam = scene.camera
     desc = f"{cam.kind} {cam.width_px} x {cam.height_px}"
-    if hasattr(cam, "fov_x_deg"):
-        desc += f", horizontal fov {cam.fov_x_deg:.2f} deg"
+    if hasattr(cam, "to_camera"):
+        desc += f", horizontal fov {cam.to_camera().fov_x_deg:.2f} deg"
     if getattr(cam, "pose", None) is not None:
         desc += f", at {f(cam.pose.origin)} looking along {f(cam.pose.forward)}"
     if cam.kind == "conoscope":

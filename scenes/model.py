@@ -439,14 +439,6 @@ class PinholeCamera(Camera):
     aperture_mm: float = 0.0
     pose: CameraPose | None = None
 
-    @property
-    def fov_x_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.sw_mm / (2 * self.zn_mm)))
-
-    @property
-    def fov_y_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.sh_mm / (2 * self.zn_mm)))
-
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`): fx = zn M / sw, fy = zn N / sh, the
         principal point at the image centre, the hole of radius R / 2."""
@@ -467,16 +459,10 @@ class ThinLensCamera(Camera):
     focus_distance_mm: float = 0.0
     pose: CameraPose | None = None
 
-    @property
-    def fov_x_deg(self) -> float:
-        # the sensor sits at the image distance v = f s / (s - f) for focus distance s
-        s, f = self.focus_distance_mm, self.focal_length_mm
-        v = f * s / (s - f)
-        return math.degrees(2 * math.atan(self.sensor_mm[0] / (2 * v)))
-
     def to_camera(self) -> CameraModel:
-        """The camera (:mod:`crystalbox.camera`): the sensor at the image distance, the
-        principal point at the image centre, the lens of radius f / 2N focused at s."""
+        """The camera (:mod:`crystalbox.camera`): the sensor at the image distance
+        ``v = f s / (s - f)`` for focus distance s, the principal point at the image centre,
+        the lens of radius f / 2N focused at s."""
         s, f = self.focus_distance_mm, self.focal_length_mm
         v = f * s / (s - f)
         fx = v * self.width_px / self.sensor_mm[0]
@@ -496,10 +482,6 @@ class OpenCVCamera(Camera):
     cy: float = 0.0
     distortion: tuple[float, ...] = ()
     pose: CameraPose | None = None
-
-    @property
-    def fov_x_deg(self) -> float:
-        return math.degrees(2 * math.atan(self.width_px / (2 * self.fx)))
 
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`), with its distortion."""
