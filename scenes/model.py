@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..camera import Camera as CameraModel, centred_intrinsics, field_of_view_deg, intrinsic_matrix
+from ..camera import Camera as CameraModel, centred_intrinsics, intrinsic_matrix
 from ..errors import UserError
 from ..optics import Material, Medium
 from .geometry import ConvexPolyhedron, TriangleMesh, box_polyhedron
@@ -439,14 +439,6 @@ class PinholeCamera(Camera):
     aperture_mm: float = 0.0
     pose: CameraPose | None = None
 
-    @property
-    def fov_x_deg(self) -> float:
-        return field_of_view_deg(self.sw_mm, self.zn_mm)
-
-    @property
-    def fov_y_deg(self) -> float:
-        return field_of_view_deg(self.sh_mm, self.zn_mm)
-
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`): fx = zn M / sw, fy = zn N / sh, the
         principal point at the image centre, the hole of radius R / 2."""
@@ -467,16 +459,10 @@ class ThinLensCamera(Camera):
     focus_distance_mm: float = 0.0
     pose: CameraPose | None = None
 
-    @property
-    def fov_x_deg(self) -> float:
-        # the sensor sits at the image distance v = f s / (s - f) for focus distance s
-        s, f = self.focus_distance_mm, self.focal_length_mm
-        v = f * s / (s - f)
-        return field_of_view_deg(self.sensor_mm[0], v)
-
     def to_camera(self) -> CameraModel:
-        """The camera (:mod:`crystalbox.camera`): the sensor at the image distance, the
-        principal point at the image centre, the lens of radius f / 2N focused at s."""
+        """The camera (:mod:`crystalbox.camera`): the sensor at the image distance
+        ``v = f s / (s - f)`` for focus distance s, the principal point at the image centre,
+        the lens of radius f / 2N focused at s."""
         s, f = self.focus_distance_mm, self.focal_length_mm
         v = f * s / (s - f)
         fx = v * self.width_px / self.sensor_mm[0]
@@ -496,10 +482,6 @@ class OpenCVCamera(Camera):
     cy: float = 0.0
     distortion: tuple[float, ...] = ()
     pose: CameraPose | None = None
-
-    @property
-    def fov_x_deg(self) -> float:
-        return field_of_view_deg(self.width_px, self.fx)
 
     def to_camera(self) -> CameraModel:
         """The camera (:mod:`crystalbox.camera`), with its distortion."""
