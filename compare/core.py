@@ -86,9 +86,15 @@ def load_calibration(cal_dir: Path) -> dict:
     if not wpath.is_file():
         raise UserError("the white-sheet photo the calibration used is not there (the flat "
                         "field is made from it)", file=str(wpath))
+    from ..calibrate.photo import DECODES
+
+    decode = cal.get("settings", {}).get("decode", "superpixel")
+    if decode not in DECODES:
+        raise UserError(f"unknown decode {decode!r} (expected one of {', '.join(DECODES)}): "
+                        "calibrate again with this version", file=str(cal_dir / "calibration.json"),
+                        field="settings.decode")
     return {"T": T, "white_path": wpath, "white_sha256": white.get("sha256"),
-            "decode": cal.get("settings", {}).get("decode", "superpixel"), "dir": str(cal_dir),
-            "record": cal}
+            "decode": decode, "dir": str(cal_dir), "record": cal}
 
 
 def photo_to_linear_srgb(photo_path, cal: dict):
