@@ -27,13 +27,20 @@ def data_path(*parts: str) -> Path:
     return data_dir().joinpath(*parts)
 
 
-def sha256_file(path) -> str:
-    """SHA-256 (hex) of a file's bytes: how outputs name the inputs they were made from."""
+def sha256_files(*paths) -> str:
+    """SHA-256 (hex) of the files' bytes, one after another: how outputs name the inputs (or the
+    source code) they were made from."""
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
+    for path in paths:
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
     return h.hexdigest()
+
+
+def sha256_file(path) -> str:
+    """SHA-256 (hex) of one file's bytes."""
+    return sha256_files(path)
 
 
 @contextmanager

@@ -10,7 +10,6 @@ their images, measurements and verdicts to DIR (report.json, report.html, PNGs).
 from __future__ import annotations
 
 import fnmatch
-import hashlib
 import json
 import math
 import os
@@ -95,13 +94,12 @@ def format_table(results, *, quiet=False) -> str:
 
 def _suite_hash() -> str:
     """Hash of the suite's own source: the 'input' that fixes every request and expected value."""
-    h = hashlib.sha256()
+    from ..paths import sha256_files
+
     here = Path(__file__).resolve().parent
     paths = sorted((here / "numerical").glob("*.py")) + [here / n for n in ("closed_forms.py", "batch.py",
                                                                              "protocol.py")]
-    for path in paths:
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return sha256_files(*paths)[:16]
 
 
 def run_verify(args) -> int:

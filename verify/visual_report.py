@@ -67,20 +67,17 @@ def write_report(results, out_dir: Path, *, size: str, elapsed: float) -> dict:
     n_fail = sum(r.verdict == "FAIL" for r in results)
     n_blk = sum(r.verdict == "blocked" for r in results)
     src = Path(__file__).resolve().parent
-    import hashlib
-
     from .. import colour
+    from ..paths import sha256_files
 
-    h = hashlib.sha256()
-    for path in (src / "visual.py", src / "visual_measure.py", src / "../renderer/thinplate.py",
-                 Path(colour.__file__)):
-        h.update(path.read_bytes())
+    suite_sha = sha256_files(src / "visual.py", src / "visual_measure.py",
+                             src / "../renderer/thinplate.py", Path(colour.__file__))
     from ..scenes.loader import load_scene
 
     scenes = {n: load_scene(n).sha256 for n in (
         "conoscopy_calcite", "conoscopy_biaxial", "conoscopy_biaxial_30", "conoscopy_calcite_tilted",
         "conoscopy_calcite_tilted_30", "conical_refraction", "conical_refraction_30")}
-    doc = {"crystalbox_version": __version__, "suite_sha256": h.hexdigest()[:16], "scenes_sha256": scenes,
+    doc = {"crystalbox_version": __version__, "suite_sha256": suite_sha[:16], "scenes_sha256": scenes,
            "size": size, "python": platform.python_version(), "elapsed_s": round(elapsed, 2),
            "passed": n_fail == 0, "complete": n_blk == 0,
            "summary": f"{n_pass} pass, {n_fail} fail, {n_blk} blocked",
