@@ -175,7 +175,7 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         from ..renderer.tracer import TraceSettings
         from ..renderer.world import RenderScene, from_scene
         from . import spectra
-        from .simulate import MAT_BLACK, system_sensitivity
+        from .simulate import MAT_BLACK, material_responses, system_sensitivity
 
         t_start = time.perf_counter()
         cam = ctx["camera"]
@@ -186,12 +186,9 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         lamp = ctx["paper_radiance"] / np.maximum(
             spectra.paper_reflectance(settings.paper_whiteness, settings.paper_brightener), 1e-9)
         # channel signal of each material: int S_k * (radiance spectrum)
-        resp = np.concatenate([
-            np.zeros((1, 3)),
-            spectra.integrate(ctx["black_radiance"], sens)[None],
-            spectra.integrate(ctx["paper_radiance"], sens)[None],
-            spectra.integrate(ctx["border_radiance"], sens)[None],
-            spectra.integrate(ctx["cell_radiance"].reshape(-1, wl.size), sens)])
+        resp = material_responses({k: ctx[f"{k}_radiance"] for k in
+                                   ("black", "paper", "border")} | {
+                                   "cells": ctx["cell_radiance"]}, sens)
         lam_k = channel_wavelengths(sens, lamp, wl)
 
         rs0 = from_scene(sc, px_per_mm=px_per_mm)

@@ -181,7 +181,11 @@ class PhotoSettings:
 # ==================================================================================
 # optics of the plane: ray casting into the box
 # ==================================================================================
-MAT_NONE, MAT_BLACK, MAT_PAPER, MAT_BORDER, MAT_CELL0 = 0, 1, 2, 3, 4
+MAT_NONE, MAT_BLACK, MAT_PAPER, MAT_BORDER = 0, 1, 2, 3
+#: the world around the box and the walls' cut tops (materials of their own, so that their
+#: colour never mixes into the texture's truth)
+MAT_TABLE, MAT_ROOM, MAT_LAMP, MAT_WALL_TOP = 4, 5, 6, 7
+MAT_CELL0 = 8
 
 
 def _lamp_irradiance(points, normals, lamp, beam_deg):
@@ -200,7 +204,8 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
     """Material id and lamp irradiance for every sub-pixel sample.
 
     Returns ``(material (H, W, s²) int32, irradiance (H, W, s²) float, uv (H, W, s², 2))``;
-    ``material``: 0 nothing, 1 black, 2 paper, 3 border, 4 + r*cols + c cell (r, c).
+    ``material``: 0 nothing, 1 black, 2 paper, 3 border, 4 table, 5 room wall, 6 lamp,
+    7 wall top, 8 + r*cols + c cell (r, c).
     """
     H, W, s = camera.height, camera.width, supersample
     off = (np.arange(s) + 0.5) / s - 0.5
@@ -314,6 +319,23 @@ def fitted_color_matrices(st: PhotoSettings) -> list[tuple[int, np.ndarray]]:
     return out
 
 
+def material_responses(radiance: dict, sens: np.ndarray) -> np.ndarray:
+    """Camera signal ``∫ radiance S_k dλ`` of every material id, one row each (MAT_*).
+
+    ``radiance``: spectra (n_wl,) of ``black``, ``paper``, ``border`` and (rows, cols, n_wl)
+    ``cells``; a material the dict lacks (table, room, lamp, wall tops) responds zero."""
+    n_wl = sens.shape[0]
+    rows = [np.zeros(3)]
+    for mat, name in ((MAT_BLACK, "black"), (MAT_PAPER, "paper"), (MAT_BORDER, "border"),
+                      (MAT_TABLE, "table"), (MAT_ROOM, "room"), (MAT_LAMP, "lamp"),
+                      (MAT_WALL_TOP, "wall_top")):
+        assert len(rows) == mat
+        r = radiance.get(name)
+        rows.append(np.zeros(3) if r is None else spectra.integrate(np.asarray(r), sens))
+    cells = np.asarray(radiance["cells"]).reshape(-1, n_wl)
+    return np.concatenate([np.stack(rows), spectra.integrate(cells, sens)])
+
+
 def _optics_and_sensor(signal: np.ndarray, st: PhotoSettings, camera: Camera, gain_dn: float,
                        rng, noise: bool) -> np.ndarray:
     """Blur, vignetting, Bayer sampling, noise, black level, quantisation -> uint16 mosaic."""
@@ -379,13 +401,7 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
                                 st.lamp_beam_deg) / e_centre
 
     # camera response per material: ∫ lamp ρ S dλ (one row per material id)
-    resp = np.concatenate([
-        np.zeros((1, 3)),
-        spectra.integrate(lamp_spd * refl["black"], sens)[None],
-        spectra.integrate(lamp_spd * refl["paper"], sens)[None],
-        spectra.integrate(lamp_spd * refl["border"], sens)[None],
-        spectra.integrate(lamp_spd * refl["cells"].reshape(-1, refl["cells"].shape[-1]), sens),
-    ])
+    resp = material_responses({k: lamp_spd * v for k, v in refl.items()}, sens)
     paper_resp = resp[MAT_PAPER]
     gain_dn = st.exposure * (st.white_level - st.black_level) / paper_resp.max()
 

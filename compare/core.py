@@ -99,7 +99,7 @@ def load_calibration(cal_dir: Path) -> dict:
 
 def photo_to_linear_srgb(photo_path, cal: dict):
     """(linear sRGB (H, W, 3), valid mask, Photo) of a photo (step 1)."""
-    from ..calibrate.core import analyse_white
+    from ..calibrate.white import analyse_white
     from ..calibrate.photo import read_linear
 
     img = read_linear(photo_path, decode=cal["decode"], what="photo")
