@@ -1,6 +1,8 @@
 """CLI verbs of the calibrate room: ``simulate-photo`` and ``calibrate``."""
 from __future__ import annotations
 
+import sys
+
 
 def _simulate(args) -> int:
     from ..errors import UserError
@@ -60,7 +62,13 @@ def _calibrate(args) -> int:
     out = write_calibration(res, args.output, px_per_mm=args.px_per_mm, force=args.force)
     wb = res["white_balance"]["neutral_camera_rgb"]
     spread = res["cells"]["stderr"].max()
-    print(f"white balance (camera neutral, G = 1): R {wb[0]:.4f} B {wb[2]:.4f}")
+    wbr = res["white_balance"]
+    shot = wbr["as_shot_neutral"]
+    print(f"white balance (camera neutral, G = 1): R {wb[0]:.4f} B {wb[2]:.4f} from the sheet "
+          f"({100 * wbr['sheet_fraction_of_frame']:.0f} % of the frame)"
+          + ("" if shot is None else f"; the DNG's AsShotNeutral: R {shot[0]:.4f} B {shot[2]:.4f}"))
+    for w in res["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     print(f"{res['layout'].rows} x {res['layout'].cols} cells measured "
           f"({res['detection']['px_per_cell']:.1f} px per cell, largest standard error "
           f"{spread:.4f}); colour matrix: {res['camera_to_xyz']['source']}")

@@ -46,7 +46,7 @@ from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
 from .photo import read_linear
-from .white import analyse_white
+from .white import find_sheet, texture_mask, white_flat
 
 
 # ----------------------------------------------------------------------------------
@@ -76,6 +76,20 @@ class PlaneMapping:
         u, v = self.corrected(np.asarray(u, float), np.asarray(v, float))
         p = np.stack([u, v, np.ones_like(u)], -1) @ self.H.T
         return p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+
+
+def texture_outline_px(mapping: PlaneMapping, layout: TextureLayout, n: int = 64
+                       ) -> np.ndarray:
+    """(4 n, 2) image points along the texture's outer edge, through ``mapping``."""
+    t = np.arange(n) / n
+    w, h = layout.width_mm, layout.height_mm
+    u = np.concatenate([t * w, np.full(n, w), (1 - t) * w, np.zeros(n)])
+    v = np.concatenate([np.zeros(n), t * h, np.full(n, h), (1 - t) * h])
+    return np.stack(mapping(u, v), -1)
+
+
+def _list(x):
+    return None if x is None else np.asarray(x).tolist()
 
 
 def sample_image(img: np.ndarray, x, y) -> np.ndarray:
@@ -342,15 +356,17 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         raise UserError(f"the white sheet ({white.rgb.shape[1]}x{white.rgb.shape[0]}) and the "
                         f"bare texture ({bare.rgb.shape[1]}x{bare.rgb.shape[0]}) differ in size; "
                         "take both with the same camera and settings", file=str(bare_path))
-    wa = analyse_white(white)
-    flat = wa["flat"]
-    valid = wa["valid"]
+    wf = white_flat(white)
+    flat = wf["flat"]
     with np.errstate(divide="ignore", invalid="ignore"):
-        N = np.where(valid[..., None], bare.rgb / flat, np.nan)
-    N = N / 1.0
+        N = np.where(wf["valid"][..., None], bare.rgb / flat, np.nan)
     Nf = np.nan_to_num(N, nan=0.0).astype(np.float32)
+    mapping, diag = locate_texture(Nf, wf["valid"], layout, where=str(bare_path))
+    # the sheet, found around the texture's outline; only it is balanced and measured
+    wa = find_sheet(white, wf, texture_mask(flat.shape[:2], texture_outline_px(mapping, layout)))
+    valid = wa["valid"]
+    N = np.where(valid[..., None], N, np.nan)
     bare_clip = bare.clipped & valid
-    mapping, diag = locate_texture(Nf, valid, layout, where=str(bare_path))
     # pixels per cell, for the sampling density
     cx, cy = mapping(*layout.cell_centers_mm()[layout.rows // 2, layout.cols // 2])
     ex, ey = mapping(*(layout.cell_centers_mm()[layout.rows // 2, layout.cols // 2]
@@ -392,8 +408,17 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
                      "flat_field_sigma_px": 5.0},
         "white_balance": {"neutral_camera_rgb": neutral.tolist(),
                           "multipliers": (1.0 / neutral).tolist(),
+                          "source": "the white sheet inside the texture's outline",
+                          "neutral_sheet_margin": _list(wa["neutral_margin"]),
+                          "as_shot_neutral": _list(wa["as_shot_neutral"]),
+                          "as_shot_relative_difference": wa["as_shot_relative_difference"],
+                          "sheet_fraction_of_frame": wa["sheet_fraction_of_frame"],
+                          "lit_not_sheet_fraction_of_frame":
+                              wa["lit_not_sheet_fraction_of_frame"],
+                          "texture_on_sheet_fraction": wa["texture_on_sheet_fraction"],
                           "sheet_level": wa["sheet_level"],
                           "clipped_fraction": wa["clipped_fraction"]},
+        "warnings": list(wa["warnings"]),
         "camera_to_xyz": {"matrix_balanced_camera_rgb_to_xyz_d65": T.tolist(),
                           "color_matrix_xyz_to_camera": np.asarray(cm).tolist(),
                           "source": matrix_source},
@@ -463,7 +488,7 @@ def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: b
         (tmp / "camera_to_xyz.json").write_text(json.dumps(meta | result["camera_to_xyz"], indent=1))
         (tmp / "calibration.json").write_text(json.dumps(meta | {
             "white_balance": result["white_balance"], "camera_to_xyz": result["camera_to_xyz"],
-            "detection": result["detection"],
+            "detection": result["detection"], "warnings": result.get("warnings", []),
             "outputs": ["texture.exr", "cells.json", "white_balance.json", "camera_to_xyz.json",
                         "scene.toml"]}, indent=1))
         raw = result.get("raw_scene")

@@ -99,7 +99,7 @@ def load_calibration(cal_dir: Path) -> dict:
 
 def photo_to_linear_srgb(photo_path, cal: dict):
     """(linear sRGB (H, W, 3), valid mask, Photo) of a photo (step 1)."""
-    from ..calibrate.white import analyse_white
+    from ..calibrate.white import white_flat
     from ..calibrate.photo import read_linear
 
     img = read_linear(photo_path, decode=cal["decode"], what="photo")
@@ -107,7 +107,7 @@ def photo_to_linear_srgb(photo_path, cal: dict):
     if white.rgb.shape != img.rgb.shape:
         raise UserError("the photo and the calibration's white sheet differ in size",
                         file=str(photo_path))
-    wa = analyse_white(white)
+    wa = white_flat(white)
     with np.errstate(divide="ignore", invalid="ignore"):
         bal = np.where(wa["valid"][..., None], img.rgb / wa["flat"], 0.0)
     rgb = xyz_to_linear_srgb(bal @ cal["T"].T)
