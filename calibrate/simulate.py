@@ -119,10 +119,20 @@ class PhotoSettings:
     focal_jitter: float = 0.01
     principal_jitter_px: float = 4.0
     supersample: int = 3
+    # the world around the box (module doc, "The world around the box")
+    surroundings: str = "none"        # "none": a dark void; "room": a table and a room wall
+    room_light: float = 0.8           # ambient irradiance of the room's other lights ("room")
+    room_wall_mm: float = 350.0       # the room wall's distance behind the box's back wall
+    lamp_offset_mm: tuple = (0.0, 0.0, 0.0)  # moves the lamp from its scene/default place
+    lamp_radius_mm: float = 0.0       # > 0: the lamp is a visible bulb of this radius
+    lamp_radiance: float = 300.0      # the bulb's radiance / the white sheet's at the centre
+    paper_tint: float = 0.0           # paper reflectance falls by this much from 700 to 400 nm
+    focal_scale: float = 1.0          # the photo's lens: this times the scene camera's focal
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["distortion"] = list(self.distortion)
+        d["lamp_offset_mm"] = list(self.lamp_offset_mm)
         return d
 
     @classmethod
@@ -154,6 +164,8 @@ class PhotoSettings:
             except ValueError:
                 raise UserError(f"cannot read {text!r} as {type(default).__name__}",
                                 field=name) from None
+        preset = PRESETS.get(("surroundings", kw.get("surroundings")), {})
+        kw = {**{k: v for k, v in preset.items() if k not in overrides}, **kw}
         return replace(self, **kw)
 
     def validate(self) -> None:
@@ -176,6 +188,31 @@ class PhotoSettings:
                             field="width")
         if self.supersample < 1:
             raise UserError("expected supersample >= 1", field="supersample")
+        if self.surroundings not in SURROUNDINGS:
+            raise UserError(f"unknown surroundings {self.surroundings!r}; expected one of "
+                            f"{list(SURROUNDINGS)}", field="surroundings")
+        for name in ("room_light", "paper_tint"):
+            v = getattr(self, name)
+            if not (0 <= v <= (10.0 if name == "room_light" else 0.5)):
+                raise UserError(f"expected 0 <= {name} <= "
+                                f"{10 if name == 'room_light' else 0.5}, got {v}", field=name)
+        for name in ("room_wall_mm", "lamp_radiance", "focal_scale"):
+            if not getattr(self, name) > 0:
+                raise UserError(f"expected {name} > 0, got {getattr(self, name)}", field=name)
+        if not self.lamp_radius_mm >= 0:
+            raise UserError(f"expected lamp_radius_mm >= 0 (0: no visible bulb), got "
+                            f"{self.lamp_radius_mm}", field="lamp_radius_mm")
+        if len(self.lamp_offset_mm) != 3:
+            raise UserError(f"expected three numbers dx,dy,dz (mm), got {self.lamp_offset_mm}",
+                            field="lamp_offset_mm")
+
+
+#: the values of ``surroundings``
+SURROUNDINGS = ("none", "room")
+#: settings that come with a value of another when that value is asked for by name
+#: (:meth:`PhotoSettings.with_overrides`, the CLI's ``--set``) and they are not given too:
+#: the scene cameras frame the texture, so the room needs a wider lens to be seen at all
+PRESETS = {("surroundings", "room"): {"focal_scale": 0.4, "lamp_radius_mm": 15.0}}
 
 
 # ==================================================================================
@@ -199,13 +236,117 @@ def _lamp_irradiance(points, normals, lamp, beam_deg):
     return beam * cos_inc / dist ** 2
 
 
+def _centre_irradiance(scene: PhotoScene, lamp, beam_deg) -> float:
+    """The lamp's irradiance on the floor at the texture centre (the unit of the signal)."""
+    return float(_lamp_irradiance(scene.texture_center_world[None], np.array([[0, 0, 1.0]]),
+                                  lamp, beam_deg)[0])
+
+
+def _world_shown(world) -> bool:
+    """Whether anything beyond the box (room, visible lamp) is to be ray-cast."""
+    return world is not None and (world.surroundings != "none" or world.lamp_radius_mm > 0)
+
+
+def _box_faces(scene: PhotoScene):
+    """The walls' rectangles: ``(name, axis, position, inner normal)`` each."""
+    X0, Y0, _ = scene.box_min
+    X, Y, _ = np.asarray(scene.box_mm) + np.asarray(scene.box_min)
+    table = {"left": (0, X0, (1, 0, 0)), "right": (0, X, (-1, 0, 0)),
+             "back": (1, Y, (0, -1, 0)), "front": (1, Y0, (0, 1, 0))}
+    return [(w,) + table[w] for w in scene.walls]
+
+
+def _world_hits(scene: PhotoScene, origin, d, best_t, normal, lamp, world) -> np.ndarray:
+    """Intersect the rays with what lies beyond the box: the walls' outer faces (the same
+    black card, seen from outside), the table (the plane z = 0 beyond the box's footprint,
+    up to the room wall), the room wall (the plane ``room_wall_mm`` behind the back wall,
+    facing -y, from the table up) and the lamp's bulb (a sphere of ``lamp_radius_mm``).
+
+    Updates ``best_t`` and ``normal`` in place where a ray meets one of them first; returns
+    its material id there (0 elsewhere)."""
+    lo = np.asarray(scene.box_min, float)
+    hi = lo + np.asarray(scene.box_mm, float)
+    wmat = np.zeros(best_t.shape, np.int32)
+
+    def take(t, ok, n, m):
+        hit = ok & (t > 0) & (t < best_t)
+        best_t[hit] = t[hit]
+        normal[hit] = n
+        wmat[hit] = m
+
+    def plane_t(axis, pos):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (pos - origin[axis]) / d[..., axis]
+
+    for _, axis, pos, n_in in _box_faces(scene):
+        t = plane_t(axis, pos)
+        P = origin + t[..., None] * d
+        ok = (d @ np.asarray(n_in, float)) > 0   # arriving from outside
+        for k in range(3):
+            if k != axis:
+                ok &= (P[..., k] >= lo[k] - 1e-9) & (P[..., k] <= hi[k] + 1e-9)
+        take(t, ok, -np.asarray(n_in, float), MAT_BLACK)
+    y_room = hi[1] + world.room_wall_mm
+    if world.surroundings == "room":
+        t = plane_t(2, 0.0)
+        P = origin + t[..., None] * d
+        beyond = ~((P[..., 0] >= lo[0]) & (P[..., 0] <= hi[0])
+                   & (P[..., 1] >= lo[1]) & (P[..., 1] <= hi[1]))
+        take(t, (d[..., 2] < 0) & beyond & (P[..., 1] <= y_room), (0.0, 0.0, 1.0), MAT_TABLE)
+        t = plane_t(1, y_room)
+        P = origin + t[..., None] * d
+        take(t, (d[..., 1] > 0) & (P[..., 2] >= 0), (0.0, -1.0, 0.0), MAT_ROOM)
+    if world.lamp_radius_mm > 0:
+        # ray-sphere: |o + t d - c|² = r², d a unit vector
+        oc = origin - lamp
+        b = d @ oc
+        disc = b * b - (oc @ oc - world.lamp_radius_mm ** 2)
+        with np.errstate(invalid="ignore"):
+            t = -b - np.sqrt(disc)
+        take(t, disc > 0, (0.0, 0.0, -1.0), MAT_LAMP)
+    return wmat
+
+
+def _world_light(scene: PhotoScene, P, irr, mat, wmat, lamp, e_centre, world):
+    """Materials and irradiance of the samples with the world around the box: the walls'
+    shadows on what lies beyond the box (the lamp hangs over the box, so nothing inside it
+    is shadowed by them), the room's ambient light on every lit surface (``room_light``
+    times the lamp's at the texture centre) and the bulb's radiance in the same unit."""
+    mat = np.where(wmat > 0, wmat, mat)
+    outside = (wmat == MAT_TABLE) | (wmat == MAT_ROOM)
+    if outside.any():
+        Q = P[outside]
+        seg = lamp - Q
+        lit = np.ones(len(Q), bool)
+        lo = np.asarray(scene.box_min, float)
+        hi = lo + np.asarray(scene.box_mm, float)
+        for _, axis, pos, _n in _box_faces(scene):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = (pos - Q[:, axis]) / seg[:, axis]
+            C = Q + s[:, None] * seg
+            cross = (s > 0) & (s < 1)
+            for k in range(3):
+                if k != axis:
+                    cross &= (C[:, k] >= lo[k]) & (C[:, k] <= hi[k])
+            lit &= ~cross
+        irr = irr.copy()
+        irr[outside] *= lit
+    if world.surroundings == "room":
+        irr = np.where(mat != MAT_NONE, irr + world.room_light * e_centre, irr)
+    return mat, np.where(mat == MAT_LAMP, world.lamp_radiance * e_centre, irr)
+
+
 def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
-              lamp: np.ndarray, beam_deg: float):
-    """Material id and lamp irradiance for every sub-pixel sample.
+              lamp: np.ndarray, beam_deg: float, world: "PhotoSettings | None" = None):
+    """Material id and irradiance for every sub-pixel sample.
 
     Returns ``(material (H, W, s²) int32, irradiance (H, W, s²) float, uv (H, W, s², 2))``;
     ``material``: 0 nothing, 1 black, 2 paper, 3 border, 4 table, 5 room wall, 6 lamp,
-    7 wall top, 8 + r*cols + c cell (r, c).
+    7 wall top, 8 + r*cols + c cell (r, c). ``irradiance``: the lamp's (plus the room's
+    ambient light; for the lamp's bulb its radiance, in units of the lamp's irradiance
+    at the texture centre). ``world``: the settings of the world around the box
+    (``surroundings``, ``room_light``, ``room_wall_mm``, ``lamp_radius_mm``,
+    ``lamp_radiance``); None: the box alone, in the dark.
     """
     H, W, s = camera.height, camera.width, supersample
     off = (np.arange(s) + 0.5) / s - 0.5
@@ -239,10 +380,16 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
         best_t = np.where(hit, t, best_t)
         normal[hit] = n
         is_floor = np.where(hit, name == "floor", is_floor)
+    if _world_shown(world):
+        wmat = _world_hits(scene, origin, d, best_t, normal, lamp, world)
+        is_floor &= wmat == 0
     any_hit = np.isfinite(best_t)
     P = origin + np.where(any_hit, best_t, 0.0)[..., None] * d
     irr = np.where(any_hit, _lamp_irradiance(P, normal, lamp, beam_deg), 0.0)
     mat = np.where(any_hit, MAT_BLACK, MAT_NONE).astype(np.int32)
+    if _world_shown(world):
+        mat, irr = _world_light(scene, P, irr, mat, wmat, lamp,
+                                _centre_irradiance(scene, lamp, beam_deg), world)
     uv = scene.world_to_texture(P)
     L = scene.layout
     cu, cv = L.width_mm / 2, L.height_mm / 2
@@ -279,14 +426,14 @@ def _perturbed_camera(nominal: Camera, st: PhotoSettings, rng) -> Camera:
 
 def system_sensitivity(st: PhotoSettings) -> np.ndarray:
     """Camera sensitivities times the lens transmittance (slightly yellow), (n_wl, 3)."""
-    lam = spectra.WAVELENGTHS
-    lens = 1.0 - st.lens_yellowing * (700.0 - np.clip(lam, 400, 700)) / 300.0
+    lens = spectra.blue_falloff(st.lens_yellowing)
     return spectra.camera_sensitivities(st.camera_model) * lens[:, None]
 
 
 def reflectances(scene: PhotoScene, st: PhotoSettings) -> dict:
-    """Spectral reflectances (n_wl,) of paper, border, black and (rows, cols, n_wl) cells."""
-    paper = spectra.paper_reflectance(st.paper_whiteness, st.paper_brightener)
+    """Spectral reflectances (n_wl,) of paper, border, black, the table and the room wall,
+    and (rows, cols, n_wl) cells."""
+    paper = spectra.paper_reflectance(st.paper_whiteness, st.paper_brightener, st.paper_tint)
     L = scene.layout
     kw = dict(paper=paper, gcr=st.ink_gcr, dot_gain=st.ink_dot_gain)
     return {
@@ -294,6 +441,8 @@ def reflectances(scene: PhotoScene, st: PhotoSettings) -> dict:
         "border": spectra.print_reflectance(np.asarray(L.border_rgb), **kw),
         "cells": spectra.print_reflectance(L.colors, **kw),
         "black": np.full_like(paper, st.black_reflectance),
+        "table": spectra.wood_reflectance(),
+        "room": spectra.wall_paint_reflectance(),
     }
 
 
@@ -382,6 +531,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     rng = np.random.default_rng(seed)
     nominal = scene.camera or default_camera(st.width, st.height, scene.texture_center_world,
                                              scene.layout.width_mm)
+    if st.focal_scale != 1.0:
+        # a wider (or longer) lens on the same camera at the same place
+        nominal = replace(nominal, K=intrinsic_matrix(nominal.fx * st.focal_scale,
+                                                      nominal.fy * st.focal_scale,
+                                                      nominal.cx, nominal.cy))
     true_cam = camera if camera is not None else _perturbed_camera(nominal, st, rng)
     if (true_cam.width, true_cam.height) != (st.width, st.height):
         raise UserError(f"camera is {true_cam.width}x{true_cam.height} but settings ask "
@@ -392,18 +546,26 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     refl = reflectances(scene, st)
     L = scene.layout
     lamp = scene.lamp_position(st.lamp_height_mm)
-    centre = scene.texture_center_world
-    e_centre = float(_lamp_irradiance(centre[None], np.array([[0, 0, 1.0]]), lamp,
-                                      st.lamp_beam_deg)[0])
+    if any(st.lamp_offset_mm):
+        lamp = lamp + np.asarray(st.lamp_offset_mm, float)
+    e_centre = _centre_irradiance(scene, lamp, st.lamp_beam_deg)
+    # the room's other lights add a uniform irradiance (relative to the lamp's at the centre)
+    ambient = st.room_light if st.surroundings == "room" else 0.0
 
     def irradiance(points, normals):
-        return _lamp_irradiance(np.asarray(points, float), np.asarray(normals, float), lamp,
-                                st.lamp_beam_deg) / e_centre
+        e = _lamp_irradiance(np.asarray(points, float), np.asarray(normals, float), lamp,
+                             st.lamp_beam_deg) / e_centre
+        return e + ambient if ambient else e
 
-    # camera response per material: ∫ lamp ρ S dλ (one row per material id)
-    resp = material_responses({k: lamp_spd * v for k, v in refl.items()}, sens)
+    # camera response per material: ∫ lamp ρ S dλ (one row per material id); the bulb
+    # emits the lamp's spectrum
+    resp = material_responses({k: lamp_spd * v for k, v in refl.items()} | {"lamp": lamp_spd},
+                              sens)
     paper_resp = resp[MAT_PAPER]
+    # exposure: the white sheet at the texture centre, lit by the lamp and the room
     gain_dn = st.exposure * (st.white_level - st.black_level) / paper_resp.max()
+    if ambient:
+        gain_dn /= 1.0 + ambient
 
     out: dict[str, Any] = {"camera": true_cam, "scene_camera": nominal, "scene": scene,
                            "settings": st}
@@ -412,10 +574,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
             out[shot] = None
             continue
         mat, irr, _ = cast_rays(scene, true_cam, st.supersample, textured=(shot == "bare"),
-                                lamp=lamp, beam_deg=st.lamp_beam_deg)
+                                lamp=lamp, beam_deg=st.lamp_beam_deg, world=st)
         signal = (resp[mat] * (irr / e_centre)[..., None]).mean(axis=2)
         mosaic = _optics_and_sensor(signal, st, true_cam, gain_dn, rng, st.noise)
-        out[shot] = {"mosaic": mosaic, "signal": signal.astype(np.float32)}
+        out[shot] = {"mosaic": mosaic, "signal": signal.astype(np.float32),
+                     "material": mat.astype(np.uint16)}
     crystal_note = "not requested"
     out["crystal"] = None
     if "crystal" in shots:
@@ -430,12 +593,15 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
                 "border_radiance": lamp_spd * refl["border"],
                 "paper_radiance": lamp_spd * refl["paper"],
                 "black_radiance": lamp_spd * refl["black"],
+                "lamp_radiance": np.array(lamp_spd),
             }
             rad = np.asarray(crystal_radiance(ctx), dtype=float)
             if rad.shape != (st.height, st.width, spectra.WAVELENGTHS.size):
                 raise ValueError(f"crystal_radiance returned shape {rad.shape}, expected "
                                  f"({st.height}, {st.width}, {spectra.WAVELENGTHS.size})")
             signal = spectra.integrate(rad, sens)
+            if _world_shown(st):
+                signal = _with_world(signal, scene, true_cam, st, resp, lamp, e_centre)
             mosaic = _optics_and_sensor(signal, st, true_cam, gain_dn, rng, st.noise)
             out["crystal"] = {"mosaic": mosaic, "signal": signal.astype(np.float32)}
             crystal_note = "rendered"
@@ -454,6 +620,11 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     xyz_d65_colorimetric = spectra.integrate(refl["cells"] * d65, xyz_bar) * kd / (
         spectra.integrate(refl["paper"] * d65, xyz_bar)[1] * kd)
     feats = scene.texture_corners_world()
+    cu, cv = L.width_mm / 2, L.height_mm / 2
+    hw, hh = scene.sheet_mm[0] / 2, scene.sheet_mm[1] / 2
+    # the sheet's corners in the texture's order (u, v): (-,-), (+,-), (+,+), (-,+)
+    sheet_corners = scene.texture_to_world(np.array(
+        [[cu - hw, cv - hh], [cu + hw, cv - hh], [cu + hw, cv + hh], [cu - hw, cv + hh]]))
     truth = {
         "crystalbox_version": __version__,
         "seed": int(seed),
@@ -491,12 +662,60 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
             "texture_grid_px": project_points(true_cam, feats["grid"]).tolist(),
             "box_corners_px": project_points(true_cam, scene.box_corners_world()).tolist(),
             "box_corners_mm": scene.box_corners_world().tolist(),
+            "sheet_corners_px": project_points(true_cam, sheet_corners).tolist(),
+            "sheet_corners_mm": sheet_corners.tolist(),
+            "lamp_px": project_points(true_cam, lamp).tolist(),
+        },
+        "frame": {
+            "note": "share of the frame's sub-pixel samples on each material, from the ray "
+                    "cast (sheet = paper, border and cells)",
+            **{shot: dict(_material_fractions(out[shot]["material"]),
+                          sheet=float(np.mean(_on_sheet(out[shot]["material"]))))
+               for shot in ("white", "bare") if out.get(shot) is not None},
+        },
+        "surroundings": {
+            "kind": st.surroundings,
+            "room_light": ambient,
+            "room_wall_y_mm": float(scene.box_min[1] + scene.box_mm[1] + st.room_wall_mm),
+            "lamp_radius_mm": st.lamp_radius_mm,
+            "table_balanced_camera_rgb": (resp[MAT_TABLE] / paper_resp).tolist(),
+            "room_balanced_camera_rgb": (resp[MAT_ROOM] / paper_resp).tolist(),
+            "note": "balanced camera RGB (white sheet = 1) of the table's and the room wall's "
+                    "reflectances under the lamp; spectra: wood_reflectance, "
+                    "wall_paint_reflectance (crystalbox.calibrate.spectra)",
         },
         "crystal_shot": crystal_note,
         "files": {},
     }
     out["truth"] = truth
     out["color_matrices"] = cms
+    return out
+
+
+def _with_world(signal, scene, camera, st, resp, lamp, e_centre) -> np.ndarray:
+    """The crystal shot's signal with the world beyond the box, which the crystal tracer
+    does not render, put in where the camera sees it (weighted by the share of each pixel's
+    samples that reach it; a crystal rising above the walls would be cut there)."""
+    mat, irr, _ = cast_rays(scene, camera, st.supersample, textured=True, lamp=lamp,
+                            beam_deg=st.lamp_beam_deg, world=st)
+    world = np.isin(mat, (MAT_TABLE, MAT_ROOM, MAT_LAMP))
+    share = world.mean(axis=2)[..., None]
+    seen = (resp[mat] * (irr / e_centre * world)[..., None]).mean(axis=2)
+    return signal * (1.0 - share) + seen
+
+
+def _on_sheet(mat: np.ndarray) -> np.ndarray:
+    """Where the samples lie on the paper sheet (blank, border or printed cell)."""
+    return (mat == MAT_PAPER) | (mat == MAT_BORDER) | (mat >= MAT_CELL0)
+
+
+def _material_fractions(mat: np.ndarray) -> dict:
+    """Share of the frame's sub-pixel samples on each kind of material."""
+    names = {MAT_NONE: "nothing", MAT_BLACK: "black", MAT_PAPER: "paper",
+             MAT_BORDER: "border", MAT_TABLE: "table", MAT_ROOM: "room", MAT_LAMP: "lamp",
+             MAT_WALL_TOP: "wall_top"}
+    out = {name: float(np.mean(mat == m)) for m, name in names.items()}
+    out["cells"] = float(np.mean(mat >= MAT_CELL0))
     return out
 
 

@@ -109,17 +109,50 @@ def integrate(spectra: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 # -- paper and ink ----------------------------------------------------------------------
-def paper_reflectance(whiteness: float = 0.88, brightener: float = 0.04) -> np.ndarray:
+def paper_reflectance(whiteness: float = 0.88, brightener: float = 0.04,
+                      tint: float = 0.0) -> np.ndarray:
     """Diffuse reflectance of an office paper: ~``whiteness`` across the visible, falling
     below ~420 nm (lignin/rosin absorption), with a small bump near 440 nm from optical
     brighteners (fluorescence treated as reflectance, so it does not depend on the lamp's
     UV -- a simplification).
+
+    ``tint``: a paper slightly off white (cream, recycled, aged): the reflectance is
+    multiplied by :func:`blue_falloff` ``(tint)``, which falls linearly from 1 at 700 nm to
+    ``1 - tint`` at 400 nm (0: the untinted paper, exactly).
     """
     lam = WAVELENGTHS
     fall = 1.0 / (1.0 + np.exp(-(lam - 405.0) / 9.0))
     bump = brightener * np.exp(-0.5 * ((lam - 445.0) / 18.0) ** 2)
     rho = whiteness * (0.55 + 0.45 * fall) + bump
+    if tint:
+        rho = rho * blue_falloff(tint)
     return np.clip(rho, 0.0, 1.0)
+
+
+def blue_falloff(fraction: float) -> np.ndarray:
+    """A factor on :data:`WAVELENGTHS` falling linearly from 1 at 700 nm (and above) to
+    ``1 - fraction`` at 400 nm (and below): a slightly yellow filter (a lens, a paper tint)."""
+    return 1.0 - fraction * (700.0 - np.clip(WAVELENGTHS, 400, 700)) / 300.0
+
+
+# -- the world around the box -------------------------------------------------------------
+# Smooth approximations of typical measured curves, not measurements: they give the table
+# and the room wall plausible colours (a mid-brown wood, an off-white paint) whose spectra
+# differ from the paper's, which is what matters for the white-sheet shot.
+def wood_reflectance() -> np.ndarray:
+    """Diffuse reflectance of a varnished light wood table top (oak/beech-like): dark in
+    the blue (~0.12 at 400 nm), rising through the green (~0.3 at 550 nm) to ~0.6 in the
+    deep red, the shape of published wood spectra (lignin absorbs in the blue), as a
+    logistic curve."""
+    lam = WAVELENGTHS
+    return 0.10 + 0.55 / (1.0 + np.exp(-(lam - 580.0) / 50.0))
+
+
+def wall_paint_reflectance() -> np.ndarray:
+    """Diffuse reflectance of an off-white (beige, magnolia) matt wall paint: ~0.62 at
+    400 nm rising to ~0.82 beyond 600 nm (titanium white with a little yellow ochre)."""
+    lam = WAVELENGTHS
+    return 0.60 + 0.22 / (1.0 + np.exp(-(lam - 500.0) / 35.0))
 
 
 def _band_stop(center, width, depth, floor=0.0):
