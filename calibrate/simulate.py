@@ -337,7 +337,7 @@ def _world_light(scene: PhotoScene, P, irr, mat, wmat, lamp, e_centre, world):
 
 
 def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
-              lamp: np.ndarray, beam_deg: float, world: "PhotoSettings | None" = None):
+              lamp: np.ndarray, beam_deg: float, world: PhotoSettings | None = None):
     """Material id and irradiance for every sub-pixel sample.
 
     Returns ``(material (H, W, s²) int32, irradiance (H, W, s²) float, uv (H, W, s², 2))``;
