@@ -72,15 +72,27 @@ def find_sheet(white: Photo, flat: dict, texture_mask: np.ndarray, *,
     """
     import cv2
 
+    from scipy.ndimage import gaussian_filter
+
     smooth = flat["flat"]
     H, W = texture_mask.shape
-    lum = smooth.mean(axis=-1)
+    # the sheet's outline from the lightly smoothed shot: the flat field's blur would mix the
+    # floor or a table into the sheet's edge; the texture's edge band, where the flat mixes,
+    # does not judge the sheet's colour or coverage either
+    seg = np.stack([gaussian_filter(white.rgb[..., k].astype(np.float64), 1.5, mode="nearest")
+                    for k in range(3)], -1)
+    lum = seg.mean(axis=-1)
+    band = int(np.ceil(2 * flat["flat_sigma_px"])) * 2 + 1
+    core_mask = cv2.erode(texture_mask.astype(np.uint8), np.ones((band, band), np.uint8)
+                          ).astype(bool)
+    if core_mask.sum() >= 50:
+        texture_mask = core_mask
     T = texture_mask & flat["valid"]
     if T.sum() < 50:
         raise UserError("the texture's outline, mapped into the white shot, covers almost "
                         f"no lit pixels ({int(T.sum())}); is the sheet where the texture was?",
                         file=white.path)
-    ratio = _ratios(smooth)
+    ratio = _ratios(seg)
     c0 = np.median(ratio[T], axis=0)
     level = np.percentile(lum[T], 5)
     cand = ((lum > 0.35 * level)
@@ -117,9 +129,11 @@ def find_sheet(white: Photo, flat: dict, texture_mask: np.ndarray, *,
                         "(full-resolution pixels); shoot it with less exposure",
                         file=white.path)
     inner = T & sheet
+    ratio = _ratios(smooth)
     neutral = np.array([np.median(ratio[..., 0][inner]), 1.0, np.median(ratio[..., 1][inner])])
-    margin = sheet & ~cv2.dilate(texture_mask.astype(np.uint8), np.ones((9, 9), np.uint8)
-                                 ).astype(bool)
+    margin = cv2.erode(sheet.astype(np.uint8), np.ones((band, band), np.uint8)).astype(bool) \
+        & ~cv2.dilate(texture_mask.astype(np.uint8), np.ones((2 * band, 2 * band), np.uint8)
+                      ).astype(bool)
     neutral_margin = None
     if margin.sum() >= 200:
         neutral_margin = np.array([np.median(ratio[..., 0][margin]), 1.0,
