@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colour import D65_XYZ, linear_srgb_to_xyz, xyz_to_linear_srgb
+from ..colour import linear_srgb_to_xyz, xyz_to_linear_srgb
 from ..errors import UserError
 from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
@@ -369,17 +369,9 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
                         f"white level, e.g. x={int(x[0])}, y={int(y[0])})", file=str(bare_path))
     neutral = wa["neutral"]
     b = cells["mean"]
-    if white.color_matrices:
-        cm = colo.interpolate_color_matrix(white.color_matrices, neutral)
-        T = colo.camera_to_xyz_d65(cm, neutral)
-        matrix_source = ("DNG ColorMatrix (interpolated in 1/CCT between calibration "
-                         "illuminants " + ", ".join(str(i) for i, _ in white.color_matrices) + ")")
-    else:
-        xyz_nominal = linear_srgb_to_xyz(layout.colors).reshape(-1, 3)
-        cm = colo.fit_color_matrix(b.reshape(-1, 3), xyz_nominal, np.ones(3), D65_XYZ)
-        T = colo.camera_to_xyz_d65(cm, np.ones(3))
-        matrix_source = ("fitted: the photo has no colour matrix, so balanced camera RGB -> "
-                         "XYZ was fitted to the texture's nominal colours (white held)")
+    T, cm, matrix_source = colo.camera_to_xyz(
+        white.dng_color, neutral,
+        fallback_fit=(b.reshape(-1, 3), linear_srgb_to_xyz(layout.colors).reshape(-1, 3)))
     xyz = b @ T.T
     srgb = xyz_to_linear_srgb(xyz)
     border_srgb = xyz_to_linear_srgb(T @ cells["border"])

@@ -55,6 +55,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..paths import sha256_file
+from .colorimetry import DngColor
 
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
 TIFF_SUFFIXES = (".tif", ".tiff")
@@ -85,12 +86,18 @@ class Photo:
     scale: float                    # image pixel -> full-resolution pixel factor
     offset: float                   # full-resolution coordinate of image pixel 0's centre
     clipped: np.ndarray             # (H, W) bool: a sample at the white level
-    black_level: list               # in file samples, per channel (RAW: per CFA colour)
+    black_level: list               # in file samples, per channel (RAW: mean per LibRaw colour)
     white_level: float
     encoding: str = "linear"        # the transfer function decoded: "linear" or "sRGB"
     exif: dict = field(default_factory=dict)
-    color_matrices: list = field(default_factory=list)  # [(light source, XYZ->cam 3x3)]
-    as_shot_neutral: np.ndarray | None = None
+    dng_color: DngColor | None = None   # the camera's colour description (module doc)
+    levels: dict = field(default_factory=dict)  # RAW: where black, white, linearization came from
+
+    @property
+    def as_shot_neutral(self) -> np.ndarray | None:
+        """The camera's as-shot white in camera RGB: ``AsShotNeutral``, else the neutral of
+        ``AsShotWhiteXY``, else None (:meth:`DngColor.as_shot_camera_neutral`)."""
+        return None if self.dng_color is None else self.dng_color.as_shot_camera_neutral()
 
     @property
     def camera(self) -> str:
@@ -132,8 +139,8 @@ class Photo:
             "exposure_time_s": self.exposure_time_s, "exif": self.exif,
             "as_shot_neutral": None if self.as_shot_neutral is None
             else self.as_shot_neutral.tolist(),
-            "color_matrices": [{"calibration_illuminant": int(i), "matrix": np.asarray(m).tolist()}
-                               for i, m in self.color_matrices],
+            "dng_color": None if self.dng_color is None else self.dng_color.to_dict(),
+            "levels": self.levels,
             "size": list(self.rgb.shape[:2]), "full_size": list(self.full_size),
             "scale": self.scale, "offset": self.offset,
         }
@@ -184,8 +191,41 @@ def _exif_from(lookup) -> dict:
     return out
 
 
-def _tiff_tags(tf) -> dict:
-    """EXIF and DNG colour tags of an open :class:`tifffile.TiffFile` (its first IFD)."""
+def _tag_numbers(tag) -> np.ndarray:
+    """A tag's values as floats: (S)RATIONAL pairs divided, integers and floats as they are."""
+    v = tag.value
+    if isinstance(v, bytes):
+        raise TypeError(f"{tag.name} holds bytes")
+    a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+    if int(tag.dtype) in (5, 10):  # TIFF RATIONAL, SRATIONAL: numerator, denominator, ...
+        num, den = a[0::2], a[1::2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(den != 0, num / np.where(den != 0, den, 1), np.nan)
+    return a
+
+
+def _raw_ifd(tf):
+    """The IFD of the raw image: DNG puts it in a SubIFD (NewSubfileType 0, a CFA or linear
+    raw), the first IFD being a preview; a single-IFD file has it first."""
+    first = tf.pages[0]
+    try:
+        candidates = [first] + (list(first.pages) if first.subifds else [])
+    except Exception:  # noqa: BLE001 -- a damaged SubIFD leaves the first IFD
+        candidates = [first]
+    for page in candidates:
+        t = page.tags
+        kind = t.get("NewSubfileType")
+        photometric = t.get("PhotometricInterpretation")
+        if (kind is None or int(kind.value) == 0) and photometric is not None \
+                and int(photometric.value) in (32803, 34892):
+            return page
+    return first
+
+
+def _tiff_tags(tf, where: str) -> dict:
+    """EXIF, DNG colour and DNG level tags of an open :class:`tifffile.TiffFile`: EXIF and
+    colour from the first IFD (the DNG spec puts the camera profile there), levels from the
+    raw image's IFD."""
     tags = tf.pages[0].tags
     sub = tags.get("ExifTag")
     sub = sub.value if sub is not None and isinstance(sub.value, dict) else {}
@@ -194,23 +234,70 @@ def _tiff_tags(tf) -> dict:
         t = tags.get(name)
         return t.value if t is not None else sub.get(name)
 
-    def rationals(name):
-        t = tags.get(name)
+    def numbers(name, sizes, tagset=tags):
+        t = tagset.get(name)
         if t is None:
             return None
-        v = np.asarray(t.value, dtype=float).ravel()
-        return v[0::2] / v[1::2]
+        try:
+            a = _tag_numbers(t)
+        except (TypeError, ValueError):
+            a = np.array([np.nan])
+        if (sizes is not None and a.size not in sizes) or not np.isfinite(a).all():
+            raise UserError(f"the DNG tag {name} holds {a.size} values {a.tolist()[:12]}; "
+                            f"expected {' or '.join(map(str, sizes)) if sizes else 'numbers'}"
+                            " finite numbers (a 3-colour camera)", file=where, field=name)
+        return a
 
     out: dict = {"exif": _exif_from(lookup)}
+    illums, cms, fms, ccs = [], [], [], []
     for k in (1, 2):
-        m = rationals(f"ColorMatrix{k}")
-        if m is not None and m.size == 9:
-            illum = tags.get(f"CalibrationIlluminant{k}")
-            out.setdefault("color_matrices", []).append(
-                (int(illum.value) if illum is not None else 21, m.reshape(3, 3)))
-    n = rationals("AsShotNeutral")
-    if n is not None and n.size == 3:
-        out["as_shot_neutral"] = n
+        m = numbers(f"ColorMatrix{k}", (9,))
+        if m is None:
+            continue
+        illum = tags.get(f"CalibrationIlluminant{k}")
+        illums.append(int(illum.value) if illum is not None else 0)  # spec default: unknown
+        cms.append(m.reshape(3, 3))
+        fm = numbers(f"ForwardMatrix{k}", (9,))
+        fms.append(None if fm is None else fm.reshape(3, 3))
+        cc = numbers(f"CameraCalibration{k}", (9,))
+        ccs.append(np.eye(3) if cc is None else cc.reshape(3, 3))
+
+    def text(name):
+        t = tags.get(name)
+        v = None if t is None else t.value
+        return v.strip("\0 ") if isinstance(v, str) else None
+
+    # DNG spec: CameraCalibration applies only to a profile made for the same calibration
+    profile_sig = text("ProfileCalibrationSignature")
+    if profile_sig and profile_sig != text("CameraCalibrationSignature"):
+        ccs = [np.eye(3)] * len(ccs)
+    if cms:
+        ab = numbers("AnalogBalance", (3,))
+        n = numbers("AsShotNeutral", (3,))
+        xy = numbers("AsShotWhiteXY", (2,))
+        out["dng_color"] = DngColor(
+            calibration_illuminants=illums, color_matrices=cms,
+            forward_matrices=fms if all(f is not None for f in fms) else [],
+            camera_calibrations=ccs if any(np.any(c != np.eye(3)) for c in ccs) else [],
+            analog_balance=ab, as_shot_neutral=n, as_shot_white_xy=xy, source="DNG")
+    raw = _raw_ifd(tf).tags
+    levels: dict = {}
+    rep = numbers("BlackLevelRepeatDim", (2,), raw)
+    black = numbers("BlackLevel", None, raw)
+    if black is not None:
+        rr, rc = (1, 1) if rep is None else (int(rep[0]), int(rep[1]))
+        if rr < 1 or rc < 1 or black.size != rr * rc:
+            raise UserError(f"the DNG tag BlackLevel holds {black.size} values for a "
+                            f"BlackLevelRepeatDim of {rr} x {rc}", file=where, field="BlackLevel")
+        levels["black_pattern"] = black.reshape(rr, rc)
+    for name in ("BlackLevelDeltaH", "BlackLevelDeltaV"):
+        d = numbers(name, None, raw)
+        if d is not None:
+            levels[name] = d
+    lin = raw.get("LinearizationTable")
+    if lin is not None:
+        levels["linearization_table_entries"] = int(np.atleast_1d(lin.value).size)
+    out["levels"] = levels
     return out
 
 
@@ -218,10 +305,16 @@ def _raw_tags(path: Path) -> dict:
     import tifffile
 
     try:
-        with tifffile.TiffFile(str(path)) as tf:
-            return _tiff_tags(tf)
+        tf = tifffile.TiffFile(str(path))
     except Exception:  # noqa: BLE001 -- metadata only: a RAW container that is not TIFF (CR3, RAF)
         return {}
+    with tf:
+        try:
+            return _tiff_tags(tf, str(path))
+        except UserError:
+            raise
+        except Exception:  # noqa: BLE001 -- a TIFF-like maker format tifffile cannot walk
+            return {}
 
 
 # ----------------------------------------------------------------------------------
@@ -259,7 +352,44 @@ def read_linear(path, *, decode: str, what: str = "photo") -> Photo:
     return photo
 
 
+def _black_map(levels: dict, chan_black: np.ndarray, shape: tuple, where: str) -> tuple:
+    """Per-pixel black level of the visible raw image, and where it came from.
+
+    DNG: ``BlackLevel`` repeated over ``BlackLevelRepeatDim`` from the active area's corner,
+    plus ``BlackLevelDeltaH[column]`` and ``BlackLevelDeltaV[row]`` (DNG spec, chapter 5); the
+    visible image is LibRaw's, which for a DNG is the ActiveArea. Otherwise LibRaw's black
+    level per CFA position (``chan_black``, 2 x 2).
+    """
+    H, W = shape
+    pattern = levels.get("black_pattern")
+    if pattern is None:
+        return np.tile(chan_black, (H // 2 + 1, W // 2 + 1))[:H, :W], "LibRaw black level per channel"
+    rr, rc = pattern.shape
+    black = np.tile(pattern, (H // rr + 1, W // rc + 1))[:H, :W]
+    how = f"DNG BlackLevel ({rr} x {rc})"
+    for name, axis, size in (("BlackLevelDeltaH", 1, W), ("BlackLevelDeltaV", 0, H)):
+        d = levels.get(name)
+        if d is None:
+            continue
+        if d.size != size:
+            raise UserError(f"the DNG tag {name} has {d.size} values but the raw image is "
+                            f"{size} {'columns wide' if axis else 'rows high'}",
+                            file=where, field=name)
+        black = black + (d[None, :] if axis else d[:, None])
+        how += f" + {name}"
+    return black, how
+
+
 def _read_raw(path: Path, decode: str, what: str) -> Photo:
+    """A RAW file through rawpy; black levels, white level and scaling as the module doc says.
+
+    LibRaw already applies a DNG's LinearizationTable to ``raw_image_visible`` (the BlackLevel
+    and WhiteLevel tags are in linearised units, as the DNG spec has them). Its own black
+    subtraction is not used: it keeps only the mean of BlackLevelDeltaH/V, and its
+    ``black_level_per_channel`` misses a BlackLevelRepeatDim beyond 2 x 2. So the black is
+    subtracted here from the tags, for both decodes; the full decode hands LibRaw the
+    black-subtracted mosaic (scaled to fill 16 bits) and demosaics only.
+    """
     import rawpy
 
     try:
@@ -275,55 +405,80 @@ def _read_raw(path: Path, decode: str, what: str) -> Photo:
                             "like one", file=str(path)) from None
         raise UserError(f"the {what} RAW file is damaged or truncated ({exc})",
                         file=str(path)) from None
+    tags = _raw_tags(path)
+    levels = tags.get("levels", {})
     with raw:
         try:
-            mosaic = raw.raw_image_visible.astype(np.float32)
+            visible = raw.raw_image_visible
+            mosaic = visible.astype(np.float32)
             pattern = np.asarray(raw.raw_pattern)
             desc = raw.color_desc.decode("ascii", "replace")
             black = np.asarray(raw.black_level_per_channel, dtype=np.float32)
             white = float(raw.white_level)
+            libraw_xyz_to_cam = np.asarray(raw.rgb_xyz_matrix, dtype=float)[:3]
+            H, W = mosaic.shape
+            if pattern.shape != (2, 2) or set(desc[:3]) != {"R", "G", "B"}:
+                raise UserError(f"the {what} has a {desc!r} {pattern.shape} colour filter "
+                                "array; only 2x2 RGB Bayer sensors are supported",
+                                file=str(path))
+            blk, black_source = _black_map(
+                levels, np.array([[black[pattern[i, j]] for j in range(2)] for i in range(2)]),
+                (H, W), str(path))
+            blk = blk.astype(np.float32)
+            # DNG spec: one scale for all pixels, 1 / (WhiteLevel - the largest black level)
+            rng = np.float32(white - float(blk.max()))
+            if rng <= 0:
+                raise UserError(f"the {what} has white level {white} <= black level "
+                                f"{float(blk.max())}", file=str(path))
             if decode == "full":
+                signal = np.clip(mosaic - blk, 0.0, None)
+                gain = 65535.0 / float(signal.max()) if signal.max() > 0 else 1.0
+                visible[...] = np.round(signal * gain).astype(visible.dtype)
                 img = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
                                       use_camera_wb=False, user_wb=[1, 1, 1, 1],
-                                      output_color=rawpy.ColorSpace.raw, user_flip=0)
+                                      output_color=rawpy.ColorSpace.raw, user_flip=0,
+                                      user_black=0, user_cblack=[0, 0, 0, 0], user_sat=65535,
+                                      adjust_maximum_thr=0.0)
         except (rawpy.LibRawError, ValueError) as exc:
             raise UserError(f"the {what} RAW file is damaged or truncated ({exc})",
                             file=str(path)) from None
-    H, W = mosaic.shape
-    if pattern.shape != (2, 2) or set(desc[:3]) != {"R", "G", "B"}:
-        raise UserError(f"the {what} has a {desc!r} {pattern.shape} colour filter array; only "
-                        "2x2 RGB Bayer sensors are supported", file=str(path))
     # channel of every CFA position (0 R, 1 G, 2 B); LibRaw indexes colour_desc
     chan = np.array([["RGB".index(desc[pattern[i, j]]) for j in range(2)] for i in range(2)])
-    blk = np.array([[black[pattern[i, j]] for j in range(2)] for i in range(2)])
-    rng = white - blk
-    if np.any(rng <= 0):
-        raise UserError(f"the {what} has white level {white} <= black level {black.tolist()}",
-                        file=str(path))
     clipped_full = mosaic >= white - 0.5
     if decode == "superpixel":
         H2, W2 = H // 2, W // 2
         q = mosaic[: 2 * H2, : 2 * W2].reshape(H2, 2, W2, 2)
+        qb = blk[: 2 * H2, : 2 * W2].reshape(H2, 2, W2, 2)
         rgb = np.zeros((H2, W2, 3), dtype=np.float32)
         count = np.zeros(3)
         for i in range(2):
             for j in range(2):
                 c = chan[i, j]
-                rgb[..., c] += (q[:, i, :, j] - blk[i, j]) / rng[i, j]
+                rgb[..., c] += (q[:, i, :, j] - qb[:, i, :, j]) / rng
                 count[c] += 1
         rgb /= count.astype(np.float32)
         clipped = clipped_full[: 2 * H2, : 2 * W2].reshape(H2, 2, W2, 2).any(axis=(1, 3))
         scale, offset = 2.0, 0.5
     else:
-        rgb = img.astype(np.float32) / 65535.0
+        rgb = (img.astype(np.float32) / np.float32(gain * rng)).astype(np.float32)
         clipped = clipped_full
         scale, offset = 1.0, 0.0
-    tags = _raw_tags(path)
+    color = tags.get("dng_color")
+    if color is None and np.any(libraw_xyz_to_cam != 0) and np.isfinite(libraw_xyz_to_cam).all():
+        color = DngColor(calibration_illuminants=[21], color_matrices=[libraw_xyz_to_cam],
+                         source="LibRaw")
+    # the mean black at each CFA position, listed per LibRaw colour (R, G, B, G2)
+    quad = blk[: 2 * (H // 2), : 2 * (W // 2)].reshape(H // 2, 2, W // 2, 2).mean(axis=(0, 2))
+    per_colour = [float(quad[pattern == c].mean()) for c in range(len(desc))
+                  if (pattern == c).any()]
+    record = {"black": black_source, "white_level": white,
+              "scale": "1 / (white level - largest black level)",
+              "largest_black_level": float(blk.max()),
+              "linearization_table_entries": levels.get("linearization_table_entries")}
     return Photo(rgb=rgb, path=str(path.resolve()), sha256="", kind="raw", decode=decode,
                  full_size=(W, H), scale=scale, offset=offset, clipped=clipped,
-                 black_level=black.tolist(), white_level=white, exif=tags.get("exif", {}),
-                 color_matrices=tags.get("color_matrices", []),
-                 as_shot_neutral=tags.get("as_shot_neutral"))
+                 black_level=per_colour, white_level=white, exif=tags.get("exif", {}),
+                 dng_color=color, levels=record)
 
 
 def _as_rgb(img: np.ndarray) -> np.ndarray:
@@ -357,8 +512,7 @@ def _from_samples(path: Path, img: np.ndarray, kind: str, what: str, tags: dict)
     return Photo(rgb=np.ascontiguousarray(rgb), path=str(path.resolve()), sha256="", kind=kind,
                  decode="full", full_size=(W, H), scale=1.0, offset=0.0, clipped=clipped,
                  black_level=[0.0, 0.0, 0.0], white_level=white, encoding=encoding,
-                 exif=tags.get("exif", {}), color_matrices=tags.get("color_matrices", []),
-                 as_shot_neutral=tags.get("as_shot_neutral"))
+                 exif=tags.get("exif", {}), dng_color=tags.get("dng_color"))
 
 
 def _read_tiff(path: Path, what: str) -> Photo:
@@ -367,7 +521,9 @@ def _read_tiff(path: Path, what: str) -> Photo:
     try:
         with tifffile.TiffFile(str(path)) as tf:
             img = tf.asarray()
-            tags = _tiff_tags(tf)
+            tags = _tiff_tags(tf, str(path))
+    except UserError:
+        raise
     except Exception as exc:  # noqa: BLE001 -- tifffile raises many kinds for a damaged file
         raise UserError(f"the {what} is not a readable TIFF ({exc})", file=str(path)) from None
     return _from_samples(path, img, "tiff", what, tags)

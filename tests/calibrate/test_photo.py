@@ -37,8 +37,9 @@ def test_dng_superpixels_bit_exact_and_tags(tmp_path):
     assert img.rgb.dtype == np.float32 and img.decode == "superpixel" and img.kind == "raw"
     assert img.full_size == (W, H) and (img.scale, img.offset) == (2.0, 0.5)
     assert img.black_level == [BLACK] * 4 and img.white_level == WHITE
-    assert [i for i, _ in img.color_matrices] == [17, 21]
-    np.testing.assert_allclose(img.color_matrices[0][1], CM, atol=1e-4)
+    assert img.dng_color.calibration_illuminants == [17, 21] and img.dng_color.source == "DNG"
+    np.testing.assert_allclose(img.dng_color.color_matrices[0], CM, atol=1e-4)
+    np.testing.assert_allclose(img.dng_color.color_matrices[1], 0.9 * CM, atol=1e-4)
     np.testing.assert_allclose(img.as_shot_neutral, [0.5, 1.0, 0.7], atol=1e-5)
     assert img.exif["make"] == "Acme" and img.camera == "Acme Z 9"
     assert img.exposure_time_s == pytest.approx(0.01)
