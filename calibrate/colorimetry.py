@@ -11,9 +11,9 @@ The camera's colour description (:class:`DngColor`) follows the Adobe DNG Specif
   linearly in inverse correlated colour temperature: weight ``g = (1/T - 1/T2) /
   (1/T1 - 1/T2)`` on the first (clamped to [0, 1]), at the CCT ``T`` of the scene white.
   That white depends on the matrix, so it is found iteratively from the camera neutral:
-  ``XYZ_white = inv(XYZtoCamera(g)) @ neutral``, its CCT (McCamy's cubic,
-  :func:`crystalbox.colour.cct`, under 2 K from A to D65 near the Planckian locus, which is
-  where the calibration illuminants lie), a new ``g``, until ``g`` settles.
+  ``XYZ_white = inv(XYZtoCamera(g)) @ neutral``, its CCT (Robertson's method,
+  :func:`crystalbox.colour.cct`, within 1 K of the Planckian locus from A to D65), a new
+  ``g``, until ``g`` settles.
 * Without ``ForwardMatrix``: ``CameraToXYZ = inv(XYZtoCamera)``; the scene white is adapted
   to the output white (Bradford).
 * With ``ForwardMatrix1/2`` (``FM``, camera -> XYZ D50 for white-balanced data)::
@@ -47,7 +47,7 @@ Sources, first of (:func:`camera_to_xyz`, recorded in ``camera_to_xyz.source``):
 3. a fit of balanced camera RGB -> XYZ to known colours (the texture's nominal colours),
    the white held (:func:`fit_color_matrix`).
 
-The colorimetry itself (Bradford, McCamy's CCT, CIELAB, ΔE, the sRGB matrices) is
+The colorimetry itself (Bradford, the CCT, CIELAB, ΔE, the sRGB matrices) is
 :mod:`crystalbox.colour`.
 """
 from __future__ import annotations
@@ -78,6 +78,9 @@ LIGHT_SOURCE_NAME = {
     24: "ISO studio tungsten",
 }
 LIGHT_SOURCE_CODE = {v: k for k, v in LIGHT_SOURCE_NAME.items()}
+#: the scene white's CCT: Robertson's method, within 1 K of the Planckian locus from A to D65
+#: (McCamy's cubic is up to 10 K off between them, a weight error of 0.004 at 3500 K)
+CCT_METHOD = "Robertson 1968"
 
 
 @dataclass
@@ -159,7 +162,7 @@ class DngColor:
         t = None
         for _ in range(50):
             xyz = np.linalg.solve(self.xyz_to_camera(w), n)
-            t = float(cct(xyz))
+            t = float(cct(xyz, method=CCT_METHOD))
             w_new = self.weights_at(t)
             done = abs(w_new[idx[0]] - w[idx[0]]) < 1e-12
             w = w_new
@@ -171,7 +174,7 @@ class DngColor:
         """The camera neutral of a white of chromaticity ``xy`` (``AsShotWhiteXY``), max 1."""
         x, y = (float(v) for v in xy)
         xyz = np.array([x / y, 1.0, (1.0 - x - y) / y])
-        n = self.xyz_to_camera(self.weights_at(float(cct(np.array([x, y]))))) @ xyz
+        n = self.xyz_to_camera(self.weights_at(float(cct(np.array([x, y]), method=CCT_METHOD)))) @ xyz
         return n / n.max()
 
     def as_shot_camera_neutral(self) -> np.ndarray | None:

@@ -588,17 +588,26 @@ def _rational(x: float, den: int = 1_000_000) -> list[int]:
     return [int(round(float(x) * den)), den]
 
 
-def write_dng(path, mosaic: np.ndarray, *, cfa: str = "RGGB", black_level: int,
+def write_dng(path, mosaic: np.ndarray, *, cfa: str = "RGGB", black_level,
               white_level: int, color_matrices: list[tuple[int, np.ndarray]],
               as_shot_neutral, make: str = "crystalbox", model: str = "photo simulator",
-              bits: int = 16, exposure_time_s: float | None = None) -> None:
+              bits: int = 16, exposure_time_s: float | None = None,
+              forward_matrices: list | None = None, camera_calibrations: list | None = None,
+              analog_balance=None, black_level_delta_h=None, black_level_delta_v=None,
+              linearization_table=None, as_shot_white_xy=None) -> None:
     """Write a single-IFD Bayer DNG 1.4 with pidng (uncompressed, 16-bit samples).
 
-    ``color_matrices``: up to two ``(EXIF LightSource code, XYZ->camera 3x3)``.
+    ``color_matrices``: up to two ``(EXIF LightSource code, XYZ->camera 3x3)``;
+    ``forward_matrices`` and ``camera_calibrations``: one 3x3 per colour matrix, in the same
+    order; ``analog_balance``: three gains. ``black_level``: one integer, or an ``(r, c)``
+    integer array written with ``BlackLevelRepeatDim = (r, c)``; ``black_level_delta_h`` /
+    ``_v``: per column / row offsets; ``linearization_table``: the stored-value -> linear
+    table (the mosaic holds stored values). ``as_shot_neutral`` None writes
+    ``AsShotWhiteXY`` = ``as_shot_white_xy`` instead.
     """
     from pidng.core import RAW2DNG
     from pidng.defs import DNGVersion, Orientation, PhotometricInterpretation
-    from pidng.dng import DNGTags, Tag
+    from pidng.dng import DNGTags, Tag, Type
 
     mosaic = np.ascontiguousarray(mosaic, dtype=np.uint16)
     H, W = mosaic.shape
@@ -613,14 +622,32 @@ def write_dng(path, mosaic: np.ndarray, *, cfa: str = "RGGB", black_level: int,
     t.set(Tag.BitsPerSample, bits)
     t.set(Tag.CFARepeatPatternDim, [2, 2])
     t.set(Tag.CFAPattern, list(CFA_CODES[cfa]))
-    t.set(Tag.BlackLevel, [int(black_level)])
+    black = np.asarray(black_level)
+    if black.ndim == 2:
+        t.set(Tag.BlackLevelRepeatDim, list(black.shape))
+    t.set(Tag.BlackLevel, [int(v) for v in black.ravel()])
+    for tag, d in (((50715, Type.Srational), black_level_delta_h),
+                   ((50716, Type.Srational), black_level_delta_v)):
+        if d is not None:
+            t.set(tag, [_rational(v, 10000) for v in np.asarray(d, float).ravel()])
+    if linearization_table is not None:
+        t.set(Tag.LinearizationTable, [int(v) for v in np.asarray(linearization_table).ravel()])
     t.set(Tag.WhiteLevel, [int(white_level)])
     for k, (illum, cm) in enumerate(color_matrices[:2]):
         vals = [_rational(v, 10000) for v in np.asarray(cm, dtype=float).ravel()]
         t.set(Tag.ColorMatrix1 if k == 0 else Tag.ColorMatrix2, vals)
         t.set(Tag.CalibrationIlluminant1 if k == 0 else Tag.CalibrationIlluminant2, int(illum))
-    n = np.asarray(as_shot_neutral, dtype=float)
-    t.set(Tag.AsShotNeutral, [_rational(v) for v in n / n.max()])
+    for mats, tags in ((forward_matrices, (Tag.ForwardMatrix1, Tag.ForwardMatrix2)),
+                       (camera_calibrations, (Tag.CameraCalibration1, Tag.CameraCalibration2))):
+        for tag, m in zip(tags, mats or []):
+            t.set(tag, [_rational(v, 10000) for v in np.asarray(m, dtype=float).ravel()])
+    if analog_balance is not None:
+        t.set(Tag.AnalogBalance, [_rational(v) for v in np.asarray(analog_balance, float)])
+    if as_shot_neutral is not None:
+        n = np.asarray(as_shot_neutral, dtype=float)
+        t.set(Tag.AsShotNeutral, [_rational(v) for v in n / n.max()])
+    else:
+        t.set((50729, Type.Rational), [_rational(v) for v in as_shot_white_xy])
     t.set(Tag.BaselineExposure, [[0, 100]])
     t.set(Tag.Make, make)
     t.set(Tag.Model, model)

@@ -362,25 +362,29 @@ def chromatic_adaptation(xyz, src_white_xyz, dst_white_xyz) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- temperature
 
-def cct(colour_xyz_or_xy) -> np.ndarray | float:
+def cct(colour_xyz_or_xy, method: str = "McCamy 1992") -> np.ndarray | float:
     """
     Correlated colour temperature by McCamy's cubic in chromaticity
-    (``colour.temperature.xy_to_CCT_McCamy1992``).
+    (``colour.temperature.xy_to_CCT_McCamy1992``) or by Robertson's isotemperature lines in
+    CIE 1960 UCS (``colour.temperature.uv_to_CCT_Robertson1968``).
 
     Parameters
     ----------
     colour_xyz_or_xy
         XYZ, shape (..., 3), or chromaticity xy, shape (..., 2).
+    method
+        ``"McCamy 1992"`` or ``"Robertson 1968"``.
 
     Returns
     -------
     :class:`float` or :class:`numpy.ndarray`
-        CCT in kelvin. McCamy gives errors under 2 K from 2856 K to 6504 K near the
-        Planckian locus.
+        CCT in kelvin. McCamy gives errors under 2 K at illuminants A and D65, but up to
+        about 10 K between them on the Planckian locus; Robertson's is within 1 K there.
 
     References
     ----------
-    McCamy (1992).
+    McCamy (1992); Robertson, A. R. (1968). Computation of correlated color temperature and
+    distribution temperature. *Journal of the Optical Society of America*, 58(11), 1528-1535.
 
     Examples
     --------
@@ -388,11 +392,16 @@ def cct(colour_xyz_or_xy) -> np.ndarray | float:
     6503.5
     """
     import colour
-    from colour.temperature import xy_to_CCT_McCamy1992
+    from colour.temperature import uv_to_CCT_Robertson1968, xy_to_CCT_McCamy1992
 
     c = np.asarray(colour_xyz_or_xy, dtype=float)
     xy = colour.XYZ_to_xy(c) if c.shape[-1] == 3 else c
-    out = xy_to_CCT_McCamy1992(xy)
+    if method == "McCamy 1992":
+        out = xy_to_CCT_McCamy1992(xy)
+    elif method == "Robertson 1968":
+        out = uv_to_CCT_Robertson1968(colour.xy_to_UCS_uv(xy))[..., 0]
+    else:
+        raise ValueError(f"unknown CCT method {method!r}")
     return float(out) if np.ndim(out) == 0 else out
 
 
