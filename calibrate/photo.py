@@ -7,13 +7,24 @@ Every photo becomes a :class:`Photo`: linear camera RGB, ``(sample - black) / (w
 
 * **RAW** (DNG, CR2, NEF, ...) through rawpy (LibRaw), two decodes:
 
-  - ``decode="superpixel"``: ``raw_image_visible`` minus the per-channel black level, divided
-    by ``white - black``; each 2x2 CFA quad becomes one pixel (R, mean of the two G, B).
-    Exactly linear, no interpolation; half the resolution.
-  - ``decode="full"``: ``postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
-    use_camera_wb=False, user_wb=[1, 1, 1, 1], output_color=ColorSpace.raw, user_flip=0)``:
-    linear camera RGB at full resolution (LibRaw's AHD demosaic). Without an explicit white
-    balance LibRaw silently applies its daylight multipliers; here it does not.
+  Black and white levels follow the DNG specification (chapter 5): LibRaw applies a
+  ``LinearizationTable`` to ``raw_image_visible``; the black level of every pixel is
+  ``BlackLevel`` repeated over ``BlackLevelRepeatDim`` plus ``BlackLevelDeltaH[column]`` and
+  ``BlackLevelDeltaV[row]`` (from the tags; for a RAW without them, LibRaw's
+  ``black_level_per_channel``), subtracted here -- LibRaw's own subtraction keeps only the
+  deltas' mean and reports a 2 x 2 pattern only; the scale is ``1 / (WhiteLevel - the
+  largest black level)``. :attr:`Photo.levels` records which.
+
+  - ``decode="superpixel"``: ``(raw_image_visible - black) * scale``; each 2x2 CFA quad
+    becomes one pixel (R, mean of the two G, B). Exactly linear, no interpolation; half the
+    resolution.
+  - ``decode="full"``: the black-subtracted mosaic, handed back to LibRaw, through
+    ``postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16, use_camera_wb=False,
+    user_wb=[1, 1, 1, 1], output_color=ColorSpace.raw, user_flip=0, user_black=0,
+    user_cblack=[0, 0, 0, 0], user_sat=65535, adjust_maximum_thr=0)``: linear camera RGB at
+    full resolution (LibRaw's AHD demosaic). Without an explicit white balance LibRaw
+    silently applies its daylight multipliers, and by default it lowers the white level to
+    the data's maximum; here it does neither.
 * **TIFF** through tifffile: 16-bit samples are linear (what :func:`write_linear_tiff` and
   raw converters write), 8-bit ones sRGB-encoded, floating-point ones linear.
 * **OpenEXR**: linear (:func:`crystalbox.renderer.output.read_exr`).
@@ -29,9 +40,15 @@ centre). A camera matrix of the full-resolution photo becomes the image's by
 :meth:`Photo.K_full_to_image`, the one place where decodes are converted.
 
 Metadata: EXIF (make, model, exposure, focal length, ...) and the DNG colour tags
-(``ColorMatrix1/2``, ``CalibrationIlluminant1/2``, ``AsShotNeutral``; LibRaw does not expose both
-matrices) through tifffile for TIFF-based files (TIFF, DNG, CR2, NEF, ARW, ...: the first IFD and
-its EXIF IFD) and Pillow's ``getexif`` for JPEG and PNG; other RAW containers (CR3, RAF) give none.
+(``ColorMatrix1/2``, ``CalibrationIlluminant1/2``, ``ForwardMatrix1/2``,
+``CameraCalibration1/2`` -- ignored when ``ProfileCalibrationSignature`` names another
+calibration, as the spec says --, ``AnalogBalance``, ``AsShotNeutral``, ``AsShotWhiteXY``)
+into :attr:`Photo.dng_color` (:class:`crystalbox.calibrate.colorimetry.DngColor`; LibRaw
+does not expose both matrices), through tifffile for TIFF-based files (TIFF, DNG, CR2,
+NEF, ARW, ...: colour tags from the first IFD, level tags from the raw image's IFD) and
+Pillow's ``getexif`` for JPEG and PNG; other RAW containers (CR3, RAF) give none. A RAW
+without DNG colour tags gets LibRaw's matrix for its camera model (rawpy
+``rgb_xyz_matrix``, D65; ``dng_color.source == "LibRaw"``), when LibRaw knows one.
 
 Focal length in pixels (:attr:`Photo.focal_px`), first of:
 
