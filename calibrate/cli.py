@@ -88,7 +88,9 @@ def register(subparsers) -> None:
     p.add_argument("--no-noise", action="store_true", help="no shot or read noise")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="any simulator setting (repeatable), e.g. --set vignetting=0.2 "
-                        "--set distortion=-0.05,0.01,0,0,0; names in docs/calibrate.md")
+                        "--set distortion=-0.05,0.01,0,0,0; --set surroundings=room puts the "
+                        "box on a lamp-lit table before a room wall (with a wider lens and the "
+                        "lamp as a bulb); names in docs/calibrate.md")
     p.add_argument("--crystal-spp", type=int, default=None,
                    help="samples per pixel of the crystal shot's tracer renders (default: the "
                         "supersampling squared)")

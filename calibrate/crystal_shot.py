@@ -174,7 +174,6 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         from ..renderer.render import render
         from ..renderer.tracer import TraceSettings
         from ..renderer.world import RenderScene, from_scene
-        from . import spectra
         from .simulate import MAT_BLACK, material_responses, system_sensitivity
 
         t_start = time.perf_counter()
@@ -183,8 +182,7 @@ def make_crystal_radiance(scene, settings, *, spp: int | None = None, max_depth:
         sens = system_sensitivity(settings)
         pscene = ctx["scene"]
         irr = ctx["irradiance"]
-        lamp = ctx["paper_radiance"] / np.maximum(
-            spectra.paper_reflectance(settings.paper_whiteness, settings.paper_brightener), 1e-9)
+        lamp = ctx["lamp_radiance"]
         # channel signal of each material: int S_k * (radiance spectrum)
         resp = material_responses({k: ctx[f"{k}_radiance"] for k in
                                    ("black", "paper", "border")} | {

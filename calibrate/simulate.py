@@ -31,8 +31,9 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
   the renderer should use for the textured bottom wall: ``cell_radiance`` (rows, cols,
   n_wl), ``border_radiance``, ``paper_radiance``, ``black_radiance`` (n_wl,) -- each the
   print's reflectance times the lamp, in the units where a white diffuser of reflectance
-  1 at the texture centre has radiance 1 -- plus ``irradiance(points_world, normals)``
-  (the lamp's relative irradiance) and the ``scene``. The simulator integrates the
+  1 at the texture centre has radiance 1 -- the lamp's spectrum ``lamp_radiance``, plus
+  ``irradiance(points_world, normals)`` (the lamp's relative irradiance, with the room's
+  light when ``surroundings`` is ``"room"``) and the ``scene``. The simulator integrates the
   result against the camera's sensitivities and applies the same optics and sensor as
   for the other shots.
 
@@ -43,6 +44,18 @@ pixel, ``supersample``² sub-pixel rays are undistorted and back-projected, inte
 with the floor and walls; the floor carries a paper sheet with the printed texture (bare
 shot) or a blank sheet of the same paper (white shot); walls and the rest of the floor
 are black (reflectance ``black_reflectance``).
+
+The world around the box (all off by default): ``surroundings="room"`` puts the box on a
+wooden table (z = 0 beyond the box's footprint) before an off-white room wall
+(``room_wall_mm`` behind the back wall, facing -y), both Lambertian, lit by the lamp (with
+the box walls' shadows) and by ``room_light`` (a uniform irradiance on every surface,
+relative to the lamp's at the texture centre); the walls' outer faces are the same black
+card. ``lamp_radius_mm`` > 0 shows the lamp as a bulb of radiance ``lamp_radiance`` (it
+clips); ``lamp_offset_mm`` moves it; ``paper_tint`` tints the paper (and the prints on it);
+``focal_scale`` widens the lens so the room is in frame (:data:`PRESETS`: what
+``--set surroundings=room`` brings along). Each shot also returns ``material``, the ray
+cast's material id (``MAT_*``) per sub-pixel sample, and the truth records the share of the
+frame on each (``truth["frame"]``) and the sheet's corners in the image.
 Light: a point lamp above the texture (``lamp_height_mm``, Gaussian beam of angular
 width ``lamp_beam_deg``) of spectrum ``illuminant``; Lambertian surfaces, so a surface
 point's camera signal is ``E(P) ∫ lamp(λ) ρ(λ) S_k(λ) dλ`` with ``E`` the lamp's

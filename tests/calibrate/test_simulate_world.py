@@ -9,12 +9,19 @@ import json
 
 import numpy as np
 import pytest
-
 from crystalbox.calibrate import spectra
 from crystalbox.calibrate.photo_scene import PhotoScene
-from crystalbox.calibrate.simulate import (MAT_BLACK, MAT_BORDER, MAT_CELL0, MAT_LAMP,
-                                           MAT_PAPER, MAT_TABLE, PhotoSettings,
-                                           simulate_shots)
+from crystalbox.calibrate.simulate import (
+    MAT_BLACK,
+    MAT_BORDER,
+    MAT_CELL0,
+    MAT_LAMP,
+    MAT_PAPER,
+    MAT_TABLE,
+    PhotoSettings,
+    simulate_shots,
+)
+
 from crystalbox.errors import UserError
 
 SMALL = PhotoSettings(width=600, height=400, supersample=2)
@@ -196,7 +203,7 @@ def test_defaults_show_the_box_alone():
     # the sheet at the texture centre reaches the asked exposure (noise-free signal x gain)
     cam = shots["camera"]
     u, v = cam.project(PhotoScene.default().texture_center_world)
-    s = shots["white"]["signal"][int(round(v)), int(round(u))].astype(float)
+    s = shots["white"]["signal"][round(float(v)), round(float(u))].astype(float)
     assert s.max() * truth["exposure_gain_dn"] == pytest.approx(SMALL.exposure * rng, rel=2e-3)
 
 
@@ -224,3 +231,26 @@ def test_cli_room(tmp_path, photo_scene_file):
     assert truth["settings"]["focal_scale"] == 0.4
     assert truth["frame"]["white"]["table"] > 0.1
     assert len(truth["image_points"]["sheet_corners_px"]) == 4
+
+
+def test_crystal_shot_shows_the_room_and_the_tinted_paper(tmp_path):
+    """The crystal shot (the tracer renders only the box) gets the same world beyond the box
+    as the bare shot, and its floor the same room light and tinted paper."""
+    from crystalbox.calibrate.crystal_shot import make_crystal_radiance
+    from crystalbox.compare.demo import demo_scene_text
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(demo_scene_text())
+    st = PhotoSettings(width=200, height=134, supersample=1, noise=False,
+                       defocus_px=0.0).with_overrides({"surroundings": "room",
+                                                       "paper_tint": "0.1"})
+    sh = simulate_shots(scene, seed=3, settings=st,
+                        crystal_radiance=make_crystal_radiance(scene, st, spp=2))
+    b, c = sh["bare"]["signal"], sh["crystal"]["signal"]
+    mat = sh["bare"]["material"][..., 0]
+    world = (mat == MAT_TABLE)
+    assert world.sum() > 200
+    np.testing.assert_allclose(c[world], b[world], rtol=1e-5)
+    sheet = (mat == MAT_BORDER) | (mat >= MAT_CELL0)
+    r = np.median(c[sheet] / np.maximum(b[sheet], 1e-9), axis=0)
+    np.testing.assert_allclose(r, 1.0, atol=0.01)
