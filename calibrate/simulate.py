@@ -45,17 +45,19 @@ with the floor and walls; the floor carries a paper sheet with the printed textu
 shot) or a blank sheet of the same paper (white shot); walls and the rest of the floor
 are black (reflectance ``black_reflectance``).
 
-The world around the box (all off by default): ``surroundings="room"`` puts the box on a
-wooden table (z = 0 beyond the box's footprint) before an off-white room wall
-(``room_wall_mm`` behind the back wall, facing -y), both Lambertian, lit by the lamp (with
-the box walls' shadows) and by ``room_light`` (a uniform irradiance on every surface,
-relative to the lamp's at the texture centre); the walls' outer faces are the same black
-card. ``lamp_radius_mm`` > 0 shows the lamp as a bulb of radiance ``lamp_radiance`` (it
-clips); ``lamp_offset_mm`` moves it; ``paper_tint`` tints the paper (and the prints on it);
-``focal_scale`` widens the lens so the room is in frame (:data:`PRESETS`: what
-``--set surroundings=room`` brings along). Each shot also returns ``material``, the ray
-cast's material id (``MAT_*``) per sub-pixel sample, and the truth records the share of the
-frame on each (``truth["frame"]``) and the sheet's corners in the image.
+The world around the box (all off by default; :mod:`crystalbox.calibrate.surroundings`):
+``surroundings="room"`` puts the box on a wooden table (z = 0 beyond the box's footprint)
+before an off-white room wall (``room_wall_mm`` behind the back wall, facing -y), both
+Lambertian, lit by the lamp (with the box walls' shadows) and by ``room_light`` (a uniform
+irradiance on every surface, relative to the lamp's at the texture centre); the walls'
+outer faces are the same black card. ``lamp_radius_mm`` > 0 shows the lamp as a bulb of
+radiance ``lamp_radiance`` (it clips); ``lamp_offset_mm`` moves it; ``paper_tint`` tints
+the paper (and the prints on it); ``focal_scale`` widens the lens so the room is in frame
+(:data:`PRESETS`: what ``--set surroundings=room`` brings along). Each shot also returns
+``material``, the ray cast's material id (``MAT_*``) per sub-pixel sample, and the truth
+records the share of the frame on each (``truth["frame"]``) and the sheet's corners in
+the image.
+
 Light: a point lamp above the texture (``lamp_height_mm``, Gaussian beam of angular
 width ``lamp_beam_deg``) of spectrum ``illuminant``; Lambertian surfaces, so a surface
 point's camera signal is ``E(P) ∫ lamp(λ) ρ(λ) S_k(λ) dλ`` with ``E`` the lamp's
@@ -97,6 +99,7 @@ from ..errors import UserError
 from . import colorimetry as colo
 from . import spectra
 from .photo_scene import PhotoScene, default_camera, photo_scene_from
+from .surroundings import crystal_shot_with_world, world_hits, world_light, world_shown
 
 
 # ==================================================================================
@@ -255,100 +258,6 @@ def _centre_irradiance(scene: PhotoScene, lamp, beam_deg) -> float:
                                   lamp, beam_deg)[0])
 
 
-def _world_shown(world) -> bool:
-    """Whether anything beyond the box (room, visible lamp) is to be ray-cast."""
-    return world is not None and (world.surroundings != "none" or world.lamp_radius_mm > 0)
-
-
-def _box_faces(scene: PhotoScene):
-    """The walls' rectangles: ``(name, axis, position, inner normal)`` each."""
-    X0, Y0, _ = scene.box_min
-    X, Y, _ = np.asarray(scene.box_mm) + np.asarray(scene.box_min)
-    table = {"left": (0, X0, (1, 0, 0)), "right": (0, X, (-1, 0, 0)),
-             "back": (1, Y, (0, -1, 0)), "front": (1, Y0, (0, 1, 0))}
-    return [(w,) + table[w] for w in scene.walls]
-
-
-def _world_hits(scene: PhotoScene, origin, d, best_t, normal, lamp, world) -> np.ndarray:
-    """Intersect the rays with what lies beyond the box: the walls' outer faces (the same
-    black card, seen from outside), the table (the plane z = 0 beyond the box's footprint,
-    up to the room wall), the room wall (the plane ``room_wall_mm`` behind the back wall,
-    facing -y, from the table up) and the lamp's bulb (a sphere of ``lamp_radius_mm``).
-
-    Updates ``best_t`` and ``normal`` in place where a ray meets one of them first; returns
-    its material id there (0 elsewhere)."""
-    lo = np.asarray(scene.box_min, float)
-    hi = lo + np.asarray(scene.box_mm, float)
-    wmat = np.zeros(best_t.shape, np.int32)
-
-    def take(t, ok, n, m):
-        hit = ok & (t > 0) & (t < best_t)
-        best_t[hit] = t[hit]
-        normal[hit] = n
-        wmat[hit] = m
-
-    def plane_t(axis, pos):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return (pos - origin[axis]) / d[..., axis]
-
-    for _, axis, pos, n_in in _box_faces(scene):
-        t = plane_t(axis, pos)
-        P = origin + t[..., None] * d
-        ok = (d @ np.asarray(n_in, float)) > 0   # arriving from outside
-        for k in range(3):
-            if k != axis:
-                ok &= (P[..., k] >= lo[k] - 1e-9) & (P[..., k] <= hi[k] + 1e-9)
-        take(t, ok, -np.asarray(n_in, float), MAT_BLACK)
-    y_room = hi[1] + world.room_wall_mm
-    if world.surroundings == "room":
-        t = plane_t(2, 0.0)
-        P = origin + t[..., None] * d
-        beyond = ~((P[..., 0] >= lo[0]) & (P[..., 0] <= hi[0])
-                   & (P[..., 1] >= lo[1]) & (P[..., 1] <= hi[1]))
-        take(t, (d[..., 2] < 0) & beyond & (P[..., 1] <= y_room), (0.0, 0.0, 1.0), MAT_TABLE)
-        t = plane_t(1, y_room)
-        P = origin + t[..., None] * d
-        take(t, (d[..., 1] > 0) & (P[..., 2] >= 0), (0.0, -1.0, 0.0), MAT_ROOM)
-    if world.lamp_radius_mm > 0:
-        # ray-sphere: |o + t d - c|² = r², d a unit vector
-        oc = origin - lamp
-        b = d @ oc
-        disc = b * b - (oc @ oc - world.lamp_radius_mm ** 2)
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        take(t, disc > 0, (0.0, 0.0, -1.0), MAT_LAMP)
-    return wmat
-
-
-def _world_light(scene: PhotoScene, P, irr, mat, wmat, lamp, e_centre, world):
-    """Materials and irradiance of the samples with the world around the box: the walls'
-    shadows on what lies beyond the box (the lamp hangs over the box, so nothing inside it
-    is shadowed by them), the room's ambient light on every lit surface (``room_light``
-    times the lamp's at the texture centre) and the bulb's radiance in the same unit."""
-    mat = np.where(wmat > 0, wmat, mat)
-    outside = (wmat == MAT_TABLE) | (wmat == MAT_ROOM)
-    if outside.any():
-        Q = P[outside]
-        seg = lamp - Q
-        lit = np.ones(len(Q), bool)
-        lo = np.asarray(scene.box_min, float)
-        hi = lo + np.asarray(scene.box_mm, float)
-        for _, axis, pos, _n in _box_faces(scene):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s = (pos - Q[:, axis]) / seg[:, axis]
-            C = Q + s[:, None] * seg
-            cross = (s > 0) & (s < 1)
-            for k in range(3):
-                if k != axis:
-                    cross &= (C[:, k] >= lo[k]) & (C[:, k] <= hi[k])
-            lit &= ~cross
-        irr = irr.copy()
-        irr[outside] *= lit
-    if world.surroundings == "room":
-        irr = np.where(mat != MAT_NONE, irr + world.room_light * e_centre, irr)
-    return mat, np.where(mat == MAT_LAMP, world.lamp_radiance * e_centre, irr)
-
-
 def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
               lamp: np.ndarray, beam_deg: float, world: PhotoSettings | None = None):
     """Material id and irradiance for every sub-pixel sample.
@@ -393,16 +302,16 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
         best_t = np.where(hit, t, best_t)
         normal[hit] = n
         is_floor = np.where(hit, name == "floor", is_floor)
-    if _world_shown(world):
-        wmat = _world_hits(scene, origin, d, best_t, normal, lamp, world)
+    if world_shown(world):
+        wmat = world_hits(scene, origin, d, best_t, normal, lamp, world)
         is_floor &= wmat == 0
     any_hit = np.isfinite(best_t)
     P = origin + np.where(any_hit, best_t, 0.0)[..., None] * d
     irr = np.where(any_hit, _lamp_irradiance(P, normal, lamp, beam_deg), 0.0)
     mat = np.where(any_hit, MAT_BLACK, MAT_NONE).astype(np.int32)
-    if _world_shown(world):
-        mat, irr = _world_light(scene, P, irr, mat, wmat, lamp,
-                                _centre_irradiance(scene, lamp, beam_deg), world)
+    if world_shown(world):
+        mat, irr = world_light(scene, P, irr, mat, wmat, lamp,
+                               _centre_irradiance(scene, lamp, beam_deg), world)
     uv = scene.world_to_texture(P)
     L = scene.layout
     cu, cv = L.width_mm / 2, L.height_mm / 2
@@ -613,8 +522,9 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
                 raise ValueError(f"crystal_radiance returned shape {rad.shape}, expected "
                                  f"({st.height}, {st.width}, {spectra.WAVELENGTHS.size})")
             signal = spectra.integrate(rad, sens)
-            if _world_shown(st):
-                signal = _with_world(signal, scene, true_cam, st, resp, lamp, e_centre)
+            if world_shown(st):
+                signal = crystal_shot_with_world(signal, scene, true_cam, st, resp, lamp,
+                                                 e_centre)
             mosaic = _optics_and_sensor(signal, st, true_cam, gain_dn, rng, st.noise)
             out["crystal"] = {"mosaic": mosaic, "signal": signal.astype(np.float32)}
             crystal_note = "rendered"
@@ -703,18 +613,6 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     out["truth"] = truth
     out["color_matrices"] = cms
     return out
-
-
-def _with_world(signal, scene, camera, st, resp, lamp, e_centre) -> np.ndarray:
-    """The crystal shot's signal with the world beyond the box, which the crystal tracer
-    does not render, put in where the camera sees it (weighted by the share of each pixel's
-    samples that reach it; a crystal rising above the walls would be cut there)."""
-    mat, irr, _ = cast_rays(scene, camera, st.supersample, textured=True, lamp=lamp,
-                            beam_deg=st.lamp_beam_deg, world=st)
-    world = np.isin(mat, (MAT_TABLE, MAT_ROOM, MAT_LAMP))
-    share = world.mean(axis=2)[..., None]
-    seen = (resp[mat] * (irr / e_centre * world)[..., None]).mean(axis=2)
-    return signal * (1.0 - share) + seen
 
 
 def _on_sheet(mat: np.ndarray) -> np.ndarray:
