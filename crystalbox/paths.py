@@ -68,3 +68,17 @@ def staged_output_dir(out_dir: Path, *, prefix: str, replace: bool):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def check_writable_dir(folder) -> None:
+    """Refuse, before any work, a folder that output cannot be written into: a probe file is
+    created and removed (permission bits say nothing to root or on a read-only mount)."""
+    from .errors import UserError
+
+    folder = Path(folder)
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".crystalbox-probe-"):
+            pass
+    except OSError as exc:
+        raise UserError(f"the output folder is not writable ({exc.strerror})",
+                        file=str(folder)) from None

@@ -4,7 +4,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import UserError
-from .settings import effects_record, parse_resolution, settings_from_scene
+from ..paths import check_writable_dir
+from .settings import (effects_record, parse_resolution, positive_float, positive_int,
+                       settings_from_scene)
 
 
 def register(subparsers) -> None:
@@ -16,10 +18,11 @@ def register(subparsers) -> None:
                     "each; an interrupted render (Ctrl-C, SIGTERM) resumes when run again.")
     p.add_argument("scene")
     p.add_argument("-o", "--output", required=True, help="output OpenEXR file")
-    p.add_argument("--spp", type=int, help="samples per pixel (default: the scene's)")
+    p.add_argument("--spp", type=positive_int, help="samples per pixel (default: the scene's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scene's)")
     p.add_argument("--resolution", type=parse_resolution, help="WxH (the camera's view is kept)")
-    p.add_argument("--depth", type=int, help="maximum crystal interface events per path")
+    p.add_argument("--depth", type=positive_int,
+                   help="maximum crystal interface events per path (default: the scene's)")
     p.add_argument("--spectral", choices=("fixed", "continuous"),
                    help="wavelength sampling (default: the scene's)")
     p.add_argument("--observer", default="cie1931",
@@ -33,10 +36,12 @@ def register(subparsers) -> None:
     p.add_argument("--precision", choices=("float32", "float64"), default="float32",
                    help="precision of the local model at every interface (the kernels stay "
                         "float32; float64 costs about 2x per interface)")
-    p.add_argument("--pass-spp", type=int, help="samples per pixel per pass (memory bound)")
-    p.add_argument("--target-error", type=float,
+    p.add_argument("--pass-spp", type=positive_int,
+                   help="samples per pixel per pass (memory bound; default: chosen from the "
+                        "image size)")
+    p.add_argument("--target-error", type=positive_float,
                    help="stop when the estimated relative RMSE of the luminance falls below this")
-    p.add_argument("--time-budget", type=float, help="stop after this many seconds")
+    p.add_argument("--time-budget", type=positive_float, help="stop after this many seconds")
     p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -52,6 +57,7 @@ def run(args) -> int:
         raise UserError("the output must be an OpenEXR file (.exr)", field="--output")
     if not out.parent.exists():
         raise UserError("the output folder does not exist", file=str(out.parent))
+    check_writable_dir(out.parent)
     if getattr(scene.camera, "kind", "") == "screen":
         return _run_bench(scene, args, out)
     rs, settings, spp, seed = settings_from_scene(scene, args)

@@ -23,6 +23,28 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1, for argparse (``type=``): a bad value is an ArgumentTypeError."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {n}")
+    return n
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0, for argparse (``type=``): a bad value is an ArgumentTypeError."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (x > 0 and x != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return x
+
+
 def settings_from_scene(scene, args=None):
     """(RenderScene, TraceSettings, spp, seed) from a loaded scene.
 

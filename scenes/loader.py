@@ -716,6 +716,9 @@ def load_scene(path: str | Path) -> M.Scene:
     the bundled scene ``data/scenes/<name>.toml``.
     """
     p = resolve_scene_path(path)
+    if p.is_dir():
+        raise UserError("this is a folder, not a scene file (a scene is a .toml file or a "
+                        f"bundled name: {', '.join(bundled_scenes())})", file=str(p))
     if not p.is_file():
         raise UserError(f"scene file not found (bundled scenes: {', '.join(bundled_scenes())})",
                         file=str(p))

@@ -1,0 +1,45 @@
+"""One table of bad inputs for the command line: every row must exit non-zero with one message
+that names the file, field or value, print no traceback, and leave what was in the output
+folder byte for byte. Extend the table with a row per new refusal."""
+import hashlib
+import subprocess
+import sys
+
+import pytest
+
+#: (argv with {out} for the output folder, a fragment the message must contain)
+BAD = [
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--pass-spp", "0"], "--pass-spp"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--spp", "0"], "--spp"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--depth", "-3"], "--depth"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--target-error", "-0.1"], "--target-error"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--time-budget", "-5"], "--time-budget"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--time-budget", "nan"], "--time-budget"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--resolution", "0x10"], "--resolution"),
+    (["render", "{out}", "-o", "{out}/r.exr"], "folder, not a scene file"),
+    (["render", "{out}/none.toml", "-o", "{out}/r.exr"], "scene file not found"),
+    (["render", "calcite_box", "-o", "{out}/r.png"], "--output"),
+    (["render", "calcite_box", "-o", "/proc/r.exr"], "not writable"),
+    (["render", "calcite_box", "-o", "{out}/missing/r.exr"], "does not exist"),
+]
+
+
+def _snapshot(folder):
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+@pytest.mark.parametrize("argv,fragment", BAD, ids=[" ".join(a[2:] if a[0] == "render" else a)
+                                                     for a, _ in BAD])
+def test_bad_input_is_refused_cleanly(tmp_path, argv, fragment):
+    (tmp_path / "r.exr").write_bytes(b"an earlier render")
+    before = _snapshot(tmp_path)
+    args = [a.replace("{out}", str(tmp_path)) for a in argv]
+    p = subprocess.run([sys.executable, "-m", "crystalbox", *args], capture_output=True,
+                       text=True, timeout=300, cwd=tmp_path)
+    assert p.returncode != 0, p.stdout
+    assert "Traceback" not in p.stderr, p.stderr
+    assert fragment in p.stderr, p.stderr
+    errors = [ln for ln in p.stderr.splitlines() if "error:" in ln]
+    assert len(errors) == 1, p.stderr
+    assert _snapshot(tmp_path) == before
