@@ -197,6 +197,7 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
     from . import metrics as M
     from .regions import region_labels
     from .report import write_report
+    from .verdict import gates, verdict
 
     timings = {}
     t_all = time.perf_counter()
@@ -298,6 +299,8 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
         "summary": summary_line(stats),
         "timings_s": timings,
     }
+    record["gates"] = gates(record, W, _pose_rms(pose_path))
+    record["verdict"] = verdict(record["gates"])
     out_dir = Path(out_dir)
     if out_dir.exists() and not force:
         raise UserError("output directory exists", file=str(out_dir))
@@ -306,6 +309,17 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
                      regions=regions, valid=ok, title=title)
         (tmp / "metrics.json").write_text(json.dumps(record, indent=1, default=_json_default))
     return record
+
+
+def _pose_rms(pose_path) -> float | None:
+    """The RMS reprojection error a pose.json records (align's), or None."""
+    if not pose_path:
+        return None
+    rec = _read_json(Path(pose_path), "pose")
+    try:
+        return float(rec["reprojection_px"]["all"]["rms"])
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _json_default(o):

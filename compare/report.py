@@ -84,6 +84,11 @@ def write_report(out: Path, record: dict, *, photo, render, maps, labels, region
         rows.append(f"<tr><td>{html.escape(name)}</td><td>{st['pixels']}</td>"
                     f"<td>{de['median']:.2f}</td><td>{de['mean']:.2f}</td><td>{de['p95']:.2f}</td>"
                     f"<td>{st['ssim_mean']:.3f}</td><td>{st['flip_mean']:.3f}</td></tr>")
+    gates_html = "".join(
+        f"<tr><td>{html.escape(g['gate'])}</td><td>{html.escape(str(g['value']))}</td>"
+        f"<td>{html.escape(g['threshold'])}</td><td>{html.escape(g['unit'])}</td>"
+        f"<td>{'pass' if g['passed'] else '<b>FAIL</b>'}</td></tr>"
+        for g in record.get("gates", []))
     prov = {k: record[k] for k in ("crystalbox_version", "inputs", "settings", "effects",
                                     "registration", "exposure", "timings_s") if k in record}
     maps_html = "".join(
@@ -109,9 +114,14 @@ figure{{margin:0}} img{{max-width:100%;height:auto;image-rendering:pixelated}}
 #top img{{width:{W}px;max-width:none}}
 .cbar{{display:flex;align-items:center;gap:.4em;font-size:.8em}} .cbar img{{width:200px;height:14px}}
 table{{border-collapse:collapse}} td,th{{border:1px solid #bbb;padding:.2em .6em;text-align:right}}
-td:first-child{{text-align:left}} pre{{background:#eee;padding:.5em;overflow:auto;max-height:30em}}
+td:first-child{{text-align:left}}
+#verdict{{font-size:1.3em;font-weight:bold;padding:.3em .6em}} #verdict.pass{{background:#d8f0d8}}
+#verdict.fail{{background:#f6d0d0}} pre{{background:#eee;padding:.5em;overflow:auto;max-height:30em}}
 </style></head><body>
+<p id="verdict" class="{'pass' if record.get('verdict', '').startswith('PASS') else 'fail'}">{html.escape(record.get("verdict", ""))}</p>
 <h1>{html.escape(title)}</h1>
+<table id="gates"><tr><th>quality gate</th><th>value</th><th>needs</th><th>unit</th><th>result</th></tr>
+{gates_html}</table>
 <p id="summary">{html.escape(record.get("summary", ""))}</p>
 <h2>Photo and render</h2>
 <div class="pair">

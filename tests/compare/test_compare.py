@@ -56,15 +56,6 @@ def test_matched_render_shows_each_cell_where_the_scene_puts_it(tmp_path):
     assert corr(colors[::-1]) < 0.6 and corr(colors[:, ::-1]) < 0.6
 
 
-@pytest.fixture(scope="module")
-def demo_run(tmp_path_factory):
-    from crystalbox.compare.demo import run_demo
-
-    out = tmp_path_factory.mktemp("demo")
-    rec = run_demo(out, quick=True, progress=False)
-    return out, rec
-
-
 @pytest.mark.slow
 def test_demo_top_face_agrees_better_than_side_faces(demo_run):
     out, rec = demo_run
