@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml scripts/setup.sh
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/crystalbox demo
+	$(VENV)/bin/crystalbox demo --force
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest

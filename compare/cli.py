@@ -54,11 +54,15 @@ def register(subparsers) -> None:
         description="Simulate RAW photos of the calcite scene (the crystal shot by the crystal "
                     "tracer, the real crystal with a twin plane), calibrate, align, render and "
                     "compare; prints where the report is.")
-    d.add_argument("-o", "--output", default="crystalbox-demo", metavar="DIR")
+    d.add_argument("-o", "--output", default="crystalbox-demo", metavar="DIR",
+                   help="output folder (default crystalbox-demo)")
     d.add_argument("--quick", action="store_true", help="reduced size (tests, CI)")
     d.add_argument("--no-defect", action="store_true",
                    help="simulate the crystal exactly as the virtual one")
-    d.add_argument("--seed", type=int, default=3)
+    d.add_argument("--seed", type=int, default=3, help="seed of the simulated photos (default 3)")
+    d.add_argument("--force", action="store_true",
+                   help="replace DIR if it exists (otherwise an existing, non-empty DIR is "
+                        "refused and left as it is)")
     d.set_defaults(func=run_demo)
 
 
@@ -86,6 +90,22 @@ def run_demo(args) -> int:
     from ..calibrate.crystal_shot import DEFAULT_DEFECT
     from .demo import run_demo as demo
 
+    from pathlib import Path
+
+    from ..errors import UserError
+    from ..paths import check_writable_dir
+
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UserError("exists and is not a folder", file=str(out), field="--output")
+    if out.is_dir() and any(out.iterdir()):
+        if not args.force:
+            raise UserError("the output folder exists and is not empty (use --force to replace "
+                            "it)", file=str(out), field="--output")
+        import shutil
+
+        shutil.rmtree(out)
+    check_writable_dir(out.parent if not out.exists() else out)
     rec = demo(args.output, quick=args.quick, defect=None if args.no_defect else DEFAULT_DEFECT,
                seed=args.seed)
     print(rec["verdict"])

@@ -21,6 +21,8 @@ BAD = [
     (["render", "calcite_box", "-o", "{out}/r.png"], "--output"),
     (["render", "calcite_box", "-o", "/proc/r.exr"], "not writable"),
     (["render", "calcite_box", "-o", "{out}/missing/r.exr"], "does not exist"),
+    (["demo", "--quick", "-o", "{out}"], "--force"),
+    (["demo", "--quick", "-o", "{out}/r.exr"], "not a folder"),
 ]
 
 
