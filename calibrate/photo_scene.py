@@ -46,6 +46,19 @@ class PhotoScene:
     source: str = "default"
     box_min: tuple = (0.0, 0.0, 0.0)          # world position of the box's (x, y, z) minimum
     scene: Any = None                         # the loaded Scene it was built from, if any
+    #: thickness (mm) of the side walls, outward from the inner size ``box_mm``: one number
+    #: for all, or a dict by wall name (missing: 0); see :func:`wall_solids`
+    wall_thickness_mm: Any = 0.0
+
+    def wall_thickness(self, wall: str) -> float:
+        t = self.wall_thickness_mm
+        return float(t.get(wall, 0.0)) if isinstance(t, dict) else float(t)
+
+    def wall_solids(self) -> dict:
+        """The present walls' solids (:func:`wall_solids`) in the world frame."""
+        lo = np.asarray(self.box_min, float)
+        return wall_solids(lo, lo + np.asarray(self.box_mm, float),
+                           {w: self.wall_thickness(w) for w in self.walls})
 
     @classmethod
     def default(cls, width: int = 1200, height: int = 800, layout: TextureLayout | None = None
@@ -100,6 +113,7 @@ class PhotoScene:
             "source": self.source,
             "box_mm": list(self.box_mm), "box_min_mm": list(self.box_min),
             "walls": list(self.walls),
+            "wall_thickness_mm": {w: self.wall_thickness(w) for w in self.walls},
             "texture_origin_mm": list(self.texture_origin),
             "texture_u": list(self.texture_u), "texture_v": list(self.texture_v),
             "sheet_mm": list(self.sheet_mm),
@@ -107,6 +121,35 @@ class PhotoScene:
             "texture": self.layout.to_dict(),
             "scene_camera": None if self.camera is None else self.camera.to_dict(),
         }
+
+
+#: the axis across each side wall and the side of the box it grows to (-1: towards less)
+WALL_AXES = {"left": (0, -1), "right": (0, 1), "front": (1, -1), "back": (1, 1)}
+
+
+def wall_solids(box_min, box_max, thickness: dict) -> dict:
+    """Each wall of positive thickness as an axis-aligned solid ``(lo (3,), hi (3,))``.
+
+    ``box_min``, ``box_max``: the inner box; ``thickness``: wall name (``left``, ``right``,
+    ``front``, ``back``) -> mm. A wall grows outward from its inner face and rises from the
+    floor to the box's height; the left and right walls also span the front and back walls'
+    thickness, so the corners are filled (the top is one strip around the box)."""
+    lo_box, hi_box = np.asarray(box_min, float), np.asarray(box_max, float)
+    out = {}
+    for w, t in thickness.items():
+        if t <= 0:
+            continue
+        axis, side = WALL_AXES[w]
+        lo, hi = lo_box.copy(), hi_box.copy()
+        if side < 0:
+            lo[axis], hi[axis] = lo_box[axis] - t, lo_box[axis]
+        else:
+            lo[axis], hi[axis] = hi_box[axis], hi_box[axis] + t
+        if axis == 0:  # side walls cover the corners of the walls across the ends
+            lo[1] -= float(thickness.get("front", 0.0))
+            hi[1] += float(thickness.get("back", 0.0))
+        out[w] = (lo, hi)
+    return out
 
 
 def default_camera(width: int, height: int, target, texture_width_mm: float) -> Camera:
@@ -167,4 +210,6 @@ def photo_scene_from(scene, width: int | None = None, height: int | None = None
     return PhotoScene(layout=layout, box_mm=(W, D, Hh), walls=walls or ("left", "right", "back"),
                       texture_origin=tuple(origin), texture_u=tuple(tp.e_u),
                       texture_v=tuple(tp.e_v), camera=sim_cam, source=where or "scene",
-                      box_min=(-W / 2, -D / 2, 0.0), scene=scene)
+                      box_min=(-W / 2, -D / 2, 0.0), scene=scene,
+                      wall_thickness_mm={w: float(scene.box.wall_thickness_mm.get(w, 0.0))
+                                         for w in walls})

@@ -42,7 +42,11 @@ Geometry: a box (floor z = 0, walls present as named) seen by an OpenCV camera; 
 pixel, ``supersample``² sub-pixel rays are undistorted and back-projected, intersected
 with the floor and walls; the floor carries a paper sheet with the printed texture (bare
 shot) or a blank sheet of the same paper (white shot); walls and the rest of the floor
-are black (reflectance ``black_reflectance``).
+are black (reflectance ``black_reflectance``). Walls of a thickness
+(``PhotoScene.wall_thickness_mm``, from the scene's ``box.wall_thickness_mm``) are opaque
+solids grown outward from the inner size: their cut card edges (the top strip at the box's
+height, and the free ends) are a light grey-brown (``wall_top_reflectance``), their outer
+faces black.
 Light: a point lamp above the texture (``lamp_height_mm``, Gaussian beam of angular
 width ``lamp_beam_deg``) of spectrum ``illuminant``; Lambertian surfaces, so a surface
 point's camera signal is ``E(P) ∫ lamp(λ) ρ(λ) S_k(λ) dλ`` with ``E`` the lamp's
@@ -119,6 +123,9 @@ class PhotoSettings:
     focal_jitter: float = 0.01
     principal_jitter_px: float = 4.0
     supersample: int = 3
+    #: reflectance (at 560 nm) of the walls' cut card edges (their tops and free ends, where
+    #: ``wall_thickness_mm`` > 0): a light grey-brown, rising slightly towards the red
+    wall_top_reflectance: float = 0.35
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -176,6 +183,9 @@ class PhotoSettings:
                             field="width")
         if self.supersample < 1:
             raise UserError("expected supersample >= 1", field="supersample")
+        if not (0 <= self.wall_top_reflectance <= 1):
+            raise UserError(f"expected 0 <= wall_top_reflectance <= 1, got "
+                            f"{self.wall_top_reflectance}", field="wall_top_reflectance")
 
 
 # ==================================================================================
@@ -197,6 +207,35 @@ def _lamp_irradiance(points, normals, lamp, beam_deg):
     theta = np.degrees(np.arccos(cos_axis))
     beam = np.exp(-0.5 * (theta / beam_deg) ** 2)
     return beam * cos_inc / dist ** 2
+
+
+def _wall_solid_hits(scene: PhotoScene, origin, d, best_t, normal):
+    """Rays against the walls' solids (:meth:`PhotoScene.wall_solids`, opaque from every
+    side): the first face each ray enters, where nearer than ``best_t``.
+
+    Returns ``(best_t, normal, hit, cut)``, ``hit`` where a solid is the nearest surface,
+    ``cut`` where that face is a cut edge of the card (the top, or an end face across the
+    wall's length) rather than one of its two broad faces."""
+    hit = np.zeros(best_t.shape, bool)
+    cut = np.zeros(best_t.shape, bool)
+    for w, (lo, hi) in scene.wall_solids().items():
+        across = {"left": 0, "right": 0, "front": 1, "back": 1}[w]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (lo - origin) / d
+            t2 = (hi - origin) / d
+        t_in = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2))
+        t_out = np.where(np.isnan(t1), np.inf, np.maximum(t1, t2))
+        entry = t_in.max(axis=-1)
+        face = t_in.argmax(axis=-1)
+        h = (entry <= t_out.min(axis=-1)) & (entry > 0) & (entry < best_t)
+        best_t = np.where(h, entry, best_t)
+        n = np.zeros(normal.shape)
+        np.put_along_axis(n, face[..., None], -np.sign(np.take_along_axis(d, face[..., None],
+                                                                          -1)), -1)
+        normal = np.where(h[..., None], n, normal)
+        hit |= h
+        cut = np.where(h, face != across, cut)
+    return best_t, normal, hit, cut
 
 
 def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
@@ -239,6 +278,8 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
         best_t = np.where(hit, t, best_t)
         normal[hit] = n
         is_floor = np.where(hit, name == "floor", is_floor)
+    best_t, normal, solid, cut = _wall_solid_hits(scene, origin, d, best_t, normal)
+    is_floor &= ~solid
     any_hit = np.isfinite(best_t)
     P = origin + np.where(any_hit, best_t, 0.0)[..., None] * d
     irr = np.where(any_hit, _lamp_irradiance(P, normal, lamp, beam_deg), 0.0)
@@ -253,6 +294,7 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
         r, c, region = L.cell_index(uv[..., 0], uv[..., 1])
         mat = np.where(on_sheet & (region == 0), MAT_BORDER, mat)
         mat = np.where(on_sheet & (region == 1), MAT_CELL0 + r * L.cols + c, mat)
+    mat[solid & cut] = MAT_WALL_TOP
     return mat, irr, uv
 
 
@@ -294,7 +336,15 @@ def reflectances(scene: PhotoScene, st: PhotoSettings) -> dict:
         "border": spectra.print_reflectance(np.asarray(L.border_rgb), **kw),
         "cells": spectra.print_reflectance(L.colors, **kw),
         "black": np.full_like(paper, st.black_reflectance),
+        "wall_top": wall_top_reflectance(st.wall_top_reflectance),
     }
+
+
+def wall_top_reflectance(level: float) -> np.ndarray:
+    """The walls' cut card edge: grey-brown, ``level`` at 560 nm, 25 % lower at 400 nm and
+    20 % higher at 700 nm (a warm, slightly brown grey)."""
+    lam = np.clip(spectra.WAVELENGTHS, 400.0, 700.0)
+    return np.clip(level * np.interp(lam, [400.0, 560.0, 700.0], [0.75, 1.0, 1.2]), 0.0, 1.0)
 
 
 def fitted_color_matrices(st: PhotoSettings) -> list[tuple[int, np.ndarray]]:

@@ -244,7 +244,7 @@ def _schema_error(ctx: _Ctx, err, prefix=()) -> UserError:
         # pick the branch that matched the instance's type/keys best and report its error
         best = None
         for sub in err.context or []:
-            if sub.validator in ("type", "enum", "const") and not sub.absolute_path:
+            if sub.validator in ("type", "enum", "const") and not sub.relative_path:
                 continue
             if best is None or len(sub.absolute_path) > len(best.absolute_path):
                 best = sub
@@ -575,7 +575,10 @@ def _box(ctx, d, path) -> M.Box:
             walls[name] = M.Wall(name, "layout", tuple(float(x) for x in
                                                        w.get("background_rgb", (0.0, 0.0, 0.0))),
                                  None, float(w.get("scale", 1.0)), **g)
-    return M.Box(size, medium, walls)
+    t = d.get("wall_thickness_mm", 0.0)
+    thickness = ({w: float(t) for w in M.SIDE_WALLS} if not isinstance(t, dict)
+                 else {w: float(t.get(w, 0.0)) for w in M.SIDE_WALLS})
+    return M.Box(size, medium, walls, thickness)
 
 
 def _texture(ctx, d, box: M.Box | None, path) -> M.TexturePlacement:

@@ -29,6 +29,8 @@ from .geometry import ConvexPolyhedron, TriangleMesh, box_polyhedron
 from .texture import TextureLayout
 
 WALL_NAMES = ("bottom", "top", "front", "back", "left", "right")
+#: the walls that rise from the floor (those that can have a thickness)
+SIDE_WALLS = ("front", "back", "left", "right")
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +98,11 @@ class Box:
     size_mm: tuple[float, float, float]
     medium: Material
     walls: dict[str, Wall]
+    #: thickness (mm) of each side wall of the *photographed* box (``front``, ``back``,
+    #: ``left``, ``right``), outward from ``size_mm`` (the inner size); the renderer's walls
+    #: are emitting planes and ignore it
+    wall_thickness_mm: dict[str, float] = field(
+        default_factory=lambda: dict.fromkeys(SIDE_WALLS, 0.0))
 
     @property
     def emitting_walls(self) -> list[Wall]:

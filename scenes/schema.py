@@ -222,6 +222,16 @@ BOX = _obj({
     "medium": MATERIAL | {"description": "material filling the box; default vacuum"},
     "walls": _obj({w: WALL for w in ("bottom", "top", "front", "back", "left", "right")},
                   desc="walls not listed are black"),
+    "wall_thickness_mm": {
+        "description": "thickness of the photographed box's side walls in mm (>= 0; default "
+                       "0), growing outward from the inner size: one number for all, or a "
+                       "table per wall (front, back, left, right; walls not listed 0)",
+        "anyOf": [
+            _num("wall thickness in mm, >= 0", minimum=0),
+            _obj({w: _num(f"thickness of the {w} wall in mm, >= 0", minimum=0)
+                  for w in ("front", "back", "left", "right")},
+                 desc="thickness per side wall in mm"),
+        ]},
 }, required=("size_mm",), desc="the box of one-sided emitting walls (section 4.3.1)")
 
 TEXTURE = {"type": "object", "description": "the texture layout (crystalbox.scenes.texture) "
