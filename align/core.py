@@ -306,3 +306,36 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
                          "(1 sigma); a view closer to face-on to the floor couples it with the "
                          "distance -- give it with --focal-px or EXIF, or tilt the camera more")
     return res
+
+
+
+def inconsistent_box_edges(res: AlignResult, model: AlignModel, min_samples: int = 20,
+                           min_offset_px: float = 0.5, min_scatter_px: float = 0.6,
+                           k_sigma: float = 5.0) -> list:
+    """Box edges found in the photo that the solved camera does not explain.
+
+    Over each wall edge with at least ``min_samples`` samples (inliers or not) of a wall
+    the camera sees from inside: its median offset from the projected edge above
+    ``max(min_offset_px, k_sigma sigma)``, or its robust scatter (1.4826 MAD) above
+    ``max(min_scatter_px, (k_sigma - 1) sigma)``, ``sigma`` the fit's robust residual.
+    Noise gives a median near 0 and a scatter near the edge's own noise (0.1-0.4 px
+    measured on the simulator's dark walls); an edge the model puts between two real
+    edges -- the two sides of a wall's top strip, when the model lacks the wall's
+    thickness -- sits off by a pixel or catches either side (a scatter of a pixel). A wall
+    seen from outside is left out: its outer face is not modelled. Returns
+    ``[(name, median_px, scatter_px, samples)]``."""
+    sigma = float(res.solution.std.get("residual_sigma_px", 0.0) or 0.0)
+    (x0, y0, _), (x1, y1, _) = model.box_min, model.box_max
+    cx, cy, _ = res.camera.centre
+    inside = {"x0": cx > x0, "x1": cx < x1, "y0": cy > y0, "y1": cy < y1}
+    out = []
+    for e, r in zip(res.detection.edges, res.solution.edge_residuals):
+        if not e.name.startswith("wall.") or len(r) < min_samples \
+                or not inside[e.name.split(".")[1]]:
+            continue
+        med = float(np.median(r))
+        scatter = float(1.4826 * np.median(np.abs(r - med)))
+        if abs(med) > max(min_offset_px, k_sigma * sigma) \
+                or scatter > max(min_scatter_px, (k_sigma - 1) * sigma):
+            out.append((e.name, med, scatter, len(r)))
+    return out

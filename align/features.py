@@ -477,7 +477,17 @@ def model_segments(model: AlignModel, include_box: bool = True, box_kinds=("top"
         segs.append((name, a, b, fb, "border"))
     if include_box:
         for name, a, b in model.box_edges(kinds=box_kinds):
-            segs.append((name, a, b, np.linspace(0.02, 0.98, 150), "box"))
+            wall, kind = name.split(".")[1:3]
+            t = model.wall_thickness.get(wall, 0.0)
+            if kind == "outer_top":
+                continue  # found with its strip's inner edge
+            if kind == "top" and t > 0:
+                # a strip: its ends, where it meets the neighbouring walls' strips, are left
+                # out (there a profile across it crosses the other strip)
+                m = min(0.2, max(0.02, 4 * t / np.linalg.norm(b - a)))
+                segs.append((name, a, b, np.linspace(m, 1 - m, 150), "strip"))
+            else:
+                segs.append((name, a, b, np.linspace(0.02, 0.98, 150), "box"))
     return segs
 
 
@@ -503,8 +513,12 @@ def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: f
         t = q2 - q
         t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
         n = np.stack([-t[:, 1], t[:, 0]], axis=1)
-        reach = box_reach_px if (kind == "box" and box_reach_px) else reach_px
+        reach = box_reach_px if (kind in ("box", "strip") and box_reach_px) else reach_px
         inside = (q[:, 0] > reach + 2) & (q[:, 0] < W - reach - 3) & (q[:, 1] > reach + 2) & (q[:, 1] < H - reach - 3)
+        if kind == "strip":
+            edges += _strip_edges(img, model, cam, name, P[inside], fr[inside], q[inside],
+                                  reach, noise)
+            continue
         if inside.sum() < 3:
             continue
         q, n, fr = q[inside], n[inside], fr[inside]
@@ -513,6 +527,37 @@ def detect_edges(img: np.ndarray, model: AlignModel, cam: Camera, *, reach_px: f
         if ok.sum() >= 3:
             edges.append(EdgeObservation(name=name, a=a, b=b, pixels=pos[ok], params=fr[ok]))
     return edges
+
+
+def _strip_edges(img, model: AlignModel, cam: Camera, name: str, P, fr, q, reach, noise):
+    """The inner and outer edge samples of a thick wall's top strip (:mod:`.strips`), whose
+    inner edge ``name`` is sampled at world points ``P`` (fractions ``fr``, pixels ``q``)."""
+    from .strips import sample_strips
+
+    wall, _, k = name.split(".")[1:4]
+    a, b = next((a, b) for n_, a, b in model.box_edges(kinds=("top",)) if n_ == name)
+    oa, ob = model.outer_top_edge(wall, a, b)
+    across = 0 if wall in ("x0", "x1") else 1
+    Po = P.copy()
+    Po[:, across] = oa[across]
+    front = cam.in_front(Po)
+    P, fr, q, Po = P[front], fr[front], q[front], Po[front]
+    if len(P) < 3:
+        return []
+    qo = cam.project(Po)
+    W, H = cam.width, cam.height
+    inside = (qo[:, 0] > reach + 2) & (qo[:, 0] < W - reach - 3) & (qo[:, 1] > reach + 2) & (
+        qo[:, 1] < H - reach - 3)
+    if inside.sum() < 3:
+        return []
+    pin, pout, ok = sample_strips(img, q[inside], qo[inside], reach, noise=noise)
+    if ok.sum() < 3:
+        return []
+    L = ob - oa
+    fo = ((Po[inside][ok] - oa) @ L) / (L @ L)
+    return [EdgeObservation(name=name, a=a, b=b, pixels=pin[ok], params=fr[inside][ok]),
+            EdgeObservation(name=f"wall.{wall}.outer_top.{k}", a=oa, b=ob, pixels=pout[ok],
+                            params=fo)]
 
 
 def _fit_line(pts: np.ndarray):

@@ -26,6 +26,12 @@ Named features (the keys of :meth:`AlignModel.points`):
     ``(0, 0)``, ``(w, 0)``, ``(w, h)``, ``(0, h)`` in ``(u, v)``.
 ``box.XYZ``
     box corner, ``X, Y, Z`` each ``0`` or ``1`` for the low/high end of that axis.
+
+Walls of a thickness (``wall_thickness``, mm by wall, from the scene's
+``box.wall_thickness_mm``) grow outward from the inner box (``box_min .. box_max`` stays the
+inner size), as :func:`crystalbox.calibrate.photo_scene.wall_solids` lays them out. Their
+cut tops are strips at the box's height: a wall's ``top`` edge is then the strip's inner
+edge (the inner face meets the top) and ``outer_top`` its outer edge.
 """
 from __future__ import annotations
 
@@ -66,6 +72,8 @@ class AlignModel:
     border_rgb: tuple[float, float, float] | None = None
     #: where it came from (scene file path), for the record
     source: str | None = None
+    #: wall thickness in mm by wall name (x0, x1, y0, y1; missing: 0), outward
+    wall_thickness: dict = field(default_factory=dict)
 
     def __post_init__(self):
         u = np.asarray(self.texture_u, float)
@@ -76,6 +84,10 @@ class AlignModel:
         if abs(self.texture_origin[2]) > 1e-9:
             raise ValueError("the texture must lie on the floor z = 0")
         object.__setattr__(self, "walls", tuple(wall_name(w) for w in self.walls))
+        t = {wall_name(w): float(v) for w, v in dict(self.wall_thickness).items()}
+        if any(not (v >= 0) for v in t.values()):
+            raise ValueError(f"wall thicknesses must be >= 0 mm, got {t}")
+        object.__setattr__(self, "wall_thickness", {w: v for w, v in t.items() if v > 0})
         object.__setattr__(self, "box_min", tuple(float(x) for x in self.box_min))
         object.__setattr__(self, "box_max", tuple(float(x) for x in self.box_max))
 
@@ -86,9 +98,11 @@ class AlignModel:
     # -- constructors ---------------------------------------------------------------------
     @classmethod
     def from_layout(cls, layout, *, box_min, box_max, texture_origin, texture_u, texture_v,
-                    walls=("x0", "x1", "y1"), source=None) -> "AlignModel":
+                    walls=("x0", "x1", "y1"), source=None, wall_thickness=None
+                    ) -> "AlignModel":
         """From a :class:`crystalbox.scenes.texture.TextureLayout` and its placement."""
         return cls(box_min=tuple(box_min), box_max=tuple(box_max),
+                   wall_thickness=dict(wall_thickness or {}),
                    cells=(layout.cols, layout.rows), cell_mm=layout.cell_mm,
                    texture_origin=tuple(float(x) for x in texture_origin),
                    texture_u=tuple(float(x) for x in texture_u),
@@ -104,11 +118,13 @@ class AlignModel:
         [0, H]`` for the simulator's default set-up).  ``walls``: the walls the photographed
         box has (default: the photo scene's)."""
         lo = np.asarray(getattr(ps, "box_min", (0.0, 0.0, 0.0)), float)
+        walls = tuple(wall_name(w) for w in (walls if walls is not None else ps.walls))
+        by_alias = {v: k for k, v in WALL_ALIASES.items()}
         return cls.from_layout(ps.layout, box_min=tuple(lo), box_max=tuple(lo + np.asarray(ps.box_mm)),
                                texture_origin=ps.texture_origin, texture_u=ps.texture_u,
-                               texture_v=ps.texture_v,
-                               walls=tuple(walls if walls is not None else ps.walls),
-                               source=getattr(ps, "source", None))
+                               texture_v=ps.texture_v, walls=walls,
+                               source=getattr(ps, "source", None),
+                               wall_thickness={w: ps.wall_thickness(by_alias[w]) for w in walls})
 
     # -- texture plane <-> world ----------------------------------------------------------
     @property
@@ -190,6 +206,11 @@ class AlignModel:
         irradiance ramps on either side that shift an edge locator by a few tenths of a
         pixel (measured on the photo simulator) -- so by default only silhouettes are
         used.  Names: ``wall.<wall>.<kind>[.<k>]``.
+
+        A wall with a thickness: ``"top"`` is the inner edge of its top strip and
+        ``"outer_top"`` (asked for with ``"top"``) the outer one, over the wall solid's
+        length; its free end is a cut face of unknown shading between two vertical edges
+        (neither a reliable silhouette), so it has no ``"free"`` edge.
         """
         quads = self.wall_quads()
         count: dict[frozenset, int] = {}
@@ -212,9 +233,37 @@ class AlignModel:
                     kind = "top"
                 else:
                     kind = "crease" if count[key] > 1 else "free"
+                if kind == "free" and w in self.wall_thickness:
+                    continue
                 if kind in kinds:
                     out.append((f"wall.{w}.{kind}.{k}", a, b))
+                if kind == "top" and "top" in kinds and w in self.wall_thickness:
+                    oa, ob = self.outer_top_edge(w, a, b)
+                    out.append((f"wall.{w}.outer_top.{k}", oa, ob))
         return out
+
+    def wall_solids(self) -> dict:
+        """Each wall of positive thickness as an axis-aligned solid ``(lo, hi)`` (mm)."""
+        from ..calibrate.photo_scene import wall_solids
+
+        by_alias = {v: k for k, v in WALL_ALIASES.items()}
+        solids = wall_solids(self.box_min, self.box_max,
+                             {by_alias[w]: t for w, t in self.wall_thickness.items()
+                              if w in self.walls})
+        return {WALL_ALIASES[w]: v for w, v in solids.items()}
+
+    def outer_top_edge(self, wall: str, a, b) -> tuple[np.ndarray, np.ndarray]:
+        """The outer edge of ``wall``'s top strip, parallel to its inner top edge ``a -> b``
+        (same direction), over the wall solid's length."""
+        lo, hi = self.wall_solids()[wall]
+        across = 0 if wall in ("x0", "x1") else 1
+        along = 1 - across
+        a, b = np.array(a, float), np.array(b, float)
+        outer = lo[across] if wall in ("x0", "y0") else hi[across]
+        a[across] = b[across] = outer
+        forward = b[along] >= a[along]
+        a[along], b[along] = (lo[along], hi[along]) if forward else (hi[along], lo[along])
+        return a, b
 
     def texture_edges(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
         o = self.texture_to_world(self.outer_st())
