@@ -46,17 +46,22 @@ def scene_focal_hint(scene, width: int, height: int) -> tuple[float, str] | None
 
 def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = "",
                 scene_sha256: str = "", points_file=None, photometric: bool = False,
-                max_reprojection_px: float = 1.0, focal_px: float | None = None,
+                max_reprojection_px: float | None = None, focal_px: float | None = None,
                 overlay_path=None, toml_path=None, opts=None) -> dict:
     """Align one photo; write pose.json, the camera TOML and the overlay PNG.
 
+    ``max_reprojection_px``: the RMS bound; default 0.5 px for detected features and
+    1.0 px for hand-given points alone (``replace_detected``: clicks are good to about a
+    pixel, and with few points the lens distortion is not fitted).
+
     On failure (features not found, too few points, reprojection error over
-    ``max_reprojection_px``) the overlay of what was found is written and a
-    :class:`UserError` says why; pose.json is then not written.
+    ``max_reprojection_px``, box edges the solved camera does not explain:
+    :func:`crystalbox.align.core.inconsistent_box_edges`) the overlay of what was found is
+    written and a :class:`UserError` says why; pose.json is then not written.
     """
     from .. import __version__
     from . import output as O
-    from .core import AlignOptions, detect_and_solve
+    from .core import AlignOptions, detect_and_solve, inconsistent_box_edges
     from ..calibrate.photo import read_linear
     from .points import load_points
 
@@ -68,6 +73,8 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
     if points_file is not None:
         manual, replace = load_points(points_file, model)
     opts = opts or AlignOptions()
+    if max_reprojection_px is None:
+        max_reprojection_px = 1.0 if replace else 0.5
     if focal_px is not None:
         f0, is_exif, src = float(focal_px), True, "--focal-px"
     elif photo.focal_px is not None:
@@ -102,14 +109,28 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
                         version=__version__)
     rec["photometric"] = photometric_record
     worst = stats["all"]["rms"]
+    bad_edges = inconsistent_box_edges(result, model)
+    msg = None
     if worst is None or not np.isfinite(worst) or worst > max_reprojection_px:
         msg = (f"RMS reprojection error {worst:.3f} px (inliers) exceeds the bound "
                f"{max_reprojection_px:g} px" if worst is not None else "no residuals")
+        how = "check the scene geometry, or give points with --points"
+    elif bad_edges:
+        name, med, scat, n = max(bad_edges, key=lambda b: max(abs(b[1]), b[2]))
+        thick = ", ".join(f"{w} {t:g} mm" for w, t in model.wall_thickness.items()) or "0 mm"
+        msg = (f"the box's wall edges disagree with the camera that fits the rest "
+               f"({len(bad_edges)} edge(s); {name}: median offset {med:+.2f} px, scatter "
+               f"{scat:.2f} px over {n} samples), so the pose cannot be trusted; a wall whose "
+               f"top shows as a strip (card walls seen from above) has two edges where the "
+               f"model has one (wall thickness in the model: {thick})")
+        how = ("set the walls' thickness in the scene (box.wall_thickness_mm, see "
+               "docs/scene-format.md), or align on the floor texture alone with "
+               "--no-box-edges, or give points with --points; check --walls too")
+    if msg is not None:
         O.write_png(overlay_path, O.draw_overlay(photo.rgb, model, result.camera,
                                                  result.detection, result,
                                                  message=f"FAILED: {msg}"))
-        raise UserError(f"{msg} (overlay: {overlay_path}); check the scene geometry, or give "
-                        "points with --points", file=photo.path)
+        raise UserError(f"{msg} (overlay: {overlay_path}); {how}", file=photo.path)
     cam = result.camera
     O.write_png(overlay_path, O.draw_overlay(
         photo.rgb, model, cam, result.detection, result,

@@ -27,8 +27,14 @@ outputs: POSE (-o), POSE with .overlay.png (the projected model over the photo) 
 error (median, RMS, max), every point and edge used, the input hashes and the settings.
 See docs/align.md.
 
-exit status: 0 aligned; 2 bad input, features not found, too few points, or an RMS
-reprojection error above --max-reprojection-px (the overlay is still written)."""
+walls with a thickness: the scene's box.wall_thickness_mm (inner size, walls grown
+outward) makes align look for both edges of each wall's top strip.  Box edges the solved
+camera does not explain (a strip the model lacks, a wall the box does not have) are refused
+with the reason; then set box.wall_thickness_mm, or use --no-box-edges or --points.
+
+exit status: 0 aligned; 2 bad input, features not found, too few points, an RMS
+reprojection error above --max-reprojection-px, or box edges that disagree with the fit
+(the overlay is still written)."""
 
 
 def register(subparsers) -> None:
@@ -50,9 +56,10 @@ def register(subparsers) -> None:
     p.add_argument("--photometric", action="store_true",
                    help="refine further by rendering the bare scene and minimising the image "
                         "difference (nlopt LN_BOBYQA, small images)")
-    p.add_argument("--max-reprojection-px", type=float, default=1.0, metavar="PX",
+    p.add_argument("--max-reprojection-px", type=float, default=None, metavar="PX",
                    help="fail when the RMS reprojection error of the inliers exceeds PX "
-                        "(default 1.0)")
+                        "(default 0.5: good fits measure 0.06-0.3 px; 1.0 for hand-given "
+                        "points alone)")
     p.add_argument("--walls", default="left,right,back", metavar="LIST",
                    help="walls the photographed box has, comma-separated from left (x min), "
                         "right (x max), front (y min), back (y max); default left,right,back")
@@ -68,7 +75,7 @@ def run(args) -> int:
     from .api import align_photo, load_model
     from .core import AlignOptions
 
-    if not (args.max_reprojection_px > 0):
+    if args.max_reprojection_px is not None and not (args.max_reprojection_px > 0):
         raise UserError("expected a number > 0", field="--max-reprojection-px")
     if args.focal_px is not None and not (args.focal_px > 0):
         raise UserError("expected a focal length > 0 (pixels)", field="--focal-px")
