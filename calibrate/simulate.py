@@ -230,6 +230,9 @@ class PhotoSettings:
         if len(self.lamp_offset_mm) != 3:
             raise UserError(f"expected three numbers dx,dy,dz (mm), got {self.lamp_offset_mm}",
                             field="lamp_offset_mm")
+        if not (0 <= self.wall_top_reflectance <= 1):
+            raise UserError(f"expected 0 <= wall_top_reflectance <= 1, got "
+                            f"{self.wall_top_reflectance}", field="wall_top_reflectance")
 
 
 #: the values of ``surroundings``
@@ -238,9 +241,6 @@ SURROUNDINGS = ("none", "room")
 #: (:meth:`PhotoSettings.with_overrides`, the CLI's ``--set``) and they are not given too:
 #: the scene cameras frame the texture, so the room needs a wider lens to be seen at all
 PRESETS = {("surroundings", "room"): {"focal_scale": 0.4, "lamp_radius_mm": 15.0}}
-        if not (0 <= self.wall_top_reflectance <= 1):
-            raise UserError(f"expected 0 <= wall_top_reflectance <= 1, got "
-                            f"{self.wall_top_reflectance}", field="wall_top_reflectance")
 
 
 # ==================================================================================
