@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..camera import Camera
+from ..calibrate import texture_finder as TF
 from .model import AlignModel
 from . import features as F
 from . import solve as S
@@ -100,7 +101,8 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_sour
     Hh, Ww = img.shape[:2]
     cx0, cy0 = (Ww - 1) / 2, (Hh - 1) / 2
     from_scene = f_source.startswith("the scene")
-    quad, qscore, alternatives = F.find_texture_quad(img, model, grad)
+    quad, qscore, alternatives = TF.find_texture_quad(img, model.layout, grad,
+                                                      by_colour=model.cell_rgb is not None)
     det.score = qscore
     if quad is None or qscore <= 1.5:
         det.notes.append("texture outline not found" if quad is None else
@@ -113,7 +115,7 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_sour
     for q in alternatives:
         H0 = cv2.getPerspectiveTransform(model.outer_st().astype(np.float32), q.astype(np.float32))
         pred, half, size = F.grid_corner_half_window(model, H0)
-        ref, strength = F.refine_corners(grad, pred, half)
+        ref, strength = TF.refine_corners(grad, pred, half)
         good = (np.linalg.norm(ref - pred, axis=1) < 0.35 * size) & (strength > 25 * noise ** 2)
         good &= _inside(pred, half, Ww, Hh)
         if good.sum() < 8:
@@ -123,7 +125,7 @@ def _texture_start(img, lin, grad, noise, model, f_guess, f_is_exif, det, f_sour
             continue
         # once more, predicted through the refined homography
         pred2, half2, size2 = F.grid_corner_half_window(model, Hr)
-        ref2, strength2 = F.refine_corners(grad, pred2, half2)
+        ref2, strength2 = TF.refine_corners(grad, pred2, half2)
         good2 = (np.linalg.norm(ref2 - pred2, axis=1) < 0.25 * size2) & (
             strength2 > 25 * noise ** 2) & _inside(pred2, half2, Ww, Hh)
         if good2.sum() < 8:
@@ -172,8 +174,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     ``.detection``) when too little is found.
     """
     opts = opts or AlignOptions()
-    img = F.perceptual(image)  # for finding things
-    lin = F.linear(image)  # for locating them
+    img = TF.perceptual(image)  # for finding things
+    lin = TF.linear(image)  # for locating them
     Hh, Ww = img.shape[:2]
     noise = F.estimate_noise(lin)
     det = F.Detection()
@@ -188,7 +190,7 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     if f_guess is None:
         f_guess = (Ww / 2) / np.tan(np.radians(opts.fov_guess_deg) / 2)
         f_source = f"guess ({opts.fov_guess_deg:g} deg horizontal field)"
-    grad = F.gradients(lin) if detect else None
+    grad = TF.gradients(lin) if detect else None
 
     def fail(msg):
         err = UserError(msg)
@@ -246,7 +248,7 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
                 # round's points; kept for the record)
                 pred = cam.project(Xg)
                 _, half, size = F.grid_corner_half_window(model, det.homography)
-                ref, strength = F.refine_corners(grad, pred, half)
+                ref, strength = TF.refine_corners(grad, pred, half)
                 good = (np.linalg.norm(ref - pred, axis=1) < 0.25 * size) & (
                     strength > 25 * noise ** 2)
                 good &= (pred[:, 0] > 0) & (pred[:, 0] < Ww - 1) & (pred[:, 1] > 0) & (

@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..scenes.texture import DEFAULT_BORDER_RGB, TextureLayout
+
 WALL_NAMES = ("x0", "x1", "y0", "y1")
 WALL_ALIASES = {"left": "x0", "right": "x1", "front": "y0", "back": "y1"}
 
@@ -109,6 +111,15 @@ class AlignModel:
                                texture_v=ps.texture_v,
                                walls=tuple(walls if walls is not None else ps.walls),
                                source=getattr(ps, "source", None))
+
+    @property
+    def layout(self):
+        """The texture's :class:`crystalbox.scenes.texture.TextureLayout` (what the texture
+        finder looks for); without ``cell_rgb`` its colours are the default palette's, so a
+        caller orienting by colour checks ``cell_rgb`` first."""
+        return TextureLayout(self.cells[1], self.cells[0], self.cell_mm, self.border_cells,
+                             self.border_rgb if self.border_rgb is not None else DEFAULT_BORDER_RGB,
+                             self.cell_rgb)
 
     # -- texture plane <-> world ----------------------------------------------------------
     @property

@@ -173,7 +173,7 @@ def draw_overlay(photo_rgb: np.ndarray, model: AlignModel, cam: Camera | None, d
     cyan, box edges magenta) when a camera is known, detected points (green crosses), edge
     samples (green dots), the found outline (orange), and a status line."""
     import cv2
-    from .features import perceptual
+    from ..calibrate.texture_finder import perceptual
     img = (np.clip(perceptual(photo_rgb), 0, 1) * 255).astype(np.uint8)
     if img.shape[2] == 1:
         img = np.repeat(img, 3, axis=2)

@@ -5,6 +5,7 @@ import pytest
 from align_synth import errors, look_at_camera
 
 from crystalbox.align import features as F
+from crystalbox.calibrate import texture_finder as TF
 from crystalbox.align.bare import pixel_rays, render_bare
 from crystalbox.align.core import detect_and_solve
 from crystalbox.align.model import AlignModel
@@ -62,8 +63,8 @@ def test_multichannel_corner_refinement_on_a_symmetric_x_junction():
     a = (fx * (1 - fy) + (1 - fx) * fy)[..., None]
     img = (a * np.array([0.8, 0.3, 0.5]) + (1 - a) * np.array([0.1, 0.5, 0.2])).astype(np.float32)
     img = cv2.GaussianBlur(img, (0, 0), 1.2)
-    grad = F.gradients(img)
-    p, strength = F.refine_corners(grad, np.array([[30.0, 34.0]]), np.array([6.0]))
+    grad = TF.gradients(img)
+    p, strength = TF.refine_corners(grad, np.array([[30.0, 34.0]]), np.array([6.0]))
     assert np.linalg.norm(p[0] - c) < 0.02
     assert strength[0] > 0
 
