@@ -58,12 +58,19 @@ def _calibrate(args) -> int:
     res = calibrate(args.white, args.bare, args.scene, decode=args.decode,
                     inner_fraction=args.inner_fraction)
     out = write_calibration(res, args.output, px_per_mm=args.px_per_mm, force=args.force)
+    import numpy as np
+
+    from .core import status_summary
+
     wb = res["white_balance"]["neutral_camera_rgb"]
-    spread = res["cells"]["stderr"].max()
+    spread = np.nanmax(res["cells"]["stderr"])
+    det = res["detection"]
     print(f"white balance (camera neutral, G = 1): R {wb[0]:.4f} B {wb[2]:.4f}")
-    print(f"{res['layout'].rows} x {res['layout'].cols} cells measured "
-          f"({res['detection']['px_per_cell']:.1f} px per cell, largest standard error "
-          f"{spread:.4f}); colour matrix: {res['camera_to_xyz']['source']}")
+    print(f"cells: {status_summary(res['cells']['summary'])} of the {res['layout'].rows} x "
+          f"{res['layout'].cols} grid, {det['visible_rows']} rows x {det['visible_cols']} "
+          "columns visible; the cells not measured keep their virtual colour")
+    print(f"{det['px_per_cell']:.1f} px per cell, largest standard error {spread:.4f}; "
+          f"colour matrix: {res['camera_to_xyz']['source']}")
     print(f"wrote texture.exr, cells.json, white_balance.json, camera_to_xyz.json, "
           f"calibration.json, scene.toml to {out}")
     return 0

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +46,7 @@ from ..errors import UserError
 from ..paths import staged_output_dir
 from ..scenes.texture import TextureLayout
 from . import colorimetry as colo
+from . import texture_finder as TF
 from .photo import read_linear
 from .white import analyse_white
 
@@ -98,77 +100,13 @@ def sample_image(img: np.ndarray, x, y) -> np.ndarray:
     return np.where(inside[..., None], out, np.nan)
 
 
-def _outer_quad(N: np.ndarray, valid: np.ndarray, border_guess: float | None, where: str):
-    """Four outer corners (image px, TL TR BR BL in texture order) of the grey border."""
-    import cv2
-
-    Ns = cv2.GaussianBlur(N, (0, 0), 1.5)  # detection only: tame the noise of dark greys
-    mean = Ns.mean(axis=-1)
-    chroma = (Ns.max(axis=-1) - Ns.min(axis=-1)) / np.maximum(mean, 1e-6)
-    lo, hi = (0.05, 0.75) if border_guess is None else (0.4 * border_guess, 2.2 * border_guess)
-    mask = (valid & (chroma < 0.15) & (mean > lo) & (mean < hi)).astype(np.uint8)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    if n < 2:
-        raise UserError("the texture's grey border was not found in the bare shot (no "
-                        "neutral mid-grey region)", file=where)
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    comp = (labels == k).astype(np.uint8)
-    if stats[k, cv2.CC_STAT_AREA] < 0.01 * mask.size:
-        raise UserError("the texture's grey border was not found in the bare shot (the "
-                        f"largest grey region covers only {stats[k, cv2.CC_STAT_AREA]} pixels)",
-                        file=where)
-    # fill holes so the outline is the outer edge only
-    contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    cnt = max(contours, key=cv2.contourArea)
-    hull = cv2.convexHull(cnt)
-    peri = cv2.arcLength(hull, True)
-    quad = None
-    for eps in np.linspace(0.01, 0.08, 15):
-        approx = cv2.approxPolyDP(hull, eps * peri, True)
-        if len(approx) == 4:
-            quad = approx[:, 0, :].astype(float)
-            break
-    if quad is None:
-        raise UserError("the texture's grey border does not form a quadrilateral in the bare "
-                        "shot (is the whole texture in the frame?)", file=where)
-    # refine each side by a robust line fit to the contour points near it
-    pts = cnt[:, 0, :].astype(float)
-    lines = []
-    for i in range(4):
-        a, b = quad[i], quad[(i + 1) % 4]
-        ab = b - a
-        L = np.linalg.norm(ab)
-        nrm = np.array([-ab[1], ab[0]]) / L
-        s = (pts - a) @ ab / L ** 2
-        dist = np.abs((pts - a) @ nrm)
-        sel = pts[(s > 0.1) & (s < 0.9) & (dist < 4.0)]
-        if len(sel) < 5:
-            sel = np.stack([a, b])
-        vx, vy, x0, y0 = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
-        lines.append((np.array([x0, y0]), np.array([vx, vy])))
-    corners = []
-    for i in range(4):
-        (p1, d1), (p2, d2) = lines[i - 1], lines[i]
-        A = np.stack([d1, -d2], 1)
-        s = np.linalg.solve(A, p2 - p1)
-        corners.append(p1 + s[0] * d1)
-    corners = np.array(corners)
-    # order: texture TL, TR, BR, BL; the image's top-left-most is taken as texture TL
-    # (the texture plane is seen from above, u to the right, v downwards)
-    c = corners.mean(axis=0)
-    ang = np.arctan2(corners[:, 1] - c[1], corners[:, 0] - c[0])
-    corners = corners[np.argsort(ang)]  # clockwise in image (y down): from -pi
-    start = int(np.argmin(corners.sum(axis=1)))
-    return np.roll(corners, -start, axis=0)
-
-
 def _edge_peaks(N, mapping: PlaneMapping, layout: TextureLayout, along: str,
                 positions, search_frac=0.35, n_profile=41):
     """Find grid edges along one direction. Returns (u, v, offset_mm, strength) samples.
 
     ``along="u"``: vertical lines at ``u = positions[j]``, searched in ``u`` within each
     row's middle half; ``"v"``: horizontal lines, searched in ``v`` within each column.
+    The strength is NaN where the profile leaves the photo or the sheet (``N`` NaN there).
     """
     s, b = layout.cell_mm, layout.border_cells
     n_other = layout.rows if along == "u" else layout.cols
@@ -185,34 +123,117 @@ def _edge_peaks(N, mapping: PlaneMapping, layout: TextureLayout, along: str,
         uu, vv = O, P + B
     x, y = mapping(uu, vv)
     vals = sample_image(N, x, y)                     # (nl, no, noff, nband, 3)
-    prof = np.nanmean(vals, axis=3)                  # (nl, no, noff, 3)
+    with warnings.catch_warnings():  # profiles outside the photo or the sheet are all NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        prof = np.nanmean(vals, axis=3)              # (nl, no, noff, 3)
     grad = np.linalg.norm(np.gradient(prof, axis=2), axis=-1)  # per mm-step
+    # a profile that leaves the photo or the sheet (NaN there) gives no edge: NaN strength
+    complete = np.isfinite(vals).all(axis=(2, 3, 4))
     grad = np.nan_to_num(grad, nan=0.0)
     k = np.argmax(grad[..., 1:-1], axis=-1) + 1
     g0 = np.take_along_axis(grad, (k - 1)[..., None], -1)[..., 0]
     g1 = np.take_along_axis(grad, k[..., None], -1)[..., 0]
     g2 = np.take_along_axis(grad, (k + 1)[..., None], -1)[..., 0]
     den = g0 - 2 * g1 + g2
-    frac = np.where(np.abs(den) > 1e-12, 0.5 * (g0 - g2) / den, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(np.abs(den) > 1e-12, 0.5 * (g0 - g2) / den, 0.0)
     step = off[1] - off[0]
     offset = off[k] + np.clip(frac, -0.5, 0.5) * step
     pos = np.broadcast_to(np.asarray(positions, float)[:, None], offset.shape)
     oth = np.broadcast_to(other_mid[None, :], offset.shape)
     u = pos if along == "u" else oth
     v = oth if along == "u" else pos
-    return u.ravel(), v.ravel(), offset.ravel(), g1.ravel()
+    return u.ravel(), v.ravel(), offset.ravel(), np.where(complete, g1, np.nan).ravel()
+
+
+def _border_samples(N, mapping: PlaneMapping, layout: TextureLayout):
+    """Samples of ``N`` on a band in the middle of each of the border's four strips: (n, 3)
+    values (NaN outside the photo or the sheet) and their pixel positions."""
+    bw = layout.border_mm
+    w, h = layout.width_mm, layout.height_mm
+    tt = np.linspace(0.1, 0.9, 40)
+    bands = [np.stack([tt * w, np.full_like(tt, bw / 2)], -1),
+             np.stack([tt * w, np.full_like(tt, h - bw / 2)], -1),
+             np.stack([np.full_like(tt, bw / 2), tt * h], -1),
+             np.stack([np.full_like(tt, w - bw / 2), tt * h], -1)]
+    pts = np.concatenate(bands)
+    off = np.linspace(-0.25 * bw, 0.25 * bw, 5)
+    BU = pts[:, 0][:, None] + 0 * off
+    BV = pts[:, 1][:, None] + 0 * off
+    horiz = np.arange(len(pts)) < 80
+    BV = np.where(horiz[:, None], BV + off, BV)
+    BU = np.where(horiz[:, None], BU, BU + off)
+    bx, by = mapping(BU, BV)
+    return sample_image(N, bx, by).reshape(-1, 3), bx, by
+
+
+def _lattice_rows_cols(grad: np.ndarray) -> tuple[int, int] | None:
+    """(rows, columns) of cells the photo's corner lattice spans, or None without one.
+
+    The lattice's own axes are arbitrary and a grid unlike the scene's has no trusted
+    mapping, so the step closer to the image's x axis counts columns."""
+    nodes = TF.find_lattice(grad)
+    if not nodes:
+        return None
+    a, b = TF.lattice_extent(nodes)  # steps along j, along i
+    steps = [np.subtract(nodes[(i + 1, j)], nodes[(i, j)]) for (i, j) in nodes
+             if (i + 1, j) in nodes]
+    if not steps:
+        return a, b
+    d = np.median(np.array(steps), axis=0)
+    return (a, b) if abs(d[0]) >= abs(d[1]) else (b, a)
+
+
+def grid_mismatch(layout: TextureLayout, N: np.ndarray, where: str, why: str) -> UserError:
+    """The UserError for a photographed grid unlike the scene's, saying what was seen in the
+    normalised bare shot ``N``."""
+    found = _lattice_rows_cols(TF.gradients(TF.linear(np.nan_to_num(N, nan=0.0))))
+    seen = ("no cell grid was found" if found is None else
+            f"{found[0]} rows x {found[1]} columns of cells are visible")
+    return UserError(f"the photographed grid does not match the scene's texture: {seen}, the "
+                     f"scene expects {layout.rows} rows x {layout.cols} columns ({why}); "
+                     "check the scene's [texture] rows, cols and cell_mm", file=where,
+                     field="texture")
 
 
 def locate_texture(N: np.ndarray, valid: np.ndarray, layout: TextureLayout, *,
-                   where: str = "", border_guess: float | None = None) -> tuple[PlaneMapping, dict]:
-    """The texture-plane -> image mapping in the normalised bare shot (see module doc)."""
+                   where: str = "") -> tuple[PlaneMapping, dict]:
+    """The texture-plane -> image mapping in the normalised bare shot (see module doc).
+
+    ``N``: balanced camera RGB, NaN where the sheet's flat field is not valid; the texture
+    may run out of the frame (the edges outside the photo or the sheet are not used)."""
     import cv2
 
-    outer_px = _outer_quad(N, valid, border_guess, where)
-    H, _ = cv2.findHomography(layout.outer_corners_mm().astype(np.float32),
-                              outer_px.astype(np.float32), 0)
-    if H is None:
-        raise UserError("could not relate the found border to the texture layout", file=where)
+    Nf = np.nan_to_num(N, nan=0.0).astype(np.float32)
+    grad = TF.gradients(TF.linear(Nf))
+    quad, score, _ = TF.find_texture_quad(TF.perceptual(Nf), layout, grad)
+    if quad is None or score <= 1.5:
+        raise grid_mismatch(layout, N, where,
+                             "no outline of the scene's texture was found" if quad is None else
+                             f"the best outline scores {score:.2f} <= 1.5 as the scene's grid")
+    Hh, Ww = N.shape[:2]
+    corners = layout.cell_corners_mm().reshape(-1, 2)
+    H = cv2.getPerspectiveTransform(layout.outer_corners_mm().astype(np.float32),
+                                    quad.astype(np.float32)).astype(np.float64)
+    # the finder's outline is good to a pixel or two: the visible grid corners (the finder's
+    # sub-pixel cornerSubPix) fix the homography first
+    for _ in range(2):
+        pred = cv2.perspectiveTransform(corners[None], H)[0]
+        step = cv2.perspectiveTransform((corners + [layout.cell_mm, 0])[None], H)[0] - pred
+        size = np.linalg.norm(step, axis=1)
+        half = np.clip(0.3 * size, 2.0, 20.0)
+        ref, strength = TF.refine_corners(grad, pred, half)
+        inside = ((pred[:, 0] > half) & (pred[:, 1] > half) & (pred[:, 0] < Ww - 1 - half)
+                  & (pred[:, 1] < Hh - 1 - half))
+        good = inside & (np.linalg.norm(ref - pred, axis=1) < 0.35 * size)
+        if good.sum() >= 8:
+            good &= strength > 0.1 * np.median(strength[good])
+        if good.sum() < 8:
+            break
+        Hr, _ = cv2.findHomography(corners[good], ref[good], cv2.RANSAC, 1.0)
+        if Hr is None:
+            break
+        H = Hr
     mapping = PlaneMapping(H=H, scale_mm=max(layout.width_mm, layout.height_mm))
     s, b = layout.cell_mm, layout.border_cells
     us = (b + np.arange(layout.cols + 1)) * s
@@ -220,12 +241,16 @@ def locate_texture(N: np.ndarray, valid: np.ndarray, layout: TextureLayout, *,
     # the border's outer edges (against the paper) join the search
     us_all = np.concatenate([[0.0], us, [layout.width_mm]]) if b > 0 else us
     vs_all = np.concatenate([[0.0], vs, [layout.height_mm]]) if b > 0 else vs
-    diag = {"outer_corners_px": outer_px.tolist()}
+    outer = layout.outer_corners_mm()
+    diag = {"finder_score": float(score),
+            "outer_corners_px": np.stack(mapping(outer[:, 0], outer[:, 1]), -1).tolist()}
     for it in range(3):
         u1, v1, du, gu = _edge_peaks(N, mapping, layout, "u", us_all)
         u2, v2, dv, gv = _edge_peaks(N, mapping, layout, "v", vs_all)
-        g_all = np.concatenate([gu, gv])
-        thr = max(0.25 * np.median(g_all), 1e-4)
+        seen = np.concatenate([gu, gv])
+        thr = max(0.25 * np.median(seen[np.isfinite(seen)]) if np.isfinite(seen).any() else 0,
+                  1e-4)
+        # NaN strength (a profile leaving the photo or the sheet) fails the test
         wu, wv = gu > thr, gv > thr
         if wu.sum() < 12 or wv.sum() < 12:
             raise UserError("the cell grid was not found inside the texture's border "
@@ -252,29 +277,71 @@ def locate_texture(N: np.ndarray, valid: np.ndarray, layout: TextureLayout, *,
             "rms_residual_mm": float(np.sqrt(np.mean(np.concatenate([resid_u, resid_v]) ** 2))),
             "max_offset_found_mm": float(np.max(np.abs(np.concatenate([du[wu], dv[wv]])))),
         }
-    # does the grid match? edges at the cell mid-lines mean a finer grid than the scene's
+    # does the grid match? edges at the cell mid-lines mean a finer grid than the scene's;
+    # only the lines' samples inside the photo and the sheet count
     mid_u = (b + np.arange(layout.cols) + 0.5) * s
     mid_v = (b + np.arange(layout.rows) + 0.5) * s
-    _, _, _, gmu = _edge_peaks(N, mapping, layout, "u", mid_u, search_frac=0.12, n_profile=9)
-    _, _, _, gmv = _edge_peaks(N, mapping, layout, "v", mid_v, search_frac=0.12, n_profile=9)
-    _, _, _, gl_u = _edge_peaks(N, mapping, layout, "u", us, search_frac=0.12, n_profile=9)
-    _, _, _, gl_v = _edge_peaks(N, mapping, layout, "v", vs, search_frac=0.12, n_profile=9)
-    ratio = float(np.median(np.concatenate([gmu, gmv])) / max(np.median(np.concatenate([gl_u, gl_v])), 1e-9))
+    g_mid = np.concatenate([_edge_peaks(N, mapping, layout, "u", mid_u, 0.12, 9)[3],
+                            _edge_peaks(N, mapping, layout, "v", mid_v, 0.12, 9)[3]])
+    g_line = np.concatenate([_edge_peaks(N, mapping, layout, "u", us, 0.12, 9)[3],
+                             _edge_peaks(N, mapping, layout, "v", vs, 0.12, 9)[3]])
+    ratio = float(np.nanmedian(g_mid) / max(np.nanmedian(g_line), 1e-9))
     diag["midline_to_gridline_edge_ratio"] = ratio
     if ratio > 0.35:
-        raise UserError(f"the photographed grid does not match the scene's texture "
-                        f"({layout.rows} rows x {layout.cols} columns): there are edges inside "
-                        f"the cells (mid-line/grid-line edge strength {ratio:.2f})", file=where,
-                        field="texture")
-    corners = layout.cell_corners_mm()
-    gx, gy = mapping(corners[..., 0], corners[..., 1])
-    diag["grid_corners_px"] = np.stack([gx, gy], -1).tolist()
+        raise grid_mismatch(layout, N, where, "there are edges inside the cells: mid-line/"
+                             f"grid-line edge strength {ratio:.2f}")
+    # and is the visible part of the border where the scene puts it? A grid of the same cell
+    # size but other rows or columns passes the line test; its border then lies on cells
+    bvals = _border_samples(N, mapping, layout)[0]
+    bvals = bvals[np.isfinite(bvals).all(axis=1)]
+    if len(bvals) >= 20:
+        med = np.median(bvals, axis=0)
+        spread = float(np.max(1.4826 * np.median(np.abs(bvals - med), axis=0)
+                              / np.maximum(np.abs(med), 1e-6)))
+        diag["border_relative_spread"] = spread
+        if spread > MAX_BORDER_SPREAD:
+            raise grid_mismatch(layout, N, where, "the scene's border falls on the cells: "
+                                 f"its samples' relative spread is {spread:.2f} > "
+                                 f"{MAX_BORDER_SPREAD}")
+    gx, gy = mapping(corners[:, 0], corners[:, 1])
+    diag["grid_corners_px"] = np.stack([gx, gy], -1).reshape(
+        layout.rows + 1, layout.cols + 1, 2).tolist()
     return mapping, diag
 
 
+#: the largest relative spread (1.4826 x MAD / median, worst channel) of the border's samples
+#: for a border printed in one grey: noise and the flat field's residue stay well below it,
+#: a band across coloured cells far above it
+MAX_BORDER_SPREAD = 0.12
+
+#: the largest share of the cells seen whole (measured or hidden) that may be "hidden" before
+#: the grid is taken for one unlike the scene's
+MAX_HIDDEN_SHARE = 0.25
+
+#: what :func:`measure_cells` calls each cell (``status``), in the order the tests apply
+CELL_STATUSES = ("measured", "out_of_frame", "off_sheet", "clipped", "hidden")
+
+
 def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *,
-                  inner_fraction: float = 0.5, trim: float = 0.2, px_per_cell: float = 10.0):
-    """Trimmed-mean colour, spread and count of every cell's inner part, and the border's."""
+                  inner_fraction: float = 0.5, trim: float = 0.2, px_per_cell: float = 10.0,
+                  clipped: np.ndarray | None = None, hidden_fraction: float = 0.05):
+    """Trimmed-mean colour, spread and count of every visible cell's inner part, the border's,
+    and every cell's status (:data:`CELL_STATUSES`), the first that applies:
+
+    - ``out_of_frame``: part of the inner sample area lies outside the photo;
+    - ``off_sheet``: a sample touches a pixel where the white sheet gave no flat field
+      (``N`` is NaN there);
+    - ``clipped``: a sample touches a pixel of ``clipped`` (the bare shot at its white level);
+    - ``hidden``: something covers part of the cell: more than ``hidden_fraction`` of its
+      samples lie far from the cell's median in some channel -- farther than 6 robust sigmas
+      (1.4826 x the median absolute deviation, which stays at the noise's scale while less
+      than half the cell is covered) and than 3 % of the cell's level (so a noise-free
+      image's tiny shading within a cell is not "far").  The 20 %-trimmed mean already
+      shrugs off a few stray samples (dust, a hot pixel); a covered part beyond 5 % of the
+      cell would bias it, so such a cell is not measured.  A cell covered entirely shows no
+      spread and cannot be told from its print by this test.
+
+    Cells not measured get NaN colours."""
     n = int(max(5, np.ceil(px_per_cell * inner_fraction * 1.5)))
     s = layout.cell_mm
     t = (np.arange(n) + 0.5) / n - 0.5
@@ -283,43 +350,77 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
     U = centres[..., 0][..., None, None] + du
     V = centres[..., 1][..., None, None] + dv
     x, y = mapping(U, V)
-    vals = sample_image(N, x, y).reshape(layout.rows, layout.cols, n * n, 3)
+    Hh, Ww = N.shape[:2]
+    shape = (layout.rows, layout.cols, n * n)
+    inside = ((x >= 0) & (x <= Ww - 1) & (y >= 0) & (y <= Hh - 1)).reshape(shape).all(axis=2)
+    vals = sample_image(N, x, y).reshape(shape + (3,))
+    on_sheet = np.isfinite(vals).all(axis=(2, 3))
+    if clipped is not None and clipped.any():
+        import cv2
+        near = cv2.dilate(clipped.astype(np.uint8), np.ones((3, 3), np.uint8))
+        xi = np.clip(np.rint(np.nan_to_num(x)), 0, Ww - 1).astype(np.intp)
+        yi = np.clip(np.rint(np.nan_to_num(y)), 0, Hh - 1).astype(np.intp)
+        clip = near[yi, xi].reshape(shape).any(axis=2)
+    else:
+        clip = np.zeros(inside.shape, bool)
+    with np.errstate(invalid="ignore"):  # NaN for cells outside the photo or the sheet
+        med = np.median(vals, axis=2, keepdims=True)
+        sig = 1.4826 * np.median(np.abs(vals - med), axis=2, keepdims=True)
+        far_thr = np.maximum(6 * sig, 0.03 * np.abs(med))
+        far = (np.abs(vals - med) > far_thr).any(axis=-1).mean(axis=2)
+    hidden = far > hidden_fraction
+    status = np.full(inside.shape, "measured", dtype=object)
+    for name, m in (("hidden", hidden), ("clipped", clip), ("off_sheet", ~on_sheet),
+                    ("out_of_frame", ~inside)):
+        status[m] = name  # the later, the stronger reason
+    measured = status == "measured"
     srt = np.sort(vals, axis=2)
     k = int(np.floor(trim * n * n))
     core = srt[:, :, k: n * n - k]
-    mean = np.nanmean(core, axis=2)
-    std = np.nanstd(vals, axis=2)
-    count = np.isfinite(vals[..., 0]).sum(axis=2)
-    # border: a band in the middle of each of the four strips
-    bw = layout.border_mm
-    w, h = layout.width_mm, layout.height_mm
-    tt = np.linspace(0.1, 0.9, 40)
-    bands = [np.stack([tt * w, np.full_like(tt, bw / 2)], -1),
-             np.stack([tt * w, np.full_like(tt, h - bw / 2)], -1),
-             np.stack([np.full_like(tt, bw / 2), tt * h], -1),
-             np.stack([np.full_like(tt, w - bw / 2), tt * h], -1)]
-    pts = np.concatenate(bands)
-    off = np.linspace(-0.25 * bw, 0.25 * bw, 5)
-    BU = pts[:, 0][:, None] + 0 * off
-    BV = pts[:, 1][:, None] + 0 * off
-    horiz = np.arange(len(pts)) < 80
-    BV = np.where(horiz[:, None], BV + off, BV)
-    BU = np.where(horiz[:, None], BU, BU + off)
-    bx, by = mapping(BU, BV)
-    bvals = sample_image(N, bx, by).reshape(-1, 3)
-    bvals = bvals[np.isfinite(bvals).all(axis=1)]
+    with warnings.catch_warnings():  # the cells not measured are all NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(core, axis=2)
+        std = np.nanstd(vals, axis=2)
+    mean[~measured] = np.nan
+    std[~measured] = np.nan
+    count = np.where(measured, np.isfinite(vals[..., 0]).sum(axis=2), 0)
+    bvals, bx, by = _border_samples(N, mapping, layout)
+    keep = np.isfinite(bvals).all(axis=1)
+    if clipped is not None and clipped.any():
+        bxi = np.clip(np.rint(np.nan_to_num(bx)), 0, Ww - 1).astype(np.intp).ravel()
+        byi = np.clip(np.rint(np.nan_to_num(by)), 0, Hh - 1).astype(np.intp).ravel()
+        keep &= ~near[byi, bxi].astype(bool)
+    bvals = bvals[keep]
     border = np.median(bvals, axis=0) if len(bvals) else np.full(3, np.nan)
-    if not np.all(np.isfinite(mean)):
-        bad = np.argwhere(~np.isfinite(mean).all(axis=-1))[0]
-        raise UserError(f"cell (row {bad[0]}, col {bad[1]}) lies outside the white sheet or "
-                        "the photo; the white sheet must cover the whole texture")
     return {"mean": mean, "std": std, "count": count, "border": border,
-            "stderr": std / np.sqrt(np.maximum(count, 1))[..., None]}
+            "stderr": std / np.sqrt(np.maximum(count, 1))[..., None], "status": status,
+            "far_fraction": far}
 
 
 # ----------------------------------------------------------------------------------
 # the whole calibration
 # ----------------------------------------------------------------------------------
+#: the fewest measured cells calibrate accepts: a 3 x 3 camera -> XYZ matrix with the white
+#: held has 6 free parameters, which 8 distinct colours overdetermine
+MIN_MEASURED_CELLS = 8
+
+
+def _distinct_colours(rgb: np.ndarray) -> bool:
+    """Whether measured colours (n, 3) span all three dimensions about their mean enough to
+    fit a colour matrix: the smallest singular value at least 2 % of the largest."""
+    if len(rgb) < 3:
+        return False
+    sv = np.linalg.svd(rgb - rgb.mean(axis=0), compute_uv=False)
+    return bool(sv[-1] >= 0.02 * sv[0] > 0)
+
+
+def status_summary(counts: dict) -> str:
+    """'113 of 140 measured (27 out_of_frame)': the counts of :func:`measure_cells`."""
+    total = sum(counts.values())
+    rest = ", ".join(f"{n} {k}" for k, n in counts.items() if k != "measured" and n)
+    return f"{counts['measured']} of {total} measured" + (f" ({rest})" if rest else "")
+
+
 def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
               inner_fraction: float = 0.6) -> dict:
     """Run the calibration (module doc) and return everything it found, in memory.
@@ -328,6 +429,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
     (its texture layout is what the photos are searched for; a scene loaded from a file is also
     written back with the recoloured texture)."""
     from .. import __version__
+    import cv2
+
     from .photo_scene import photo_scene_from
 
     if not 0.1 <= inner_fraction <= 0.9:
@@ -347,28 +450,50 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
     valid = wa["valid"]
     with np.errstate(divide="ignore", invalid="ignore"):
         N = np.where(valid[..., None], bare.rgb / flat, np.nan)
-    N = N / 1.0
-    Nf = np.nan_to_num(N, nan=0.0).astype(np.float32)
+    N = N.astype(np.float32)
     bare_clip = bare.clipped & valid
-    mapping, diag = locate_texture(Nf, valid, layout, where=str(bare_path))
-    # pixels per cell, for the sampling density
-    cx, cy = mapping(*layout.cell_centers_mm()[layout.rows // 2, layout.cols // 2])
-    ex, ey = mapping(*(layout.cell_centers_mm()[layout.rows // 2, layout.cols // 2]
-                       + [layout.cell_mm, 0]))
-    px_per_cell = float(np.hypot(ex - cx, ey - cy))
+    # clipped pixels hold no measure of the print, nor edges to locate it by
+    near_clip = cv2.dilate(bare_clip.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    mapping, diag = locate_texture(np.where(near_clip[..., None], np.nan, N), valid, layout,
+                                   where=str(bare_path))
+    # pixels per cell, for the sampling density: the median over the cells in the frame
+    ctr = layout.cell_centers_mm().reshape(-1, 2)
+    cx, cy = mapping(ctr[:, 0], ctr[:, 1])
+    ex, ey = mapping(ctr[:, 0] + layout.cell_mm, ctr[:, 1])
+    Hh, Ww = N.shape[:2]
+    in_frame = (cx >= 0) & (cx <= Ww - 1) & (cy >= 0) & (cy <= Hh - 1)
+    size = np.hypot(ex - cx, ey - cy)
+    px_per_cell = float(np.median(size[in_frame] if in_frame.any() else size))
     if px_per_cell < 6:
         raise UserError(f"the cells are only {px_per_cell:.1f} pixels wide in the decoded "
                         "photo; move closer or use a longer lens (at least 6)",
                         file=str(bare_path))
-    cells = measure_cells(N.astype(np.float32), mapping, layout, inner_fraction=inner_fraction,
-                          px_per_cell=px_per_cell)
-    # cells touching clipped pixels
-    if bare_clip.any():
-        x, y = bare.to_full(*np.nonzero(bare_clip)[::-1])
-        raise UserError(f"the bare texture shot is clipped ({bare_clip.sum()} pixels at the "
-                        f"white level, e.g. x={int(x[0])}, y={int(y[0])})", file=str(bare_path))
+    cells = measure_cells(N, mapping, layout, inner_fraction=inner_fraction,
+                          px_per_cell=px_per_cell, clipped=bare_clip)
+    status = cells["status"]
+    measured = status == "measured"
+    counts = {k: int((status == k).sum()) for k in CELL_STATUSES}
+    if counts["hidden"] > MAX_HIDDEN_SHARE * (counts["hidden"] + counts["measured"]):
+        # an object covers the edges of a few cells; a grid of other rows or columns, fitted
+        # to the photo's edges, puts edges inside most of them
+        raise grid_mismatch(layout, N, str(bare_path),
+                            f"{counts['hidden']} of the {counts['hidden'] + counts['measured']} "
+                            "cells seen whole show edges or objects inside them")
+    visible = status != "out_of_frame"
+    diag |= {"visible_rows": int(visible.any(axis=1).sum()),
+             "visible_cols": int(visible.any(axis=0).sum()), "cells": counts}
+    fitted = not white.color_matrices
+    if measured.sum() < MIN_MEASURED_CELLS or (fitted and not _distinct_colours(
+            cells["mean"][measured])):
+        raise UserError(
+            f"too few cells measured: {status_summary(counts)}; calibrate needs at least "
+            f"{MIN_MEASURED_CELLS} cells" + (" of distinct colours (the colour matrix is fitted "
+            "to them: the photo has none)" if fitted else "") + "; frame more of the "
+            "texture, uncover it, or expose less if cells are clipped", file=str(bare_path))
     neutral = wa["neutral"]
-    b = cells["mean"]
+    # the cells not measured as zero rows: they add nothing to a least-squares fit's normal
+    # equations (C^T C, C^T X), so any fit below sees the measured cells only
+    b = np.where(measured[..., None], cells["mean"], 0.0)
     if white.color_matrices:
         cm = colo.interpolate_color_matrix(white.color_matrices, neutral)
         T = colo.camera_to_xyz_d65(cm, neutral)
@@ -380,6 +505,7 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         T = colo.camera_to_xyz_d65(cm, np.ones(3))
         matrix_source = ("fitted: the photo has no colour matrix, so balanced camera RGB -> "
                          "XYZ was fitted to the texture's nominal colours (white held)")
+    b = cells["mean"]
     xyz = b @ T.T
     srgb = xyz_to_linear_srgb(xyz)
     border_srgb = xyz_to_linear_srgb(T @ cells["border"])
@@ -400,7 +526,8 @@ def calibrate(white_path, bare_path, scene, *, decode: str = "superpixel",
         "detection": diag | {"px_per_cell": px_per_cell},
         "layout": layout,
         "cells": {"balanced_camera_rgb": b, "std": cells["std"], "stderr": cells["stderr"],
-                  "count": cells["count"], "xyz_d65": xyz, "linear_srgb": srgb},
+                  "count": cells["count"], "xyz_d65": xyz, "linear_srgb": srgb,
+                  "status": status, "summary": counts},
         "border": {"balanced_camera_rgb": cells["border"], "linear_srgb": border_srgb},
         "raw_scene": None if loaded is None else loaded.document,
         "scene_path": None if loaded is None else loaded.path,
@@ -419,6 +546,12 @@ def _relocate_paths(obj, src_dir: Path, dst_dir: Path):
     return obj
 
 
+def _finite(x) -> list | None:
+    """A JSON-ready list, or None for a value not measured (NaN)."""
+    x = np.asarray(x, float)
+    return x.tolist() if np.isfinite(x).all() else None
+
+
 def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: bool = False
                       ) -> Path:
     """Write the calibration's files into ``out_dir``, all or nothing (module doc)."""
@@ -431,8 +564,14 @@ def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: b
     with staged_output_dir(out_dir, prefix=".calibrate-", replace=True) as tmp:
         layout: TextureLayout = result["layout"]
         c = result["cells"]
-        srgb = np.clip(c["linear_srgb"], 0.0, 1.0)
-        border = tuple(float(x) for x in np.clip(result["border"]["linear_srgb"], 0, 1))
+        measured = c["status"] == "measured"
+        # only what was measured is recoloured; the rest keeps its virtual colour (flagged
+        # in cells.json)
+        srgb = np.where(measured[..., None], np.clip(np.nan_to_num(c["linear_srgb"]), 0.0, 1.0),
+                        layout.colors)
+        b_srgb = np.asarray(result["border"]["linear_srgb"], float)
+        border = tuple(float(x) for x in (np.clip(b_srgb, 0, 1) if np.isfinite(b_srgb).all()
+                                          else layout.border_rgb))
         new_layout = layout.with_colors(srgb, border_rgb=border)
         img = new_layout.rasterize(px_per_mm)
         header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
@@ -446,17 +585,18 @@ def write_calibration(result: dict, out_dir, *, px_per_mm: float = 4.0, force: b
             "rows": layout.rows, "cols": layout.cols,
             "space": "balanced camera RGB: the white sheet = (1, 1, 1); xyz_d65 and "
                      "linear_srgb through camera_to_xyz.json",
+            "summary": c["summary"],
             "cells": [
-                {"row": r, "col": k,
-                 "balanced_camera_rgb": c["balanced_camera_rgb"][r, k].tolist(),
-                 "std": c["std"][r, k].tolist(), "stderr": c["stderr"][r, k].tolist(),
+                {"row": r, "col": k, "status": c["status"][r, k],
+                 "balanced_camera_rgb": _finite(c["balanced_camera_rgb"][r, k]),
+                 "std": _finite(c["std"][r, k]), "stderr": _finite(c["stderr"][r, k]),
                  "samples": int(c["count"][r, k]),
-                 "xyz_d65": c["xyz_d65"][r, k].tolist(),
-                 "linear_srgb": c["linear_srgb"][r, k].tolist(),
+                 "xyz_d65": _finite(c["xyz_d65"][r, k]),
+                 "linear_srgb": _finite(c["linear_srgb"][r, k]),
                  "virtual_linear_srgb_before": layout.colors[r, k].tolist()}
                 for r in range(layout.rows) for k in range(layout.cols)],
-            "border": {"balanced_camera_rgb": result["border"]["balanced_camera_rgb"].tolist(),
-                       "linear_srgb": result["border"]["linear_srgb"].tolist()},
+            "border": {"balanced_camera_rgb": _finite(result["border"]["balanced_camera_rgb"]),
+                       "linear_srgb": _finite(result["border"]["linear_srgb"])},
         }
         (tmp / "cells.json").write_text(json.dumps(cells_json, indent=1))
         (tmp / "white_balance.json").write_text(json.dumps(meta | result["white_balance"], indent=1))
