@@ -110,7 +110,9 @@ def register(subparsers) -> None:
         "calibrate",
         help="recolour the scene's virtual texture from RAW photos of the printed texture",
         description="White balance and flat field from the white-sheet photo, find and "
-                    "rectify the texture in the bare photo, measure every cell, and write the "
+                    "rectify the texture in the bare photo (it may run out of the frame), measure "
+                    "the cells it can see (the others are named: out of frame, off the sheet, "
+                    "clipped, hidden, and keep their virtual colour), and write the "
                     "recoloured texture, the cell colours, the white balance, the camera-to-XYZ "
                     "matrix and a scene file pointing at the new texture.")
     c.add_argument("--white", required=True, help="RAW (or a TIFF, EXR, PNG, JPEG) of the white sheet")

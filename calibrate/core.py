@@ -8,25 +8,30 @@ Steps (:func:`calibrate`)
    together: ``N = bare / white`` is the balanced camera RGB (the sheet = 1) of every
    pixel the sheet covered. The white balance (camera neutral, G = 1) is the median of
    the sheet's channel ratios.
-3. Find the texture in ``N``: the grey border is the largest connected region of neutral
-   mid-grey pixels; its outer outline gives four corners (Huber line fits to the four
-   sides) and an initial homography from the texture plane (mm) to the image. Then every
-   cell edge of the grid (all ``rows + 1`` and ``cols + 1`` lines, in every row/column) is
-   searched along its normal (edge strength = colour gradient, sub-pixel parabola peak),
-   and a cubic correction ``(du, dv)(u, v)`` of the plane coordinates is fitted to the
-   found edges -- this absorbs lens distortion and the remaining error of the homography.
-   A grid that does not match the scene shows as edges in the middle of cells and is
-   refused.
-4. Each cell's colour: a trimmed mean (20 % off each end, per channel) of ``N`` sampled
-   over the inner ``inner_fraction`` of the cell, with its spread (standard deviation and
-   standard error); the same for the border.
+3. Find the texture in ``N`` with the texture finder align uses too
+   (:mod:`crystalbox.calibrate.texture_finder`: the grey border's outline, the cell region's,
+   or the lattice of cell corners when the border or rows run out of the frame); the visible
+   grid corners (sub-pixel) give the homography from the texture plane (mm) to the image.
+   Then every cell edge of the grid (all ``rows + 1`` and ``cols + 1`` lines, in every
+   row/column) that lies inside the photo and the sheet is searched along its normal (edge
+   strength = colour gradient, sub-pixel parabola peak), and a cubic correction
+   ``(du, dv)(u, v)`` of the plane coordinates is fitted to the found edges -- this absorbs
+   lens distortion and the remaining error of the homography. A grid that does not match the
+   scene (edges in the middle of cells, the border on coloured cells, most cells "hidden") is
+   refused, naming the rows x columns visible.
+4. Each visible cell's colour: a trimmed mean (20 % off each end, per channel) of ``N``
+   sampled over the inner ``inner_fraction`` of the cell, with its spread (standard
+   deviation and standard error); the same for the border. Every cell gets a status
+   (:func:`measure_cells`: measured, out_of_frame, off_sheet, clipped, hidden); too few
+   measured cells are refused.
 5. Colour: ``T`` = balanced camera RGB -> XYZ (D65) from the RAW's ColorMatrix and the
    measured neutral (:func:`crystalbox.calibrate.colorimetry.camera_to_xyz_d65`), or,
    when the file has none (TIFF), fitted to the texture's nominal colours with the white
    held fixed; cell colours in linear sRGB are ``M_sRGB T b``.
 6. Write, all or nothing (a temporary directory renamed into place): ``texture.exr``
-   (the recoloured virtual texture, linear sRGB), ``cells.json`` (every cell's colour in
-   balanced camera RGB, XYZ and linear sRGB, with spread), ``white_balance.json``,
+   (the virtual texture with the measured cells recoloured, linear sRGB), ``cells.json``
+   (every cell's status and measured colour in balanced camera RGB, XYZ and linear sRGB,
+   with spread), ``white_balance.json``,
    ``camera_to_xyz.json``, ``calibration.json`` (settings, inputs' hashes, detection
    diagnostics) and ``scene.toml`` (the scene, its ``[texture]`` pointing at
    ``texture.exr``).
@@ -208,9 +213,13 @@ def locate_texture(N: np.ndarray, valid: np.ndarray, layout: TextureLayout, *,
     grad = TF.gradients(TF.linear(Nf))
     quad, score, _ = TF.find_texture_quad(TF.perceptual(Nf), layout, grad)
     if quad is None or score <= 1.5:
-        raise grid_mismatch(layout, N, where,
-                             "no outline of the scene's texture was found" if quad is None else
-                             f"the best outline scores {score:.2f} <= 1.5 as the scene's grid")
+        raise UserError(f"the scene's texture ({layout.rows} rows x {layout.cols} columns) was "
+                        "not found in the bare shot: neither its border's outline, nor the cell "
+                        "region's, nor the lattice of cell corners "
+                        + ("gave an outline" if quad is None else
+                           f"scores as its grid (best {score:.2f} <= 1.5)")
+                        + "; is the texture in the frame, and the scene's [texture] right?",
+                        file=where, field="texture")
     Hh, Ww = N.shape[:2]
     corners = layout.cell_corners_mm().reshape(-1, 2)
     H = cv2.getPerspectiveTransform(layout.outer_corners_mm().astype(np.float32),
@@ -285,9 +294,13 @@ def locate_texture(N: np.ndarray, valid: np.ndarray, layout: TextureLayout, *,
                             _edge_peaks(N, mapping, layout, "v", mid_v, 0.12, 9)[3]])
     g_line = np.concatenate([_edge_peaks(N, mapping, layout, "u", us, 0.12, 9)[3],
                              _edge_peaks(N, mapping, layout, "v", vs, 0.12, 9)[3]])
-    ratio = float(np.nanmedian(g_mid) / max(np.nanmedian(g_line), 1e-9))
+    # (too few visible samples, e.g. every cell's middle clipped, leave it to the border and
+    # hidden-cell tests below)
+    enough = np.isfinite(g_mid).sum() >= 12 and np.isfinite(g_line).sum() >= 12
+    ratio = (float(np.nanmedian(g_mid) / max(np.nanmedian(g_line), 1e-9)) if enough
+             else None)
     diag["midline_to_gridline_edge_ratio"] = ratio
-    if ratio > 0.35:
+    if ratio is not None and ratio > 0.35:
         raise grid_mismatch(layout, N, where, "there are edges inside the cells: mid-line/"
                              f"grid-line edge strength {ratio:.2f}")
     # and is the visible part of the border where the scene puts it? A grid of the same cell
@@ -333,10 +346,11 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
       (``N`` is NaN there);
     - ``clipped``: a sample touches a pixel of ``clipped`` (the bare shot at its white level);
     - ``hidden``: something covers part of the cell: more than ``hidden_fraction`` of its
-      samples lie far from the cell's median in some channel -- farther than 6 robust sigmas
+      samples (less the ring nearest its edges, where a neighbour's blur reaches) lie far from the cell's median in some channel -- farther than 6 robust sigmas
       (1.4826 x the median absolute deviation, which stays at the noise's scale while less
-      than half the cell is covered) and than 3 % of the cell's level (so a noise-free
-      image's tiny shading within a cell is not "far").  The 20 %-trimmed mean already
+      than half the cell is covered) and than 3 % of the cell's brightest channel and 2 % of
+      the white sheet (so a noise-free image's faint shading or a neighbour's blur in a dark
+      channel is not "far", and what is nearer harms the mean by less than that).  The 20 %-trimmed mean already
       shrugs off a few stray samples (dust, a hot pixel); a covered part beyond 5 % of the
       cell would bias it, so such a cell is not measured.  A cell covered entirely shows no
       spread and cannot be told from its print by this test.
@@ -363,11 +377,16 @@ def measure_cells(N: np.ndarray, mapping: PlaneMapping, layout: TextureLayout, *
         clip = near[yi, xi].reshape(shape).any(axis=2)
     else:
         clip = np.zeros(inside.shape, bool)
+    # the hidden test leaves out the sample ring nearest the cell's edges, where a bright
+    # neighbour's blur reaches into a dark cell
+    core_vals = vals.reshape(layout.rows, layout.cols, n, n, 3)[:, :, 1:-1, 1:-1].reshape(
+        layout.rows, layout.cols, -1, 3)
     with np.errstate(invalid="ignore"):  # NaN for cells outside the photo or the sheet
-        med = np.median(vals, axis=2, keepdims=True)
-        sig = 1.4826 * np.median(np.abs(vals - med), axis=2, keepdims=True)
-        far_thr = np.maximum(6 * sig, 0.03 * np.abs(med))
-        far = (np.abs(vals - med) > far_thr).any(axis=-1).mean(axis=2)
+        med = np.median(core_vals, axis=2, keepdims=True)
+        sig = 1.4826 * np.median(np.abs(core_vals - med), axis=2, keepdims=True)
+        far_thr = np.maximum(6 * sig, np.maximum(0.03 * np.abs(med).max(axis=-1, keepdims=True),
+                                                 0.02))
+        far = (np.abs(core_vals - med) > far_thr).any(axis=-1).mean(axis=2)
     hidden = far > hidden_fraction
     status = np.full(inside.shape, "measured", dtype=object)
     for name, m in (("hidden", hidden), ("clipped", clip), ("off_sheet", ~on_sheet),

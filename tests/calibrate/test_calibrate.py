@@ -145,7 +145,7 @@ def test_bad_inputs_are_refused_and_nothing_is_written(tmp_path):
     with pytest.raises(UserError, match="clipped"):
         calibrate(dc / "white.dng", dc / "bare.dng", scene)
     # texture not found: the white sheet given as the bare shot
-    with pytest.raises(UserError, match="border was not found|not form a quadrilateral"):
+    with pytest.raises(UserError, match="texture .10 rows x 14 columns. was not found"):
         calibrate(d / "white.dng", d / "white.dng", scene)
     # the scene's grid does not match the photo: the print has twice as many, half-size cells
     L = scene.layout
