@@ -60,8 +60,13 @@ def _calibrate(args) -> int:
     res = calibrate(args.white, args.bare, args.scene, decode=args.decode,
                     inner_fraction=args.inner_fraction)
     out = write_calibration(res, args.output, px_per_mm=args.px_per_mm, force=args.force)
+    import numpy as np
+
+    from .core import status_summary
+
     wb = res["white_balance"]["neutral_camera_rgb"]
-    spread = res["cells"]["stderr"].max()
+    spread = np.nanmax(res["cells"]["stderr"])
+    det = res["detection"]
     wbr = res["white_balance"]
     shot = wbr["as_shot_neutral"]
     print(f"white balance (camera neutral, G = 1): R {wb[0]:.4f} B {wb[2]:.4f} from the sheet "
@@ -69,9 +74,11 @@ def _calibrate(args) -> int:
           + ("" if shot is None else f"; the DNG's AsShotNeutral: R {shot[0]:.4f} B {shot[2]:.4f}"))
     for w in res["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
-    print(f"{res['layout'].rows} x {res['layout'].cols} cells measured "
-          f"({res['detection']['px_per_cell']:.1f} px per cell, largest standard error "
-          f"{spread:.4f}); colour matrix: {res['camera_to_xyz']['source']}")
+    print(f"cells: {status_summary(res['cells']['summary'])} of the {res['layout'].rows} x "
+          f"{res['layout'].cols} grid, {det['visible_rows']} rows x {det['visible_cols']} "
+          "columns visible; the cells not measured keep their virtual colour")
+    print(f"{det['px_per_cell']:.1f} px per cell, largest standard error {spread:.4f}; "
+          f"colour matrix: {res['camera_to_xyz']['source']}")
     print(f"wrote texture.exr, cells.json, white_balance.json, camera_to_xyz.json, "
           f"calibration.json, scene.toml to {out}")
     return 0
@@ -113,7 +120,9 @@ def register(subparsers) -> None:
         "calibrate",
         help="recolour the scene's virtual texture from RAW photos of the printed texture",
         description="White balance and flat field from the white-sheet photo, find and "
-                    "rectify the texture in the bare photo, measure every cell, and write the "
+                    "rectify the texture in the bare photo (it may run out of the frame), measure "
+                    "the cells it can see (the others are named: out of frame, off the sheet, "
+                    "clipped, hidden, and keep their virtual colour), and write the "
                     "recoloured texture, the cell colours, the white balance, the camera-to-XYZ "
                     "matrix and a scene file pointing at the new texture.")
     c.add_argument("--white", required=True, help="RAW (or a TIFF, EXR, PNG, JPEG) of the white sheet")
