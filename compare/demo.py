@@ -1,8 +1,8 @@
 """``crystalbox demo``: the whole pipeline on bundled data.
 
 1. the demo scene: ``data/scenes/calcite_box.toml`` with a taller box (360 mm) and an
-   OpenCV camera inside it, 330 mm above the floor, that frames the whole texture (the
-   calibration needs the texture's border in frame);
+   OpenCV camera inside it, 330 mm above the floor, that frames the whole texture (so every
+   cell is measured and recoloured; calcite_box's own camera sees only part of it);
 2. simulated photos (:mod:`crystalbox.calibrate.simulate`): white sheet, bare texture and
    the crystal shot rendered by the crystal tracer (:mod:`crystalbox.calibrate.crystal_shot`),
    the real crystal carrying a twin plane the virtual one lacks (by default);
