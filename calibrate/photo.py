@@ -448,9 +448,12 @@ def _read_raw(path: Path, decode: str, what: str) -> Photo:
                 raise UserError(f"the {what} has white level {white} <= black level "
                                 f"{float(blk.max())}", file=str(path))
             if decode == "full":
+                # the whole range to 16 bits, truncated, as LibRaw scales it itself: the
+                # demosaic (AHD) then sees what it sees for a file LibRaw subtracts itself;
+                # other rounding changes its choice of direction at edges
                 signal = np.clip(mosaic - blk, 0.0, None)
-                gain = 65535.0 / float(signal.max()) if signal.max() > 0 else 1.0
-                visible[...] = np.round(signal * gain).astype(visible.dtype)
+                gain = 65535.0 / float(rng)
+                visible[...] = np.minimum(np.floor(signal * gain), 65535).astype(visible.dtype)
                 img = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
                                       use_camera_wb=False, user_wb=[1, 1, 1, 1],
                                       output_color=rawpy.ColorSpace.raw, user_flip=0,
