@@ -17,14 +17,22 @@ from ..errors import UserError
 
 
 def _atomic(path: Path, write) -> None:
+    """``write(tmp)`` then rename onto ``path``; a failure is a :class:`UserError` naming
+    ``path`` (OpenEXR reports I/O failures as RuntimeError, the rest as OSError)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}{path.suffix}")
     try:
         write(tmp)
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise UserError(f"cannot write: {why}", file=str(path)) from None
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        try:
+            if tmp.exists():
+                tmp.unlink()
+        except OSError:
+            pass
 
 
 def write_exr(path, image: np.ndarray, channels, metadata: dict) -> None:
@@ -40,10 +48,7 @@ def write_exr(path, image: np.ndarray, channels, metadata: dict) -> None:
     def w(tmp):
         OpenEXR.File(header, data).write(str(tmp))
 
-    try:
-        _atomic(Path(path), w)
-    except OSError as exc:
-        raise UserError(f"cannot write the image: {exc.strerror or exc}", file=str(path)) from None
+    _atomic(Path(path), w)
 
 
 def read_exr(path):
@@ -84,27 +89,63 @@ def write_json(path, metadata: dict) -> None:
 
 # ----------------------------------------------------------------------------- checkpoints
 
-def save_checkpoint(path, key: str, passes_done: int, spp_done: int, total: np.ndarray,
-                    pass_lum_sq: np.ndarray, elapsed_s: float) -> None:
+#: what a checkpoint holds besides its key; one that lacks any of these cannot be resumed
+_CKPT_FIELDS = ("passes_done", "spp_done", "total", "pass_lum_sq", "elapsed_s", "lost_paths",
+                "truncated_paths")
+
+
+def save_checkpoint(path, key: str, settings_doc: dict, state: dict) -> None:
+    """Write the render's running state (every name in ``_CKPT_FIELDS``) under ``key``; the
+    settings the key was made from go along, so a mismatch can say what differs."""
     def w(tmp):
         with open(tmp, "wb") as fh:
-            np.savez(fh, key=np.array(key), passes_done=passes_done, spp_done=spp_done,
-                     total=total, pass_lum_sq=pass_lum_sq, elapsed_s=elapsed_s)
+            np.savez(fh, key=np.array(key), settings=np.array(json.dumps(settings_doc)),
+                     **{k: state[k] for k in _CKPT_FIELDS})
 
     _atomic(Path(path), w)
 
 
-def load_checkpoint(path, key: str):
-    """The saved state, or None when there is none or it belongs to another render."""
+def load_checkpoint(path, key: str, settings_doc: dict):
+    """``(state, moved, note)``: the saved state (or None), where a checkpoint that could not
+    be resumed went (or None) and a sentence for the user saying so (or None).
+
+    A checkpoint that cannot be read, or that another render (other settings) left, is never
+    deleted: it is renamed beside ``path`` (:func:`set_aside`) and ``note`` says where it went
+    and why, so the samples it holds can still be recovered by renaming it back."""
     p = Path(path)
     if not p.is_file():
-        return None
+        return None, None, None
     try:
         with np.load(p) as z:
-            if str(z["key"]) != key:
-                return None
-            return {"passes_done": int(z["passes_done"]), "spp_done": int(z["spp_done"]),
-                    "total": z["total"].copy(), "pass_lum_sq": z["pass_lum_sq"].copy(),
-                    "elapsed_s": float(z["elapsed_s"])}
-    except (OSError, ValueError, KeyError):
-        return None
+            found = str(z["key"])
+            if found == key:
+                state = {k: z[k].copy() if z[k].ndim else z[k].item() for k in _CKPT_FIELDS}
+                return state, None, None
+            try:
+                theirs = json.loads(str(z["settings"]))
+            except (KeyError, ValueError):
+                theirs = {}
+            spp = int(z["spp_done"]) if "spp_done" in z.files else None
+    except Exception as exc:  # a truncated or foreign file: zipfile, pickle and numpy errors
+        moved = set_aside(p, "unreadable")
+        return None, moved, (f"the checkpoint {p} cannot be read ({type(exc).__name__}: {exc}); "
+                      f"moved it to {moved.name} and started afresh")
+    differ = sorted(k for k in settings_doc if k in theirs and theirs[k] != settings_doc[k])
+    what = f" ({', '.join(differ)} differ)" if differ else ""
+    moved = set_aside(p, found[:12])
+    held = f"{spp} spp of " if spp is not None else ""
+    return None, moved, (f"the checkpoint {p} holds {held}a render with other settings{what}; moved "
+                  f"it to {moved.name} and started afresh")
+
+
+def set_aside(path, tag: str) -> Path:
+    """Rename ``NAME.ckpt.npz`` to ``NAME.ckpt.TAG.npz`` (``TAG-2``, ``TAG-3``... when taken)."""
+    p = Path(path)
+    stem = p.name[:-len(".npz")] if p.name.endswith(".npz") else p.name
+    n = 1
+    while True:
+        target = p.with_name(f"{stem}.{tag}{'' if n == 1 else f'-{n}'}.npz")
+        if not target.exists():
+            os.replace(p, target)
+            return target
+        n += 1

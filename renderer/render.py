@@ -32,9 +32,13 @@ from .tracer import CHANNELS, TraceSettings, Tracer
 MAX_LANES_PER_PASS = 1 << 20
 
 
-def _key(rs, settings: TraceSettings, seed: int, pass_spp: int, resolution) -> str:
-    doc = {"scene": rs.digest(), "settings": settings.to_dict(), "seed": seed,
-           "pass_spp": pass_spp, "resolution": list(resolution), "version": __version__}
+def _key_doc(rs, settings: TraceSettings, seed: int, pass_spp: int, resolution) -> dict:
+    """What a checkpoint must share with a render to be resumed by it."""
+    return {"scene": rs.digest(), "settings": settings.to_dict(), "seed": seed,
+            "pass_spp": pass_spp, "resolution": list(resolution), "version": __version__}
+
+
+def _key(doc: dict) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -46,6 +50,75 @@ def relative_rmse_estimate(total_Y, pass_lum_sq, passes: int, spp_done: int, pas
     s2 = np.maximum(pass_lum_sq - passes * mean**2, 0.0) / (passes - 1)
     m = float(np.mean(np.abs(mean)))
     return float(np.sqrt(np.mean(s2 / passes)) / m) if m > 0 else math.inf
+
+
+def format_error(err) -> str:
+    """An estimated relative RMSE for people: three significant digits, "n/a" before it exists
+    (fewer than two passes)."""
+    return f"{err:.3g}" if err is not None and math.isfinite(err) else "n/a"
+
+
+def format_duration(seconds: float) -> str:
+    """``4.2 s``, ``37 s``, ``3 min 05 s``, ``1 h 20 min``."""
+    if seconds < 9.95:
+        return f"{max(seconds, 0.0):.1f} s"
+    s = int(round(seconds))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+def eta_s(*, passes_done: int, n_passes: int, pass_spp: int, spp_done: int, s_per_pass: float,
+          elapsed: float, err: float, target_error=None, time_budget_s=None):
+    """Seconds until the first stopping rule that gives an estimate stops the render, or None.
+
+    The spp limit: the passes left times the mean time of a pass. The time budget: what is left
+    of it. The target error: the RMSE falls as 1/sqrt(spp), so ``spp (err / target)^2`` samples
+    reach it."""
+    left = [(n_passes - passes_done) * s_per_pass]
+    if time_budget_s is not None:
+        left.append(time_budget_s - elapsed)
+    if target_error is not None and math.isfinite(err) and pass_spp > 0:
+        need = spp_done * (err / target_error) ** 2
+        left.append(max(0.0, math.ceil(need / pass_spp) - passes_done) * s_per_pass)
+    return max(0.0, min(left))
+
+
+class _Progress:
+    """One progress line per pass: rewritten in place (``\\r``) on a terminal; in a log (a pipe, a
+    file) each line ends with a newline, so the log stays readable line by line."""
+
+    def __init__(self, stream, enabled: bool):
+        self.stream, self.enabled = stream, enabled
+        self.tty = enabled and bool(getattr(stream, "isatty", lambda: False)())
+        self._width = 0
+
+    def line(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            pad = " " * max(0, self._width - len(text))
+            self._width = len(text)
+            print(f"\r{text}{pad}", end="", file=self.stream, flush=True)
+        else:
+            print(text, file=self.stream, flush=True)
+
+    def say(self, text: str) -> None:
+        if self.enabled:
+            self.end()
+            print(text, file=self.stream, flush=True)
+
+    def note(self, text: str) -> None:
+        """A sentence that must be seen even with progress off (a checkpoint moved aside)."""
+        self.end()
+        print(f"warning: {text}", file=self.stream, flush=True)
+
+    def end(self) -> None:
+        if self.tty and self._width:
+            print(file=self.stream, flush=True)
+        self._width = 0
 
 
 class _Interrupt:
@@ -77,9 +150,10 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     """Render ``rs``; returns ``(image (H, W, 7) per-sample mean, metadata)``.
 
     With ``out`` set, writes ``out`` (EXR), ``out`` with ``.png`` and ``.json``, and a
-    checkpoint after every pass (resumed when ``resume``). ``max_passes`` stops early
-    after that many passes in this call (for tests of the resume logic), keeping the
-    checkpoint.
+    checkpoint after every pass (resumed when ``resume``; one that cannot be read or belongs to
+    other settings is renamed aside, never deleted). ``spp`` is the limit; ``time_budget_s`` and
+    ``target_error`` may stop the render sooner. ``max_passes`` stops early after that many
+    passes in this call (for tests of the resume logic), keeping the checkpoint.
     """
     if spp < 1:
         raise UserError(f"expected spp >= 1, got {spp}", field="render.spp")
@@ -88,8 +162,10 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     if pass_spp is None:
         pass_spp = max(1, min(spp, MAX_LANES_PER_PASS // (W * H)))
     n_passes = math.ceil(spp / pass_spp)
-    key = _key(rs, settings, seed, pass_spp, (W, H))
+    doc = _key_doc(rs, settings, seed, pass_spp, (W, H))
+    key = _key(doc)
     ckpt = Path(str(out) + ".ckpt.npz") if out is not None else None
+    show = _Progress(sys.stderr, progress)
     t_setup = time.perf_counter()
     tracer = Tracer(rs, settings)
     setup_s = time.perf_counter() - t_setup
@@ -97,25 +173,66 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     pass_lum_sq = np.zeros((H, W))
     passes_done = spp_done = 0
     elapsed_before = 0.0
+    # path counts of the passes before this call (from the checkpoint); the tracer counts its own
+    counts_before = {"lost_paths": 0, "truncated_paths": 0}
     resumed = False
+    set_aside = None
+    if ckpt is not None and not resume and ckpt.is_file():
+        set_aside = output.set_aside(ckpt, "set-aside-" + time.strftime("%Y%m%d-%H%M%S"))
+        show.note(f"--no-resume: moved the checkpoint {ckpt} to {set_aside.name}")
     if ckpt is not None and resume:
-        state = output.load_checkpoint(ckpt, key)
+        state, set_aside, note = output.load_checkpoint(ckpt, key, doc)
+        if note:
+            show.note(note)
         if state is not None and state["total"].shape == total.shape:
             total, pass_lum_sq = state["total"], state["pass_lum_sq"]
             passes_done, spp_done = state["passes_done"], state["spp_done"]
             elapsed_before = state["elapsed_s"]
+            counts_before = {k: state[k] for k in counts_before}
             resumed = True
-            if progress:
-                print(f"resuming from {ckpt.name}: {spp_done} spp done", file=sys.stderr)
+            show.say(f"resuming from {ckpt.name}: {spp_done} spp done")
+    ckpt_ok = ckpt is not None  # the checkpoint on disk holds every pass done so far
+
+    def counts():
+        return {k: counts_before[k] + tracer.stats[k] for k in counts_before}
+
+    def save():
+        nonlocal ckpt_ok
+        if ckpt is None:
+            return
+        try:
+            output.save_checkpoint(ckpt, key, doc, {
+                "passes_done": passes_done, "spp_done": spp_done, "total": total,
+                "pass_lum_sq": pass_lum_sq, "elapsed_s": elapsed, **counts()})
+        except UserError as exc:
+            if ckpt_ok:
+                show.note(f"{exc}; rendering on without a checkpoint (an interruption now "
+                          "loses the passes since)")
+            ckpt_ok = False
+        else:
+            ckpt_ok = True
+
     stop_reason = "spp"
     t0 = time.perf_counter()
     trace_s = 0.0
     this_call = 0
-    err = math.inf
+    err = relative_rmse_estimate(total[..., 3], pass_lum_sq, passes_done, spp_done, pass_spp)
     interrupted = False
     with _Interrupt():
         try:
-            while passes_done < n_passes:
+            while True:
+                elapsed = elapsed_before + time.perf_counter() - t0
+                if target_error is not None and err <= target_error:
+                    stop_reason = "target_error"
+                    break
+                if time_budget_s is not None and elapsed >= time_budget_s:
+                    stop_reason = "time_budget"
+                    break
+                if passes_done >= n_passes:
+                    break
+                if max_passes is not None and this_call >= max_passes:
+                    stop_reason = "max_passes"
+                    break
                 k = min(pass_spp, spp - passes_done * pass_spp)
                 img = tracer.render_pass(passes_done, k, seed, sample_offset=passes_done * pass_spp)
                 trace_s += tracer.last_trace_s
@@ -125,31 +242,24 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
                 spp_done += k
                 this_call += 1
                 elapsed = elapsed_before + time.perf_counter() - t0
-                if ckpt is not None and passes_done < n_passes:
-                    output.save_checkpoint(ckpt, key, passes_done, spp_done, total, pass_lum_sq,
-                                           elapsed)
+                save()
                 err = relative_rmse_estimate(total[..., 3], pass_lum_sq, passes_done, spp_done,
                                              pass_spp)
                 if progress:
                     rate = spp_done * W * H / max(elapsed, 1e-9) / 1e6
-                    print(f"\rpass {passes_done}/{n_passes}  {spp_done} spp  {elapsed:7.1f} s  "
-                          f"{rate:5.2f} M paths/s  est. rel. RMSE {err:.4f}", end="",
-                          file=sys.stderr, flush=True)
-                if target_error is not None and err <= target_error:
-                    stop_reason = "target_error"
-                    break
-                if time_budget_s is not None and elapsed >= time_budget_s:
-                    stop_reason = "time_budget"
-                    break
-                if max_passes is not None and this_call >= max_passes and passes_done < n_passes:
-                    stop_reason = "max_passes"
-                    break
+                    eta = eta_s(passes_done=passes_done, n_passes=n_passes, pass_spp=pass_spp,
+                                spp_done=spp_done, elapsed=elapsed, err=err,
+                                s_per_pass=(time.perf_counter() - t0) / this_call,
+                                target_error=target_error, time_budget_s=time_budget_s)
+                    show.line(f"pass {passes_done}/{n_passes}  {spp_done} spp  {elapsed:.1f} s  "
+                              f"{rate:.2f} M paths/s  est. rel. RMSE {format_error(err)}  "
+                              f"ETA {format_duration(eta)}")
         except KeyboardInterrupt:
             interrupted = True
-    if progress:
-        print(file=sys.stderr)
+    show.end()
     if interrupted:
-        where = f"; run the same command again to resume from {ckpt}" if ckpt else ""
+        where = (f"; run the same command again to resume from {ckpt}" if ckpt_ok and spp_done
+                 else "")
         raise KeyboardInterrupt(f"interrupted after {spp_done} spp{where}")
     image = total / max(spp_done, 1)
     elapsed = elapsed_before + time.perf_counter() - t0
@@ -164,18 +274,34 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
                         "direction of the light into the camera (image up at the centre); "
                         "S0-S3 weighted by the CIE 1931 ybar (S0 = luminance Y)",
         "effects": effects or {}, "stop_reason": stop_reason,
+        "target_error": target_error, "time_budget_s": time_budget_s,
         "estimated_relative_rmse": err if math.isfinite(err) else None,
         "timings_s": {"setup": setup_s, "trace_this_run": trace_s, "elapsed_total": elapsed},
-        "resumed": resumed, "paths_lost": tracer.stats["lost_paths"],
-        "paths_truncated_at_max_depth": tracer.stats["truncated_paths"],
+        "resumed": resumed, "paths_lost": counts()["lost_paths"],
+        "paths_truncated_at_max_depth": counts()["truncated_paths"],
     }
+    if set_aside is not None:
+        meta["checkpoint_set_aside"] = str(set_aside)
     if extra_metadata:
         meta.update(extra_metadata)
     if out is not None and stop_reason != "max_passes":
-        out = Path(out)
+        _write_outputs(Path(out), image, meta, ckpt if ckpt_ok else None, spp_done)
+    return image, meta
+
+
+def _write_outputs(out: Path, image, meta, ckpt: Path | None, spp_done: int) -> None:
+    """EXR, PNG and JSON; the checkpoint goes only when all three are written. When one cannot
+    be written the error names it and says whether the samples survive in the checkpoint."""
+    try:
         output.write_exr(out, image, CHANNELS, meta)
         output.write_png(out.with_suffix(".png"), image[..., :3])
         output.write_json(out.with_suffix(".json"), meta)
-        if ckpt is not None and ckpt.exists():
-            ckpt.unlink()
-    return image, meta
+    except UserError as exc:
+        if ckpt is not None:
+            keep = (f"; the {spp_done} spp are kept in {ckpt}: run the same command again once "
+                    "it can be written and it writes them without tracing again")
+        else:
+            keep = "; no checkpoint could be written either, so the render is lost"
+        raise UserError(exc.detail + keep, file=exc.file, field=exc.field) from None
+    if ckpt is not None and ckpt.is_file():
+        ckpt.unlink()
