@@ -1,12 +1,31 @@
 """``crystalbox render``: the crystal tracer from the command line."""
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 
 from ..errors import UserError
 from ..paths import check_writable_dir
 from .settings import (effects_record, parse_resolution, positive_float, positive_int,
                        settings_from_scene)
+
+#: with a target (--target-error, --time-budget) and no --spp, the spp limit is this many times
+#: the scene's spp unless --max-spp says otherwise: far enough for a target to be what stops the
+#: render, bounded so that an unreachable target still ends
+TARGET_SPP_FACTOR = 64
+
+EPILOG = """\
+examples:
+  crystalbox render calcite_box -o out.exr --spp 256 --resolution 240x218
+  crystalbox render calcite_box -o out.exr --target-error 0.02 --max-spp 8192
+
+stopping: --spp is a limit; --target-error and --time-budget stop sooner when reached. With a
+target and no --spp the limit is --max-spp (default: %d x the scene's spp), so the target is
+what stops it; when a limit stops the render first, a warning says so.""" % TARGET_SPP_FACTOR
+
+STOPPED_BY = {"spp": "the spp limit", "target_error": "the target error",
+              "time_budget": "the time budget"}
 
 
 def register(subparsers) -> None:
@@ -15,18 +34,29 @@ def register(subparsers) -> None:
         description="Render SCENE (a scene file or a bundled scene name) to a linear OpenEXR "
                     "with colour channels R, G, B and the Stokes channels S0-S3, a PNG preview "
                     "and a JSON record of the settings. Renders in passes, checkpointing after "
-                    "each; an interrupted render (Ctrl-C, SIGTERM) resumes when run again.")
+                    "each; an interrupted render (Ctrl-C, SIGTERM) resumes when run again. A "
+                    "checkpoint that cannot be read or was left by other settings is renamed "
+                    "aside (OUT.exr.ckpt.TAG.npz), never deleted.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene")
     p.add_argument("-o", "--output", required=True, help="output OpenEXR file")
-    p.add_argument("--spp", type=positive_int, help="samples per pixel (default: the scene's)")
+    p.add_argument("--spp", type=positive_int,
+                   help="samples per pixel, the limit (default: the scene's [render] spp; with "
+                        "a target, --max-spp)")
+    p.add_argument("--max-spp", type=positive_int,
+                   help="the spp limit of a render to --target-error or --time-budget without "
+                        f"--spp (default: {TARGET_SPP_FACTOR} x the scene's spp)")
     p.add_argument("--seed", type=int, help="random seed (default: the scene's)")
-    p.add_argument("--resolution", type=parse_resolution, help="WxH (the camera's view is kept)")
+    p.add_argument("--resolution", type=parse_resolution,
+                   help="WxH (default: the scene camera's; the camera's view is kept)")
     p.add_argument("--depth", type=positive_int,
-                   help="maximum crystal interface events per path (default: the scene's)")
+                   help="maximum crystal interface events per path (default: the scene's "
+                        "[render] depth; 15, the paper's, in the bundled scenes)")
     p.add_argument("--spectral", choices=("fixed", "continuous"),
                    help="wavelength sampling (default: the scene's)")
     p.add_argument("--observer", default="cie1931",
-                   help="'cie1931' (linear sRGB) or 'camera:<name>' (colour-science camera RGB)")
+                   help="'cie1931' (linear sRGB) or 'camera:<name>' (colour-science camera RGB; "
+                        "default: %(default)s)")
     p.add_argument("--no-polarization", action="store_true",
                    help="carry scalar intensities only (same as --force polarization=off)")
     p.add_argument("--force", action="append", metavar="EFFECT=on|off",
@@ -35,32 +65,44 @@ def register(subparsers) -> None:
                         "forced off is recorded as an approximation")
     p.add_argument("--precision", choices=("float32", "float64"), default="float32",
                    help="precision of the local model at every interface (the kernels stay "
-                        "float32; float64 costs about 2x per interface)")
+                        "float32; float64 costs about 2x per interface; default: %(default)s)")
     p.add_argument("--pass-spp", type=positive_int,
-                   help="samples per pixel per pass (memory bound; default: chosen from the "
-                        "image size)")
+                   help="samples per pixel per pass (memory bound; default: as many as fit "
+                        "2^20 paths, e.g. 5 at 480x435)")
     p.add_argument("--target-error", type=positive_float,
-                   help="stop when the estimated relative RMSE of the luminance falls below this")
+                   help="stop when the estimated relative RMSE of the luminance falls below "
+                        "this (e.g. 0.02)")
     p.add_argument("--time-budget", type=positive_float, help="stop after this many seconds")
-    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
-    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start afresh (an existing checkpoint is renamed aside)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines (one per pass; rewritten in place on a terminal)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from ..scenes.loader import load_scene
-    from .render import render
+    from .render import format_duration, format_error, render
 
-    scene = load_scene(args.scene)
+    targeted = args.target_error is not None or args.time_budget is not None
+    if args.max_spp is not None and (args.spp is not None or not targeted):
+        raise UserError("--max-spp is the limit of a render to --target-error or --time-budget "
+                        "without --spp (--spp is itself the limit)", field="--max-spp")
     out = Path(args.output)
     if out.suffix.lower() != ".exr":
         raise UserError("the output must be an OpenEXR file (.exr)", field="--output")
     if not out.parent.exists():
         raise UserError("the output folder does not exist", file=str(out.parent))
+    for f in (out, out.with_suffix(".png"), out.with_suffix(".json")):
+        if f.is_dir():
+            raise UserError("is a folder: the render writes a file by this name", file=str(f))
     check_writable_dir(out.parent)
+    scene = load_scene(args.scene)
     if getattr(scene.camera, "kind", "") == "screen":
         return _run_bench(scene, args, out)
     rs, settings, spp, seed = settings_from_scene(scene, args)
+    if args.spp is None and targeted:
+        spp = args.max_spp or TARGET_SPP_FACTOR * scene.render.spp
     effects = effects_record(scene, args)
     try:
         image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
@@ -71,9 +113,16 @@ def run(args) -> int:
         print(f"crystalbox render: {exc}")
         return 130
     t = meta["timings_s"]
+    err = format_error(meta["estimated_relative_rmse"])
     print(f"wrote {out} ({meta['resolution'][0]}x{meta['resolution'][1]}, {meta['spp']} spp, "
-          f"stopped by {meta['stop_reason']}, {t['elapsed_total']:.1f} s; "
-          f"est. rel. RMSE {meta['estimated_relative_rmse']})")
+          f"stopped by {STOPPED_BY.get(meta['stop_reason'], meta['stop_reason'])}, "
+          f"{format_duration(t['elapsed_total'])}; est. rel. RMSE {err})")
+    if args.target_error is not None and meta["stop_reason"] != "target_error":
+        limit = ("--spp" if args.spp is not None else "--max-spp") if meta["stop_reason"] == "spp" \
+            else "--time-budget"
+        print(f"warning: {STOPPED_BY[meta['stop_reason']]} ({limit}) stopped the render at "
+              f"{meta['spp']} spp before --target-error {args.target_error:g} was reached "
+              f"(est. rel. RMSE {err}); raise {limit} to go on", file=sys.stderr)
     return 0
 
 

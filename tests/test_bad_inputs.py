@@ -21,6 +21,11 @@ BAD = [
     (["render", "calcite_box", "-o", "{out}/r.png"], "--output"),
     (["render", "calcite_box", "-o", "/proc/r.exr"], "not writable"),
     (["render", "calcite_box", "-o", "{out}/missing/r.exr"], "does not exist"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--max-spp", "0"], "--max-spp"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--max-spp", "8"], "--max-spp"),
+    (["render", "calcite_box", "-o", "{out}/r.exr", "--target-error", "0.1", "--spp", "8",
+      "--max-spp", "16"], "--max-spp"),
+    (["render", "calcite_box", "-o", "{out}"], "--output"),
 ]
 
 

@@ -44,3 +44,80 @@ def test_bad_resolution_and_output(tmp_path, capsys):
         main(["render", "calcite_box", "-o", str(tmp_path / "x.exr"), "--resolution", "48by44"])
     rc = main(["render", "calcite_box", "-o", str(tmp_path / "x.png")])
     assert rc == 2 and ".exr" in capsys.readouterr().err
+
+
+def _small_scene(tmp_path, spp=4):
+    """calcite_box with a small [render] spp and depth, as a scene file of its own."""
+    import re
+
+    from crystalbox.paths import data_path
+
+    text = data_path("scenes", "calcite_box.toml").read_text()
+    text = re.sub(r"(?m)^spp = \d+", f"spp = {spp}", text)
+    text = re.sub(r"(?m)^depth = \d+", "depth = 2", text)
+    path = tmp_path / "small.toml"
+    path.write_text(text)
+    return path
+
+
+def _significant(token: str) -> int:
+    return len(token.replace(".", "").lstrip("0"))
+
+
+def test_target_error_without_spp_renders_until_the_target(tmp_path, capsys):
+    """The scene asks for 4 spp; --target-error alone goes past it, pass by pass, to the target;
+    the log has one progress line per pass (stderr is not a terminal here), rounded, with an
+    ETA, and "n/a" before two passes give an estimate."""
+    import re
+
+    from crystalbox.cli import main
+
+    out = tmp_path / "t.exr"
+    rc = main(["render", str(_small_scene(tmp_path)), "-o", str(out), "--resolution", "24x22",
+               "--pass-spp", "4", "--target-error", "0.15", "--seed", "2"])
+    assert rc == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["stop_reason"] == "target_error" and meta["spp"] > 4
+    assert meta["estimated_relative_rmse"] <= 0.15 and meta["target_error"] == 0.15
+    cap = capsys.readouterr()
+    assert "\r" not in cap.err
+    lines = [ln for ln in cap.err.splitlines() if ln.startswith("pass ")]
+    assert len(lines) == meta["passes"]
+    pat = re.compile(r"pass (\d+)/(\d+)  (\d+) spp  \d+\.\d s  \d+\.\d\d M paths/s  "
+                     r"est\. rel\. RMSE (\S+)  ETA (\d+(\.\d)? s|\d+ min \d\d s|\d+ h \d\d min)$")
+    errs = [pat.fullmatch(ln).group(4) for ln in lines]
+    assert errs[0] == "n/a" and all(_significant(e) <= 3 for e in errs[1:]), errs
+    assert int(pat.fullmatch(lines[-1]).group(2)) == 64 * 4 // 4  # the cap: 64 x the scene's spp
+    wrote = cap.out.strip().splitlines()[-1]
+    m = re.search(r"est\. rel\. RMSE (\S+)\)$", wrote)
+    assert "stopped by the target error" in wrote and _significant(m.group(1)) <= 3, wrote
+
+
+def test_a_limit_that_stops_before_the_target_says_so(tmp_path, capsys):
+    from crystalbox.cli import main
+
+    scene = str(_small_scene(tmp_path))
+    for flags, limit in ((["--max-spp", "8"], "--max-spp"), (["--spp", "4"], "--spp")):
+        out = tmp_path / "u.exr"
+        rc = main(["render", scene, "-o", str(out), "--resolution", "16x15", "--pass-spp", "4",
+                   "--target-error", "0.0001", "--quiet", *flags])
+        assert rc == 0
+        meta = json.loads(out.with_suffix(".json").read_text())
+        assert meta["stop_reason"] == "spp" and meta["spp"] == int(flags[1])
+        err = capsys.readouterr().err
+        assert f"({limit}) stopped the render at {flags[1]} spp before --target-error" in err, err
+
+
+def test_help_shows_defaults_and_an_example(capsys):
+    import pytest
+
+    from crystalbox.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    text = text[text.index("options:"):]
+    for flag in ("--depth", "--pass-spp", "--resolution", "--max-spp"):
+        i = text.index(flag + " ")
+        assert "default:" in text[i:i + 220], flag
+    assert "examples: crystalbox render calcite_box -o" in text
