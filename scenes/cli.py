@@ -1,6 +1,7 @@
 """Verbs ``crystalbox scene info|check`` and ``crystalbox export-mitsuba``."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -23,9 +24,14 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
     ex = subparsers.add_parser("export-mitsuba", help="write a scene as Mitsuba 3 XML",
-                               description="Write a scene as a Mitsuba 3 XML scene; prints a "
-                                           "warning for every approximation.")
-    ex.add_argument("scene")
+                               description="Write a scene as a Mitsuba 3 XML scene (OUT.xml and "
+                                           "OUT_files/ with its meshes and textures) that loads "
+                                           "in every Mitsuba variant, RGB and spectral; prints "
+                                           "a warning for every approximation.",
+                               epilog="example:\n  crystalbox export-mitsuba calcite_box -o "
+                                      "box.xml && mitsuba -m scalar_spectral -D spp=16 box.xml",
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
+    ex.add_argument("scene", help="scene file, or the name of a bundled scene")
     ex.add_argument("-o", "--output", required=True, help="the .xml file to write")
     ex.set_defaults(func=_export)
 

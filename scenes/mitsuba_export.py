@@ -10,8 +10,13 @@ crystal scene, and every approximation is returned as a warning (the CLI prints 
 * walls are rectangles with an ``area`` emitter (one-sided: Mitsuba's area lights emit
   on the side of the normal, which points into the box) and a black ``diffuse`` BSDF
   (they absorb and do not reflect, as in the paper); textures are written as linear
-  OpenEXR bitmaps (nearest filtering keeps cell edges sharp). Mitsuba's walls are opaque
-  from outside too, so a camera outside the box is flagged;
+  OpenEXR bitmaps (nearest filtering keeps cell edges sharp) inside Mitsuba's ``d65``
+  texture, which loads in every variant: the RGB variants read the bitmap's linear sRGB as
+  is, the spectral ones upsample each texel (Jakob & Hanika 2019) times the D65 spectrum,
+  as Mitsuba does for an RGB emitter, so a texel renders back to its own colour up to the
+  upsampling's round trip (under 1 % for the bundled texture's colours). Texels above 1
+  are clipped by the spectral variants' reflectance upsampling (warned). Mitsuba's walls
+  are opaque from outside too, so a camera outside the box is flagged;
 * the paper's pinhole and the OpenCV camera become ``perspective``, a thin lens
   ``thinlens`` (:meth:`crystalbox.camera.Camera.mitsuba_sensor`: field of view along x
   ``2 atan(W / 2 fx)``, the principal point as Mitsuba's offsets); lens distortion and
@@ -176,11 +181,23 @@ def to_mitsuba_xml(scene: M.Scene, out_xml: str | Path) -> list[str]:
                     # (Checked in tests/scenes/test_mitsuba_export.py against the layout.)
                     if flipped:
                         img = img[:, ::-1]
-                    _write_exr(files / name, img * wall.scale)
-                    x.append('    <emitter type="area"><texture name="radiance" type="bitmap">')
-                    x.append(f'      <string name="filename" value={quoteattr(rel + "/" + name)}/>')
-                    x.append('      <string name="filter_type" value="nearest"/>')
-                    x.append('      <boolean name="raw" value="true"/>')
+                    img = img * wall.scale
+                    _write_exr(files / name, img)
+                    if float(np.max(img)) > 1:
+                        warnings.append(
+                            f"wall '{wall.name}': its texture exceeds 1 (max "
+                            f"{float(np.max(img)):.3g}); Mitsuba's spectral variants upsample a "
+                            "bitmap as a reflectance and clip each channel to [0, 1], so there "
+                            "it renders dimmer than in the RGB variants")
+                    # d65 x bitmap: what Mitsuba does itself for an RGB emitter colour, so that
+                    # in the spectral variants RGB (1, 1, 1) stays white (a bare bitmap is
+                    # upsampled under illuminant E and comes out pink); the RGB variants read
+                    # d65 as the identity
+                    x.append('    <emitter type="area"><texture name="radiance" type="d65">')
+                    x.append('      <texture name="texture" type="bitmap">')
+                    x.append(f'        <string name="filename" value={quoteattr(rel + "/" + name)}/>')
+                    x.append('        <string name="filter_type" value="nearest"/>')
+                    x.append("      </texture>")
                     x.append("    </texture></emitter>")
             x.append("  </shape>")
         o = _camera_origin(scene.camera)
