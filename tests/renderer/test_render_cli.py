@@ -121,3 +121,33 @@ def test_help_shows_defaults_and_an_example(capsys):
         i = text.index(flag + " ")
         assert "default:" in text[i:i + 220], flag
     assert "examples: crystalbox render calcite_box -o" in text
+
+
+def test_progress_rewrites_one_line_on_a_terminal_and_appends_in_a_log():
+    import io
+
+    from crystalbox.renderer.render import _Progress, eta_s, format_duration, format_error
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term, log = Terminal(), io.StringIO()
+    for stream in (term, log):
+        p = _Progress(stream, True)
+        p.line("pass 1/2  long line")
+        p.line("pass 2/2  short")
+        p.end()
+    assert term.getvalue() == "\rpass 1/2  long line\rpass 2/2  short    \n"
+    assert log.getvalue() == "pass 1/2  long line\npass 2/2  short\n"
+    assert format_error(0.052976039229820776) == "0.053" and format_error(float("inf")) == "n/a"
+    assert format_error(None) == "n/a" and format_duration(200) == "3 min 20 s"
+    # 4 of 10 passes at 2 s each: 12 s to the spp limit; the error 0.1 -> 0.05 needs 4x the
+    # 16 spp, 64 spp = 16 passes of 4, beyond the limit; a time budget of 10 s leaves 5 s
+    kw = dict(passes_done=4, n_passes=10, pass_spp=4, spp_done=16, s_per_pass=2.0, elapsed=5.0,
+              err=0.1)
+    assert eta_s(**kw) == 12.0
+    assert eta_s(**kw, target_error=0.05) == 12.0
+    # 16 (0.1 / 0.08)^2 = 25 spp: 7 passes of 4, 3 more
+    assert eta_s(**kw, target_error=0.08) == 2.0 * 3
+    assert eta_s(**kw, time_budget_s=10.0) == 5.0
