@@ -128,14 +128,14 @@ def load_checkpoint(path, key: str, settings_doc: dict):
             spp = int(z["spp_done"]) if "spp_done" in z.files else None
     except Exception as exc:  # a truncated or foreign file: zipfile, pickle and numpy errors
         moved = set_aside(p, "unreadable")
-        return None, moved, (f"the checkpoint {p} cannot be read ({type(exc).__name__}: {exc}); "
-                      f"moved it to {moved.name} and started afresh")
+        return None, moved, (f"the checkpoint {p} cannot be read ({type(exc).__name__}: "
+                             f"{exc}); moved it to {moved.name} and started afresh")
     differ = sorted(k for k in settings_doc if k in theirs and theirs[k] != settings_doc[k])
     what = f" ({', '.join(differ)} differ)" if differ else ""
     moved = set_aside(p, found[:12])
     held = f"{spp} spp of " if spp is not None else ""
-    return None, moved, (f"the checkpoint {p} holds {held}a render with other settings{what}; moved "
-                  f"it to {moved.name} and started afresh")
+    return None, moved, (f"the checkpoint {p} holds {held}a render with other settings{what}; "
+                         f"moved it to {moved.name} and started afresh")
 
 
 def set_aside(path, tag: str) -> Path:
@@ -146,6 +146,10 @@ def set_aside(path, tag: str) -> Path:
     while True:
         target = p.with_name(f"{stem}.{tag}{'' if n == 1 else f'-{n}'}.npz")
         if not target.exists():
-            os.replace(p, target)
+            try:
+                os.replace(p, target)
+            except OSError as exc:
+                raise UserError(f"cannot rename the checkpoint aside to {target.name} "
+                                f"({exc.strerror}); move it away by hand", file=str(p)) from None
             return target
         n += 1

@@ -251,8 +251,8 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
                                 spp_done=spp_done, elapsed=elapsed, err=err,
                                 s_per_pass=(time.perf_counter() - t0) / this_call,
                                 target_error=target_error, time_budget_s=time_budget_s)
-                    show.line(f"pass {passes_done}/{n_passes}  {spp_done} spp  {elapsed:.1f} s  "
-                              f"{rate:.2f} M paths/s  est. rel. RMSE {format_error(err)}  "
+                    show.line(f"pass {passes_done}/{n_passes}  {spp_done} spp  {format_duration(elapsed)}  "
+                              f"{rate:.3g} M paths/s  est. rel. RMSE {format_error(err)}  "
                               f"ETA {format_duration(eta)}")
         except KeyboardInterrupt:
             interrupted = True

@@ -195,7 +195,8 @@ def to_mitsuba_xml(scene: M.Scene, out_xml: str | Path) -> list[str]:
                     # d65 as the identity
                     x.append('    <emitter type="area"><texture name="radiance" type="d65">')
                     x.append('      <texture name="texture" type="bitmap">')
-                    x.append(f'        <string name="filename" value={quoteattr(rel + "/" + name)}/>')
+                    src = quoteattr(rel + "/" + name)
+                    x.append(f'        <string name="filename" value={src}/>')
                     x.append('        <string name="filter_type" value="nearest"/>')
                     x.append("      </texture>")
                     x.append("    </texture></emitter>")

@@ -29,7 +29,9 @@ def whole(scene):
 
 
 def _aside(folder):
-    return sorted(p.name for p in folder.iterdir() if ".ckpt." in p.name and p.name != "img.exr.ckpt.npz")
+    """The checkpoints set aside in ``folder``."""
+    return sorted(p.name for p in folder.iterdir()
+                  if ".ckpt." in p.name and p.name != "img.exr.ckpt.npz")
 
 
 def test_resumed_render_counts_the_paths_of_every_pass(scene, whole, tmp_path):

@@ -83,8 +83,9 @@ def test_target_error_without_spp_renders_until_the_target(tmp_path, capsys):
     assert "\r" not in cap.err
     lines = [ln for ln in cap.err.splitlines() if ln.startswith("pass ")]
     assert len(lines) == meta["passes"]
-    pat = re.compile(r"pass (\d+)/(\d+)  (\d+) spp  \d+\.\d s  \d+\.\d\d M paths/s  "
-                     r"est\. rel\. RMSE (\S+)  ETA (\d+(\.\d)? s|\d+ min \d\d s|\d+ h \d\d min)$")
+    time = r"(?:\d+(?:\.\d)? s|\d+ min \d\d s|\d+ h \d\d min)"
+    pat = re.compile(rf"pass (\d+)/(\d+)  (\d+) spp  {time}  [\d.e+-]+ M paths/s  "
+                     rf"est\. rel\. RMSE (\S+)  ETA {time}$")
     errs = [pat.fullmatch(ln).group(4) for ln in lines]
     assert errs[0] == "n/a" and all(_significant(e) <= 3 for e in errs[1:]), errs
     assert int(pat.fullmatch(lines[-1]).group(2)) == 64 * 4 // 4  # the cap: 64 x the scene's spp
