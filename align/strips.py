@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr
 
-from .features import _sample_stack
+from ..calibrate.texture_finder import sample_stack
 
 
 def _basis(d, d1, d2, sig):
@@ -73,7 +73,7 @@ def sample_strips(img: np.ndarray, inner_px: np.ndarray, outer_px: np.ndarray, r
     along = np.arange(-strip, strip + 1, dtype=float)
     P = (inner_px[:, None, None, :] + d[None, :, None, None] * n[:, None, None, :]
          + along[None, None, :, None] * tang[:, None, None, :])
-    v = _sample_stack(img, P, linear=True).mean(axis=2)  # (N, D, C)
+    v = sample_stack(img, P, linear=True).mean(axis=2)  # (N, D, C)
     # search: the pair of edges (d1, d1 + w) with the most squared derivative
     e = (np.gradient(v, step, axis=1) ** 2).sum(-1)
     cand = np.arange(-reach, reach + 1e-9, step)
