@@ -57,7 +57,8 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
     On failure (features not found, too few points, reprojection error over
     ``max_reprojection_px``, box edges the solved camera does not explain:
     :func:`crystalbox.align.core.inconsistent_box_edges`) the overlay of what was found is
-    written and a :class:`UserError` says why; pose.json is then not written.
+    written beside the good one's (``POSE.overlay.failed.png``) and a :class:`UserError` says
+    why; pose.json, its camera TOML and overlay are then left as they were.
     """
     from .. import __version__
     from . import output as O
@@ -68,6 +69,8 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
     out_json = Path(out_json)
     overlay_path = Path(overlay_path) if overlay_path else out_json.with_suffix(".overlay.png")
     toml_path = Path(toml_path) if toml_path else out_json.with_suffix(".camera.toml")
+    # a failed run draws what it found beside the overlay of the last good one, not over it
+    failed_overlay = overlay_path.with_name(overlay_path.name.replace(".png", "") + ".failed.png")
     photo = read_linear(photo_path, decode="full")
     manual, replace = ([], False)
     if points_file is not None:
@@ -92,9 +95,9 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
                                   manual=manual, detect=not replace, opts=opts)
     except UserError as exc:
         det = getattr(exc, "detection", None)
-        O.write_png(overlay_path, O.draw_overlay(photo.rgb, model, None, det,
-                                                 message=f"FAILED: {exc.detail}"))
-        raise UserError(f"{exc.detail} (overlay of what was found: {overlay_path})",
+        O.write_png(failed_overlay, O.draw_overlay(photo.rgb, model, None, det,
+                                                   message=f"FAILED: {exc.detail}"))
+        raise UserError(f"{exc.detail} (overlay of what was found: {failed_overlay})",
                         file=photo.path) from None
     photometric_record = None
     if photometric:
@@ -127,10 +130,10 @@ def align_photo(photo_path, model: AlignModel, out_json, *, scene_path: str = ""
                "docs/scene-format.md), or align on the floor texture alone with "
                "--no-box-edges, or give points with --points; check --walls too")
     if msg is not None:
-        O.write_png(overlay_path, O.draw_overlay(photo.rgb, model, result.camera,
-                                                 result.detection, result,
-                                                 message=f"FAILED: {msg}"))
-        raise UserError(f"{msg} (overlay: {overlay_path}); {how}", file=photo.path)
+        O.write_png(failed_overlay, O.draw_overlay(photo.rgb, model, result.camera,
+                                                   result.detection, result,
+                                                   message=f"FAILED: {msg}"))
+        raise UserError(f"{msg} (overlay: {failed_overlay}); {how}", file=photo.path)
     cam = result.camera
     O.write_png(overlay_path, O.draw_overlay(
         photo.rgb, model, cam, result.detection, result,

@@ -65,6 +65,9 @@ def register(subparsers) -> None:
                         "right (x max), front (y min), back (y max); default left,right,back")
     p.add_argument("--focal-px", type=float, metavar="F",
                    help="starting focal length in pixels (overrides EXIF)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing POSE and its camera TOML and overlay (otherwise "
+                        "they are refused before any work and left as they are)")
     p.add_argument("--no-box-edges", action="store_true",
                    help="use the floor texture only (not the wall silhouettes)")
     p.set_defaults(func=run)
@@ -79,6 +82,9 @@ def run(args) -> int:
         raise UserError("expected a number > 0", field="--max-reprojection-px")
     if args.focal_px is not None and not (args.focal_px > 0):
         raise UserError("expected a focal length > 0 (pixels)", field="--focal-px")
+    from ..paths import prepare_output
+
+    prepare_output(args.output, force=args.force)
     walls = [w.strip() for w in args.walls.split(",") if w.strip()]
     model, scene_path, scene_sha = load_model(args.scene, walls)
     rec = align_photo(args.photo, model, args.output, scene_path=scene_path,

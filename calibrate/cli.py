@@ -1,14 +1,17 @@
 """CLI verbs of the calibrate room: ``simulate-photo`` and ``calibrate``."""
 from __future__ import annotations
 
+import argparse
 import sys
 
 
 def _simulate(args) -> int:
     from ..errors import UserError
     from .photo_scene import photo_scene_from
+    from ..paths import prepare_output
     from .simulate import PhotoSettings, simulate_shots, write_shots
 
+    prepare_output(args.output, force=args.force)
     overrides = {}
     for item in args.set or []:
         if "=" not in item:
@@ -54,8 +57,15 @@ def _simulate(args) -> int:
 
 def _calibrate(args) -> int:
     from ..scenes.loader import resolve_scene_path
+    from ..paths import prepare_output
     from .core import calibrate, write_calibration
 
+    prepare_output(args.output, force=args.force)
+    if not 0 < args.px_per_mm <= 50:
+        from ..errors import UserError
+
+        raise UserError(f"expected 0 < px per mm <= 50, got {args.px_per_mm}",
+                        field="--px-per-mm")
     args.scene = str(resolve_scene_path(args.scene))
     res = calibrate(args.white, args.bare, args.scene, decode=args.decode,
                     inner_fraction=args.inner_fraction)
@@ -94,7 +104,11 @@ def register(subparsers) -> None:
                     "distortion, defocus, a pose near the scene's). See docs/calibrate.md.")
     p.add_argument("scene", help="scene file (TOML) with a [texture] table")
     p.add_argument("-o", "--output", required=True, help="output directory")
-    p.add_argument("--seed", type=int, default=0, help="random seed (noise, pose jitter)")
+    p.add_argument("--force", action="store_true",
+                   help="write into an existing, non-empty output directory (its shots and "
+                        "truth.json are replaced)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (noise, pose jitter; "
+                   "default 0)")
     p.add_argument("--size", help="image size WxH in pixels (default 1200x800)")
     p.add_argument("--camera-model", help="camera sensitivities: 'Nikon 5100 (NPL)', "
                    "'Sigma SDMerill (NPL)' or 'synthetic-rggb'")
@@ -114,6 +128,9 @@ def register(subparsers) -> None:
     p.add_argument("--twin-defect", action="store_true",
                    help="give the photographed crystal a defect the scene lacks (a twinned slab), "
                         "as the paper suspects of its own crystal")
+    p.epilog = ("example:\n  crystalbox simulate-photo calcite_box -o photos --no-crystal "
+                "--set surroundings=room")
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.set_defaults(func=_simulate)
 
     c = subparsers.add_parser(
@@ -136,5 +153,13 @@ def register(subparsers) -> None:
                    help="side of the measured inner part of a cell, as a fraction (0.6)")
     c.add_argument("--px-per-mm", type=float, default=4.0,
                    help="resolution of the written texture.exr (default 4 px/mm)")
-    c.add_argument("--force", action="store_true", help="replace an existing output directory")
+    c.add_argument("--force", action="store_true",
+                   help="replace an existing output directory (otherwise it is refused before "
+                        "any work and left as it is)")
+    c.epilog = ("example:\n  crystalbox calibrate --white photos/white.dng --bare photos/bare.dng "
+                "--scene calcite_box -o calibration\n\n"
+                "exit status: 0 calibrated; 2 bad input (a missing or unreadable photo, a "
+                "clipped sheet, a texture\nnot found, too few cells measured, an existing output "
+                "without --force, ...)")
+    c.formatter_class = argparse.RawDescriptionHelpFormatter
     c.set_defaults(func=_calibrate)

@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0,
                    help="random seed of the render (default 0)")
     p.add_argument("-o", "--output", required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output directory (otherwise it is refused before "
+                        "any work)")
     p.add_argument("--allow-poor", action="store_true",
                    help="exit 0 even when a quality gate fails (the report still says FAIL)")
     p.set_defaults(func=run_compare)
@@ -70,8 +73,11 @@ def run_compare(args) -> int:
     from ..errors import UserError
     from .core import compare
 
+    from ..paths import prepare_output
+
     if args.spp < 1:
         raise UserError("expected spp >= 1", field="--spp")
+    prepare_output(args.output, force=args.force)
     rec = compare(args.photo, args.scene, args.output, render_path=args.render,
                   pose_path=args.pose, calibration=args.calibration, spp=args.spp,
                   seed=args.seed)
@@ -93,19 +99,16 @@ def run_demo(args) -> int:
     from pathlib import Path
 
     from ..errors import UserError
-    from ..paths import check_writable_dir
+    from ..paths import prepare_output
 
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise UserError("exists and is not a folder", file=str(out), field="--output")
+    prepare_output(out, force=args.force)
     if out.is_dir() and any(out.iterdir()):
-        if not args.force:
-            raise UserError("the output folder exists and is not empty (use --force to replace "
-                            "it)", file=str(out), field="--output")
         import shutil
 
         shutil.rmtree(out)
-    check_writable_dir(out.parent if not out.exists() else out)
     rec = demo(args.output, quick=args.quick, defect=None if args.no_defect else DEFAULT_DEFECT,
                seed=args.seed)
     print(rec["verdict"])

@@ -49,8 +49,14 @@ def staged_output_dir(out_dir: Path, *, prefix: str, replace: bool):
     block succeeds, move it into place (``replace``: the old folder goes; otherwise its files are
     replaced one by one and the rest kept); when it fails, remove it and leave ``out_dir`` untouched."""
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=out_dir.parent))
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=out_dir.parent))
+    except OSError as exc:
+        from .errors import UserError
+
+        raise UserError(f"cannot write the output folder ({exc.strerror})",
+                        file=str(out_dir)) from None
     try:
         yield tmp
         if out_dir.exists() and not out_dir.is_dir():
@@ -82,3 +88,19 @@ def check_writable_dir(folder) -> None:
     except OSError as exc:
         raise UserError(f"the output folder is not writable ({exc.strerror})",
                         file=str(folder)) from None
+
+
+def prepare_output(path, *, force: bool, field: str = "--output") -> Path:
+    """Before any work: refuse an output (file or folder) that exists, unless ``force`` (an
+    empty folder does not count), and one whose folder cannot be written into."""
+    from .errors import UserError
+
+    p = Path(path)
+    if p.exists() and not force and not (p.is_dir() and not any(p.iterdir())):
+        raise UserError("exists already; nothing was changed (use --force to replace it)",
+                        file=str(p), field=field)
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    check_writable_dir(parent)
+    return p

@@ -104,17 +104,28 @@ def test_cli_photo_without_features_fails_with_overlay(tmp_path, capsys):
                str(tmp_path / "pose.json")])
     err = capsys.readouterr().err
     assert rc == 2 and "not found" in err
-    assert (tmp_path / "pose.overlay.png").is_file()
-    assert not (tmp_path / "pose.json").exists()
+    assert (tmp_path / "pose.overlay.failed.png").is_file()
+    assert not (tmp_path / "pose.json").exists() and not (tmp_path / "pose.overlay.png").exists()
 
 
-def test_cli_reprojection_bound(shot, tmp_path, capsys):
+def test_cli_reprojection_bound_keeps_the_last_good_outputs(shot, tmp_path, capsys):
+    """A fit over the bound is refused; the outputs of an earlier good run stay byte for byte
+    (its overlay too: the failed run's goes beside it), and without --force an existing pose is
+    refused before any work."""
     d, _, _ = shot
-    rc = main(["align", str(d / "sim" / "bare.dng"), "--scene", "calcite_box", "-o",
-               str(tmp_path / "pose.json"), "--max-reprojection-px", "0.001"])
+    args = ["align", str(d / "sim" / "bare.dng"), "--scene", "calcite_box", "-o",
+            str(tmp_path / "pose.json")]
+    assert main(args) == 0
+    names = ("pose.json", "pose.overlay.png", "pose.camera.toml")
+    before = {n: (tmp_path / n).read_bytes() for n in names}
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    rc = main(args + ["--force", "--max-reprojection-px", "0.001"])
     err = capsys.readouterr().err
-    assert rc == 2 and "exceeds the bound" in err
-    assert (tmp_path / "pose.overlay.png").is_file() and not (tmp_path / "pose.json").exists()
+    assert rc == 2 and "exceeds the bound" in err and "pose.overlay.failed.png" in err
+    assert (tmp_path / "pose.overlay.failed.png").is_file()
+    assert {n: (tmp_path / n).read_bytes() for n in names} == before
 
 
 def test_cli_help_documents_the_points_format(capsys):

@@ -120,7 +120,7 @@ def test_thick_walls_not_in_the_model_are_refused(tmp_path, seed):
         align_photo(dng, model, tmp_path / "pose.json")
     msg = str(e.value)
     assert "box.wall_thickness_mm" in msg and "--no-box-edges" in msg, msg
-    assert (tmp_path / "pose.overlay.png").exists() and not (tmp_path / "pose.json").exists()
+    assert (tmp_path / "pose.overlay.failed.png").exists() and not (tmp_path / "pose.json").exists()
     assert isinstance(ps, PhotoScene)
 
 
