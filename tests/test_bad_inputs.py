@@ -21,6 +21,15 @@ BAD = [
     (["render", "calcite_box", "-o", "{out}/r.png"], "--output"),
     (["render", "calcite_box", "-o", "/proc/r.exr"], "not writable"),
     (["render", "calcite_box", "-o", "{out}/missing/r.exr"], "does not exist"),
+    (["verify", "--model", "sleep 1000", "--timeout", "0.5", "--startup-timeout", "0.5", "--json",
+      "{out}/r.exr"], "never answered"),
+    (["verify", "--model", "/nonexistent/model"], "cannot start"),
+    (["verify", "--model", ""], "the model command is empty"),
+    (["verify", "--timeout", "0"], "--timeout"),
+    (["verify", "--timeout", "nan"], "--timeout"),
+    (["verify", "--startup-timeout", "-1"], "--startup-timeout"),
+    (["verify", "--max-seconds", "-1"], "--max-seconds"),
+    (["verify", "--max-seconds", "inf"], "--max-seconds"),
 ]
 
 

@@ -1,6 +1,6 @@
 """``crystalbox verify`` (the numerical suite) and ``crystalbox interface`` (the bundled model).
 
-``crystalbox verify [--model CMD] [--json FILE] [--timeout S] [--cases N]`` runs the
+``crystalbox verify [--model CMD] [--json FILE] [--timeout S] [--max-seconds S] [--cases N]`` runs the
 suite of :mod:`crystalbox.verify.numerical` against a local model that speaks the
 interface protocol (default: the bundled one, ``python -m crystalbox interface``),
 prints a table and exits 1 when a test fails. ``crystalbox verify --visual [-o DIR] [--full]``
@@ -9,6 +9,7 @@ their images, measurements and verdicts to DIR (report.json, report.html, PNGs).
 """
 from __future__ import annotations
 
+import argparse
 import fnmatch
 import json
 import math
@@ -21,12 +22,30 @@ from pathlib import Path
 from ..errors import UserError
 
 
+#: default bounds of a whole run (s): the default suite takes about 2 minutes on a loaded 2-core
+#: machine, so these only stop a run that has gone wrong
+MAX_SECONDS = 1800.0
+MAX_SECONDS_FULL = 6 * 3600.0
+
+
+EPILOG = """\
+examples:
+  crystalbox verify                                    # the bundled model, about 2 min
+  crystalbox verify --model './my_model --stdio' --json results.json
+  crystalbox verify --visual --quick -o visual-report  # the visual tests, about 1 min
+
+A model that hangs or dies fails the test it was answering at once; it is restarted once per
+run, and a model that never answers stops the run after --startup-timeout + --timeout seconds.
+"""
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "verify", help="run the paper's numerical tests against a local model",
         description="Run the numerical test suite (Debelov & Kozlov, section 3, plus energy conservation "
                     "and the hard cases) against a local model speaking the interface protocol "
-                    "(docs/interface-protocol.md). Exit status 1 when a test fails.")
+                    "(docs/interface-protocol.md). Exit status 1 when a test fails.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", metavar="CMD", default=None,
                    help="command that starts the model (shell-split); default: the bundled "
                         "'python -m crystalbox interface'")
@@ -35,6 +54,9 @@ def register(subparsers) -> None:
                    help="seconds to wait for each answer (default 10)")
     p.add_argument("--startup-timeout", metavar="S", type=float, default=60.0,
                    help="extra seconds for the first answer of a fresh model process (default 60)")
+    p.add_argument("--max-seconds", metavar="S", type=float, default=None,
+                   help=f"bound on the whole run: tests not finished by then fail as 'not run' "
+                        f"(default {MAX_SECONDS:g}; with --full {MAX_SECONDS_FULL:g}; 0: no bound)")
     p.add_argument("--cases", metavar="N", type=int, default=5000,
                    help="random cases for energy conservation (default 5000; --full: 1000000)")
     p.add_argument("--full", action="store_true",
@@ -118,8 +140,17 @@ def run_verify(args) -> int:
     cases = 1_000_000 if args.full else args.cases
     if cases < 1:
         raise UserError("expected a positive number of cases", field="--cases")
-    if not (args.timeout > 0) or not (args.startup_timeout >= 0):
-        raise UserError("expected a positive number of seconds", field="--timeout")
+    if not (args.timeout > 0 and math.isfinite(args.timeout)):
+        raise UserError(f"expected a positive number of seconds, got {args.timeout:g}", field="--timeout")
+    if not (args.startup_timeout >= 0 and math.isfinite(args.startup_timeout)):
+        raise UserError(f"expected zero or a positive number of seconds, got {args.startup_timeout:g}",
+                        field="--startup-timeout")
+    max_seconds = args.max_seconds
+    if max_seconds is None:
+        max_seconds = MAX_SECONDS_FULL if args.full else MAX_SECONDS
+    if not (max_seconds >= 0 and math.isfinite(max_seconds)):
+        raise UserError(f"expected zero (no bound) or a positive number of seconds, got {max_seconds:g}",
+                        field="--max-seconds")
     argv = split_command(args.model)
     patterns = args.only
 
@@ -129,7 +160,11 @@ def run_verify(args) -> int:
     if patterns and not any(select(ch.id) for _, ch in numerical.catalogue()):
         raise UserError(f"no test matches {', '.join(patterns)} (see 'crystalbox verify --list')", field="--only")
     cfg = numerical.Config(cases=cases, seed=args.seed)
-    session = ModelSession(argv, timeout=args.timeout, startup_timeout=args.startup_timeout)
+    def waiting(seconds):
+        print(f"  waiting for the model ({seconds:.0f} s)", file=sys.stderr, flush=True)
+
+    session = ModelSession(argv, timeout=args.timeout, startup_timeout=args.startup_timeout,
+                           max_seconds=max_seconds, on_wait=None if args.quiet else waiting)
     print(f"crystalbox verify: model {session.command}", file=sys.stderr)
     t0 = time.perf_counter()
     try:
@@ -141,9 +176,15 @@ def run_verify(args) -> int:
                 raise UserError(str(exc.message), field="--model") from None
             raise
         results = numerical.run_suite(session, cfg, select=select,
-                                      progress=None if args.quiet else (lambda m: print("  " + m, file=sys.stderr)))
+                                      progress=None if args.quiet else (lambda m: print("  " + m, file=sys.stderr,
+                                                                                        flush=True)))
     finally:
         session.close()
+    if session.never_answered:
+        # not one valid answer: the command does not speak the protocol, a table of failures would hide that
+        raise UserError(f"the model {session.command!r} never answered: {session.failures[0]} (it must "
+                        "answer each JSON line on its stdin with one JSON line on its stdout, flushed: "
+                        "docs/interface-protocol.md)", field="--model")
     elapsed = time.perf_counter() - t0
     failed = [r for r in results if not r.passed]
     print(format_table(results, quiet=args.quiet))
@@ -151,18 +192,27 @@ def run_verify(args) -> int:
     print(f"\n{len(results) - len(failed)} of {len(results)} tests pass; {session.timing.requests} requests "
           f"in {elapsed:.1f} s ({rate:,.0f} answers/s through the protocol), model started {session.starts} "
           f"time(s)" + (f"; {len(session.failures)} model failure(s)" if session.failures else ""))
+    stopped = None
+    if session.given_up is not None:
+        if session.given_up.kind == "deadline":
+            stopped = f"stopped: the run's bound of {max_seconds:g} s (--max-seconds) was reached"
+        else:
+            stopped = f"stopped: the model {session.command!r} was not tried again after: {session.given_up}"
+        print(stopped)
     if args.json:
         doc = {
             "crystalbox_version": __version__,
             "suite_sha256": _suite_hash(),
             "model": session.command,
             "settings": {"cases": cases, "seed": args.seed, "timeout_s": args.timeout,
-                         "startup_timeout_s": args.startup_timeout, "only": patterns},
+                         "startup_timeout_s": args.startup_timeout, "max_seconds": max_seconds,
+                         "only": patterns},
             "python": platform.python_version(),
             "elapsed_s": round(elapsed, 3),
             "requests": session.timing.requests,
             "model_starts": session.starts,
             "model_failures": session.failures,
+            "stopped": stopped,
             "passed": not failed,
             "tests": [r.as_dict() for r in results],
         }

@@ -11,8 +11,12 @@ reads stdout, so neither pipe can fill up and deadlock) and checks every answer:
 
 Anything else raises :class:`ModelFailure` with a ``kind`` (``crash``, ``timeout``,
 ``garbage``, ``wrong_id``, ``start``) and a message for people; the process is then
-killed, and :class:`ModelSession` starts a fresh one for the next batch, so one broken
-answer fails one test and the run goes on.
+killed. :class:`ModelSession` bounds what a broken model can cost a run: one failure fails
+the batch it happened in, the model is restarted at most ``max_restarts`` times (default
+once), later batches fail at once (``given_up``), and a ``deadline`` ends the whole run
+(``deadline``). A model that fails before its first valid answer is not restarted at all
+(:attr:`ModelSession.never_answered`): it does not speak the protocol, and a second try
+would only double the wait.
 """
 from __future__ import annotations
 
@@ -31,6 +35,9 @@ from dataclasses import dataclass
 from ..errors import UserError
 
 _EOF = object()
+
+#: seconds of silence between two "waiting for the model" notices
+WAIT_NOTICE_S = 5.0
 
 
 def default_model_command() -> list[str]:
@@ -63,6 +70,8 @@ class ModelFailure(Exception):
         self.index = index  # request index in the batch where it happened
 
     def __str__(self) -> str:
+        if self.kind in ("given_up", "deadline"):
+            return self.message
         return f"model {self.kind}: {self.message}"
 
 
@@ -86,6 +95,7 @@ class ModelProcess:
         self.timeout = float(timeout)
         self.startup_timeout = float(startup_timeout)
         self._answered = 0
+        self.valid_answers = 0  # JSON objects with the right id
         self._stderr = tempfile.TemporaryFile()
         try:
             self.proc = subprocess.Popen(
@@ -141,8 +151,37 @@ class ModelProcess:
         return what + (f"; stderr: ...{tail}" if tail else "")
 
     # -- API
-    def solve(self, requests: list[dict]) -> list[dict]:
-        """Send ``requests`` (dicts with an ``id``) and return the responses, in order."""
+    def _next_line(self, wait: float, deadline: float | None, on_wait, req_id, i: int, n: int):
+        """The next output line, waiting up to ``wait`` s (and not past ``deadline``, a
+        ``time.monotonic()`` value); ``on_wait(seconds)`` every ``WAIT_NOTICE_S`` of silence."""
+        start = time.monotonic()
+        notices = 0
+        while True:
+            now = time.monotonic()
+            left = start + wait - now
+            if deadline is not None and deadline - now < left:
+                left = deadline - now
+                if left <= 0:
+                    raise ModelFailure("deadline", f"while waiting for the answer to request {req_id!r}", i)
+            if left <= 0:
+                within = (f"{wait:g} s" if self._answered else
+                          f"{wait:g} s of its start ({self.startup_timeout:g} s startup + {self.timeout:g} s)")
+                raise ModelFailure(
+                    "timeout", f"no answer to request {req_id!r} within {within} "
+                    f"({i} of {n} answered in this batch)", i)
+            tick = min(left, start + (notices + 1) * WAIT_NOTICE_S - now) if on_wait else left
+            try:
+                return self._lines.get(timeout=max(tick, 1e-3))
+            except queue.Empty:
+                if on_wait and time.monotonic() - start >= (notices + 1) * WAIT_NOTICE_S - 1e-3:
+                    notices += 1
+                    on_wait(notices * WAIT_NOTICE_S)
+
+    def solve(self, requests: list[dict], *, deadline: float | None = None, on_wait=None) -> list[dict]:
+        """Send ``requests`` (dicts with an ``id``) and return the responses, in order.
+
+        ``deadline`` (a ``time.monotonic()`` value) cuts any wait short; ``on_wait(seconds)`` is
+        called while the model has been silent for every further ``WAIT_NOTICE_S`` seconds."""
         if self.proc.poll() is not None:
             raise ModelFailure("crash", self._crash_message())
         try:
@@ -156,12 +195,7 @@ class ModelProcess:
         loads = json.loads
         for i, req in enumerate(requests):
             wait = self.timeout + (self.startup_timeout if self._answered == 0 else 0.0)
-            try:
-                line = self._lines.get(timeout=wait)
-            except queue.Empty:
-                raise ModelFailure(
-                    "timeout", f"no answer to request {req['id']!r} within {wait:g} s "
-                    f"({i} of {len(requests)} answered in this batch)", i) from None
+            line = self._next_line(wait, deadline, on_wait, req["id"], i, len(requests))
             if line is _EOF:
                 raise ModelFailure(
                     "crash", f"{self._crash_message()} before answering request {req['id']!r} "
@@ -179,6 +213,7 @@ class ModelProcess:
             if resp.get("id") != req["id"]:
                 raise ModelFailure("wrong_id", f"expected the answer to request {req['id']!r}, "
                                                f"got id {resp.get('id')!r}", i)
+            self.valid_answers += 1
             responses.append(resp)
         self._writer.join(timeout=self.timeout)
         return responses
@@ -217,42 +252,105 @@ class ModelProcess:
 
 
 class ModelSession:
-    """A model command that is (re)started on demand: one failure costs one batch."""
+    """A model command that is (re)started on demand, within bounds.
+
+    A failure fails the batch it happened in and kills the process; the next batch gets a
+    fresh one, at most ``max_restarts`` times per session. After that, or when the model
+    never gave one valid answer (it does not speak the protocol: see
+    :attr:`never_answered`), or ``max_seconds`` after the session was made (None or 0: no
+    bound), every further batch fails at once without starting anything.
+    ``on_wait(seconds)`` hears of every ``WAIT_NOTICE_S`` seconds the model stays silent.
+    """
 
     def __init__(self, command, *, timeout: float = 10.0, startup_timeout: float = 60.0,
-                 batch_size: int = 20000):
+                 batch_size: int = 20000, max_restarts: int = 1, max_seconds: float | None = None,
+                 on_wait=None):
         self.argv = split_command(command)
         self.timeout = timeout
         self.startup_timeout = startup_timeout
         self.batch_size = max(1, int(batch_size))
+        self.max_restarts = max(0, int(max_restarts))
+        self.max_seconds = max_seconds
+        self.deadline = None if not max_seconds else time.monotonic() + float(max_seconds)
+        self.on_wait = on_wait
         self._proc: ModelProcess | None = None
         self.starts = 0
+        self._attempts = 0  # starts tried, including those that failed
+        self.valid_answers = 0  # over every process of the session
         self.failures: list[str] = []
+        self.given_up: ModelFailure | None = None  # why no further batch is tried
         self.timing = Timing()
 
     @property
     def command(self) -> str:
         return shlex.join(self.argv)
 
+    @property
+    def never_answered(self) -> bool:
+        """True when the model failed before giving any valid answer."""
+        return bool(self.failures) and self.valid_answers == 0
+
     def _process(self) -> ModelProcess:
         if self._proc is None:
+            self._attempts += 1
             self._proc = ModelProcess(self.argv, timeout=self.timeout,
                                       startup_timeout=self.startup_timeout)
             self.starts += 1
         return self._proc
 
+    def _bound_message(self) -> str:
+        return f"the run's time bound of {self.max_seconds:g} s was reached"
+
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.monotonic() >= self.deadline
+
+    def refusal(self) -> ModelFailure | None:
+        """Why no further batch will be tried (a failure to report for it), or None."""
+        if self.given_up is None and self.out_of_time():
+            self.given_up = ModelFailure("deadline", self._bound_message())
+        if self.given_up is None:
+            return None
+        if self.given_up.kind == "deadline":
+            return ModelFailure("deadline", "not run: " + self.given_up.message)
+        return ModelFailure("given_up", "not run: the model is not tried again after an earlier failure")
+
+    def _refuse(self) -> None:
+        why = self.refusal()
+        if why is not None:
+            raise why
+
     def solve(self, requests: list[dict]) -> list[dict]:
-        """Answer ``requests`` (in batches of ``batch_size``); on failure restart next time."""
+        """Answer ``requests`` (in batches of ``batch_size``); on failure restart next time, within bounds."""
+        self._refuse()
         out: list[dict] = []
         t0 = time.perf_counter()
         try:
             for i in range(0, len(requests), self.batch_size):
-                out.extend(self._process().solve(requests[i:i + self.batch_size]))
+                proc = self._process()
+                before = proc.valid_answers
+                try:
+                    out.extend(proc.solve(requests[i:i + self.batch_size], deadline=self.deadline,
+                                          on_wait=self.on_wait))
+                finally:
+                    self.valid_answers += proc.valid_answers - before
         except ModelFailure as exc:
             if exc.index is not None:
                 exc.index += len(out)
-            self.failures.append(str(exc))
             self.restart()
+            restarts_used = max(0, self._attempts - 1)
+            if exc.kind == "deadline":
+                exc.message = f"{self._bound_message()} ({exc.message})"
+                self.given_up = ModelFailure("deadline", self._bound_message())
+            elif self.valid_answers == 0:
+                self.given_up = exc
+                exc.message += "; not restarted: it never gave a valid answer"
+            elif restarts_used >= self.max_restarts:
+                self.given_up = exc
+                exc.message += (f"; not restarted again (restarted {restarts_used} time(s), "
+                                f"at most {self.max_restarts} per run)")
+            else:
+                exc.message += "; restarted for the next test"
+            self.failures.append(str(exc))
             raise
         finally:
             self.timing.seconds += time.perf_counter() - t0
@@ -260,6 +358,7 @@ class ModelSession:
         return out
 
     def restart(self):
+        """Kill the process; the next batch starts a fresh one (if the bounds allow)."""
         if self._proc is not None:
             self._proc.kill()
             try:

@@ -42,13 +42,60 @@ def test_pipelined_batch_does_not_deadlock():
     assert len(out) == 50000 and out[-1]["id"] == "r49999" and "error" in out[0]
 
 
-def test_session_restarts_after_failure():
-    s = ModelSession(fixture_cmd("broken_model.py", "garbage"), timeout=1, startup_timeout=1)
-    for _ in range(2):
-        with pytest.raises(ModelFailure):
-            s.solve([_req(0)])
+def test_session_restarts_once_after_a_failure_then_gives_up():
+    # answers one request per process, then hangs: the first failure earns one restart, the second none
+    s = ModelSession(fixture_cmd("broken_model.py", "answer_then_hang", "1"), timeout=0.5, startup_timeout=5)
+    t0 = time.perf_counter()
+    kinds = []
+    for _ in range(4):
+        with pytest.raises(ModelFailure) as info:
+            s.solve([_req(0), _req(1)])
+        kinds.append(info.value.kind)
     s.close()
-    assert s.starts == 2 and len(s.failures) == 2
+    assert kinds == ["timeout", "timeout", "given_up", "given_up"]
+    assert s.starts == 2 and len(s.failures) == 2 and s.valid_answers == 2 and not s.never_answered
+    assert "restarted for the next test" in s.failures[0] and "not restarted again" in s.failures[1]
+    assert time.perf_counter() - t0 < 2 * 0.5 + 8  # two timeouts, two python starts
+
+
+def test_session_does_not_restart_a_model_that_never_answered():
+    s = ModelSession(fixture_cmd("broken_model.py", "garbage"), timeout=1, startup_timeout=1)
+    kinds = []
+    for _ in range(2):
+        with pytest.raises(ModelFailure) as info:
+            s.solve([_req(0)])
+        kinds.append(info.value.kind)
+    s.close()
+    assert kinds == ["garbage", "given_up"] and s.starts == 1 and s.never_answered
+
+
+def test_session_run_bound_cuts_a_slow_model_short():
+    # 0.3 s per answer, 40 requests: 12 s of work against a 1.5 s bound
+    s = ModelSession(fixture_cmd("broken_model.py", "slow", "0.3"), timeout=5, startup_timeout=5,
+                     max_seconds=1.5)
+    t0 = time.perf_counter()
+    with pytest.raises(ModelFailure) as info:
+        s.solve([_req(i) for i in range(40)])
+    assert info.value.kind == "deadline" and "1.5 s" in info.value.message
+    assert time.perf_counter() - t0 < 1.5 + 1.0
+    with pytest.raises(ModelFailure) as info:
+        s.solve([_req(0)])
+    s.close()
+    assert info.value.kind == "deadline" and info.value.message.startswith("not run")
+    assert s.starts == 1 and s.valid_answers >= 1
+
+
+def test_waiting_is_reported_while_the_model_is_silent(monkeypatch):
+    from crystalbox.verify import protocol
+
+    monkeypatch.setattr(protocol, "WAIT_NOTICE_S", 0.25)
+    heard = []
+    p = ModelProcess(fixture_cmd("broken_model.py", "hang"), timeout=0.6, startup_timeout=0.5)
+    with pytest.raises(ModelFailure) as info:
+        p.solve([_req(0)], on_wait=heard.append)
+    p.kill()
+    assert info.value.kind == "timeout" and "1.1 s of its start" in info.value.message
+    assert heard == [0.25, 0.5, 0.75, 1.0]
 
 
 def test_missing_executable_is_a_start_failure():

@@ -26,14 +26,24 @@ def test_missing_model_command_is_a_user_error():
     assert p.returncode == 2 and "cannot start" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_broken_model_fails_every_test_and_the_run_goes_on(tmp_path):
+def test_model_that_never_speaks_the_protocol_is_a_user_error(tmp_path):
     cmd = " ".join(fixture_cmd("broken_model.py", "garbage"))
+    out = tmp_path / "v.json"
+    p = verify("--model", cmd, "--timeout", "2", "--startup-timeout", "1", "--json", str(out))
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "never answered" in p.stderr and "is not JSON: 'this is not json'" in p.stderr, p.stderr
+    assert not out.exists()
+
+
+def test_broken_model_fails_every_test_and_the_run_goes_on(tmp_path):
+    # error answers are valid protocol: every test fails, the model is never restarted
+    cmd = " ".join(fixture_cmd("broken_model.py", "error_all"))
     p, tests, doc = run_json(tmp_path, "--model", cmd, "--timeout", "2", "--startup-timeout", "1", "--cases", "50")
     assert p.returncode == 1
     assert len(tests) == 43 and not doc["passed"]
-    assert doc["model_starts"] >= 12  # restarted for every case set
-    assert all(t["verdict"] == "FAIL" for t in tests.values())
-    assert "garbage" in tests["snell.refraction"]["message"]
+    assert doc["model_starts"] == 1 and not doc["model_failures"]
+    failing = [k for k, t in tests.items() if t["verdict"] != "FAIL"]
+    assert failing == [], failing
 
 
 @pytest.mark.slow

@@ -66,18 +66,30 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
 
     ``select(check_id)`` limits the run to some checks (their case sets are still sent
     whole). Returns one :class:`Result` per check, in catalogue order; a model failure
-    fails the checks of the set it happened in, and the run goes on with a fresh process.
+    fails the checks of the set it happened in, and the run goes on: the session decides
+    whether a fresh process serves the next set or the remaining sets fail at once.
     """
     cfg = cfg or Config()
     select = select or (lambda _id: True)
     results: dict[str, Result] = {}
     universal = {ch.id: Outcome() for ch in UNIVERSAL}
     any_universal = any(select(ch.id) for ch in UNIVERSAL)
+    told_refusal = False
     for n_set, cs in enumerate(CASE_SETS):
         wanted = [ch for ch in cs.checks if select(ch.id)]
         if not wanted and not any_universal:
             continue
+        refused = session.refusal() if hasattr(session, "refusal") else None
+        if refused is not None:
+            # the session will not answer: fail the set without building its requests
+            for ch in wanted:
+                results[ch.id] = Result(ch, Outcome(worst=math.inf, message=str(refused)), cs.name)
+            if progress and not told_refusal:
+                progress(f"{cs.name} and the sets after it: FAIL, {refused}")
+            told_refusal = True
+            continue
         outcomes = {ch.id: None for ch in wanted}
+        failed = ""
         t0 = time.perf_counter()
         n_req = 0
         for reqs, data in case_set_requests(n_set, cfg):
@@ -110,17 +122,20 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                                               message=str(exc))
                 universal["all.answered"].merge(Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
                                                         worst_case=cs.name, message=f"[{cs.name}] {exc}"))
+                failed = str(exc)
                 break
             except MalformedResponse as exc:
+                # every request got its one answer line, so the model is still in step: no restart
                 for ch in wanted:
                     outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
                                               message=f"malformed answer: {exc}")
-                session.restart()
+                failed = f"malformed answer: {exc}"
                 break
         for ch in wanted:
             results[ch.id] = Result(ch, outcomes[ch.id] or Outcome(message="not run"), cs.name)
         if progress:
-            progress(f"{cs.name}: {n_req} requests in {time.perf_counter() - t0:.2f} s")
+            progress(f"{cs.name}: {n_req} requests in {time.perf_counter() - t0:.2f} s"
+                     + (f": FAIL, {failed}" if failed else ""))
     out = [results[ch.id] for cs in CASE_SETS for ch in cs.checks if ch.id in results]
     for ch in UNIVERSAL:
         if select(ch.id):
