@@ -32,7 +32,7 @@ EPILOG = """\
 examples:
   crystalbox verify                                    # the bundled model, about 2 min
   crystalbox verify --model './my_model --stdio' --json results.json
-  crystalbox verify --visual --quick -o visual-report  # the visual tests, about 1 min
+  crystalbox verify --visual --quick -o visual-report  # the visual tests, about 2 min
 
 A model that hangs or dies fails the test it was answering at once; it is restarted once per
 run, and a model that never answers stops the run after --startup-timeout + --timeout seconds.
@@ -61,6 +61,9 @@ def register(subparsers) -> None:
                    help="random cases for energy conservation (default 5000; --full: 1000000)")
     p.add_argument("--full", action="store_true",
                    help="the full-size run: --cases 1000000; with --visual, the scenes' own resolutions")
+    p.add_argument("--quick", action="store_true",
+                   help="with --visual: the quick size (smaller images, fewer rays and wavelengths): about "
+                        "2 minutes on a busy 2-core machine, against about 8 for the default CI size")
     p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
     p.add_argument("--only", metavar="PATTERN", action="append", default=None,
                    help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")

@@ -39,10 +39,22 @@ class Config:
     conical_px: int = 128        # screen image of the light tracer (8 mm: 62.5 um pixels)
     conical_rays: int = 2_000_000
     conical_seed: int = 0
+    rotation_biaxial_px: int = 256  # the biaxial pair registers on its outer isochromes: more pixels
+    rotation_biaxial_wl: int = 4
 
     @staticmethod
     def ci() -> "Config":
         return Config()
+
+    @staticmethod
+    def quick() -> "Config":
+        """The smallest sizes at which every test still measures what it should (coarser images, fewer
+        wavelengths and rays; no white-light layers figure, whose ΔE is only reported). Most of what
+        is left is the per-image kernel build of the thin-plate model: the melatopes need 8
+        wavelengths and 192 px, with fewer the isogyre-free figure has a dark centre."""
+        return Config(rings_px=96, colour_px=0, rotation_px=96, rotation_wl=4, melatope_px=192, melatope_wl=8,
+                      wedge_steps=24, wedge_wl_step_nm=10.0, conical_px=96, conical_rays=300_000,
+                      rotation_biaxial_px=128, rotation_biaxial_wl=3)
 
     @staticmethod
     def full() -> "Config":
@@ -63,6 +75,8 @@ class Result:
     details: dict = field(default_factory=dict)
     images: dict = field(default_factory=dict)   # name -> (H, W, 3) linear RGB or (H, W) grey
     seconds: float = 0.0
+    #: the compared numbers, one row each: dicts made by :func:`figure`
+    figures: list = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
@@ -73,7 +87,14 @@ class Result:
                 "measured": _jsonable(self.measured), "expected": _jsonable(self.expected),
                 "tolerance": self.tolerance, "verdict": self.verdict,
                 "details": _jsonable(self.details), "seconds": round(self.seconds, 2),
-                "images": sorted(self.images)}
+                "images": sorted(self.images), "figures": _jsonable(self.figures)}
+
+
+def figure(name: str, measured, expected, tolerance: str, unit: str, ok: bool | None) -> dict:
+    """One row of a test's summary: what was measured against what, within what, in what unit;
+    ``ok`` None for a figure that is only reported."""
+    return {"figure": name, "measured": measured, "expected": expected, "tolerance": tolerance,
+            "unit": unit, "verdict": None if ok is None else ("pass" if ok else "FAIL")}
 
 
 def _jsonable(x):
@@ -132,6 +153,12 @@ def test_calcite_rings(cfg: Config) -> Result:
     off_cross = inside & (np.abs(np.sin(2 * phi)) > 0.9)
     cross_ratio = float(T[on_cross].mean() / T[off_cross].mean())
     ok = n >= 4 and len(measured) == len(expected) and float(np.max(np.abs(rel))) <= 0.005 and cross_ratio < 0.01
+    figs = [figure("dark rings inside the field", len(measured), len(expected), "equal, >= 4", "",
+                   len(measured) == len(expected) and n >= 4)]
+    figs += [figure(f"dark ring {m + 1} radius", measured[m], expected[m], "±0.5 %", "px",
+                    abs(rel[m]) <= 0.005) for m in range(n)]
+    figs.append(figure("Maltese cross / diagonal brightness", 100 * cross_ratio, 0.0, "< 1", "%",
+                       cross_ratio < 0.01))
     return Result("conoscopy.calcite.rings", "4.2",
                   "calcite plate perpendicular to the optic axis, 589.3 nm: dark-ring radii follow "
                   "Gamma(s) = m lambda; Maltese cross along the polarizers",
@@ -142,7 +169,7 @@ def test_calcite_rings(cfg: Config) -> Result:
                   _verdict(ok), {"n_o": n_o, "n_e": n_e, "d_um": layer.thickness_mm * 1e3,
                                  "na": sc.camera.na, "resolution": res,
                                  "relative_errors": rel},
-                  {"calcite_589nm": T / max(T.max(), 1e-12)}, time.perf_counter() - t0)
+                  {"calcite_589nm": T / max(T.max(), 1e-12)}, time.perf_counter() - t0, figs)
 
 
 def test_layers(cfg: Config) -> Result:
@@ -177,27 +204,37 @@ def test_layers(cfg: Config) -> Result:
     c = res // 2
     T_on = float(on.T_parallel[c - 1:c + 1, c - 1:c + 1, 0].mean())
     T_off = float(off.T_parallel[c - 1:c + 1, c - 1:c + 1, 0].mean())
-    # white light: the colour difference of the two figures
-    wl = np.linspace(380, 780, cfg.colour_wl)
-    won = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl)
-    woff = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl, isotropic_layers=False)
-    white = tp.spectra_to_xyz(np.ones(len(wl)), wl, won.illuminant)
-    dE = delta_e_2000(xyz_to_lab(won.xyz[won.valid], white),
-                      xyz_to_lab(woff.xyz[woff.valid], white))
+    measured = {"ring_shift_max": shift, "T_centre_on": T_on, "T_centre_off": T_off}
+    images = {"calcite_589nm_parallel_layers_on": on.T_parallel[..., 0] / max(on.T_parallel.max(), 1e-12)}
+    figs = [figure("largest ring radius change, layers on vs off", 100 * shift, 0.0, "≤ 0.5", "%", shift <= 0.005),
+            figure("centre transmittance, layers on", T_on, T_on_th, "±0.1 %", "", abs(T_on / T_on_th - 1) <= 1e-3),
+            figure("centre transmittance, layers off", T_off, T_off_th, "±0.1 %", "",
+                   abs(T_off / T_off_th - 1) <= 1e-3)]
+    if cfg.colour_px:
+        # white light: the colour difference of the two figures
+        wl = np.linspace(380, 780, cfg.colour_wl)
+        won = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl)
+        woff = tp.conoscope_image(sc, resolution=cfg.colour_px, wavelengths_nm=wl, isotropic_layers=False)
+        white = tp.spectra_to_xyz(np.ones(len(wl)), wl, won.illuminant)
+        dE = delta_e_2000(xyz_to_lab(won.xyz[won.valid], white),
+                          xyz_to_lab(woff.xyz[woff.valid], white))
+        measured.update({"mean_dE2000_on_vs_off": float(np.mean(dE)), "max_dE2000_on_vs_off": float(np.max(dE))})
+        images.update({"calcite_white_layers_on": won.rgb, "calcite_white_layers_off": woff.rgb})
+        figs.append(figure("mean colour difference on vs off (white light)", float(np.mean(dE)), None,
+                           "reported", "ΔE2000", None))
     centre_err = max(abs(T_on / T_on_th - 1), abs(T_off / T_off_th - 1))
     ok = shift <= 0.005 and centre_err <= 1e-3
     return Result("conoscopy.calcite.layers", "4.2",
                   "the thin section's isotropic layers (cover glass, balsam, slide) on/off change the "
                   "figure only slightly: same rings; brightness by the faces' Fresnel transmittances",
-                  {"ring_shift_max": shift, "T_centre_on": T_on, "T_centre_off": T_off,
-                   "mean_dE2000_on_vs_off": float(np.mean(dE)), "max_dE2000_on_vs_off": float(np.max(dE))},
+                  measured,
                   {"ring_shift_max": 0.0, "T_centre_on": T_on_th, "T_centre_off": T_off_th},
                   "ring radii equal within 0.5 %; centre transmittance = Fresnel product within 0.1 %; "
                   "Delta E2000 reported",
                   _verdict(ok), {"brightness_ratio_on_off": T_on / T_off, "resolution": res,
-                                 "white_light_resolution": cfg.colour_px},
-                  {"calcite_white_layers_on": won.rgb, "calcite_white_layers_off": woff.rgb},
-                  time.perf_counter() - t0)
+                                 "white_light_resolution": cfg.colour_px, "radii_on_px": r_on,
+                                 "radii_off_px": r_off},
+                  images, time.perf_counter() - t0, figs)
 
 
 def test_melatopes(cfg: Config, cache: dict) -> Result:
@@ -246,7 +283,9 @@ def test_melatopes(cfg: Config, cache: dict) -> Result:
                   {"relative_error": rel, "K_px": 2 * (res / 2) / cam.na, "coarse_px": coarse,
                    "resolution": res, "zoom": z},
                   {"biaxial_isogyre_free": Y / max(Y.max(), 1e-12), "biaxial_crossed": im.rgb},
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0,
+                  [figure("melatope separation D", D, D_th, "±1 %", "px", abs(rel) <= 0.01),
+                   figure("optic axial angle 2V (from D)", twoV_meas, twoV, "follows D", "°", None)])
 
 
 def test_rotation(cfg: Config, base: str, turned: str, symmetry: int, cache: dict,
@@ -289,7 +328,8 @@ def test_rotation(cfg: Config, base: str, turned: str, symmetry: int, cache: dic
                            "the fixed polarizers)"},
                   {f"{base}_isogyre_free": imgs[0] / max(imgs[0].max(), 1e-12),
                    f"{turned}_isogyre_free": imgs[1] / max(imgs[1].max(), 1e-12)},
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0,
+                  [figure(f"image turn {base} -> {turned}", measured, expected, "±0.5", "°", err <= 0.5)])
 
 
 def michel_levy_reference(retardations_nm, wavelengths_nm, birefringence, illuminant="D65"):
@@ -358,7 +398,10 @@ def test_michel_levy(cfg: Config) -> Result:
                    "note": "model: calcite plates with the optic axis in the plane at 45 deg, normal "
                            "incidence in air, T = T_cross / (T_cross + T_parallel); reference: "
                            "colour.sd_to_XYZ of the closed form on a 1 nm grid"},
-                  {"michel_levy_model_top_reference_bottom": strip}, time.perf_counter() - t0)
+                  {"michel_levy_model_top_reference_bottom": strip}, time.perf_counter() - t0,
+                  [figure("mean colour difference model vs reference", float(np.mean(dE)), 0.0, "≤ 1", "ΔE2000",
+                          float(np.mean(dE)) <= 1.0),
+                   figure("largest colour difference", float(np.max(dE)), 0.0, "reported", "ΔE2000", None)])
 
 
 # ----------------------------------------------------------------------------- conical refraction
@@ -512,7 +555,16 @@ def test_conical(cfg: Config) -> list[Result]:
                f"{CONICAL_DIAMETER_TOL:.0%} (both scenes)",
                _verdict(v0["diameter_ok"] and v30["diameter_ok"]),
                {**common, "rel_error": v0["diameter_rel_error"], "rel_error_30": v30["diameter_rel_error"],
-                "chi_deg": exp0["chi_deg"]}, imgs, dt),
+                "chi_deg": exp0["chi_deg"], "profile_centre_mm": m0["centre"],
+                "profile_centre_30_mm": m30["centre"], "dark_radius_mm": m0["dark_radius"],
+                "dark_radius_30_mm": m30["dark_radius"], "bright_radii_mm": m0["bright_radii"],
+                "bright_radii_30_mm": m30["bright_radii"], "expected_offset_mm": exp0["offset_mm"],
+                "expected_offset_30_mm": exp30["offset_mm"], "centroid_mm": m0["centroid"],
+                "centroid_30_mm": m30["centroid"]}, imgs, dt,
+               [figure("ring diameter", m0["diameter"], exp0["diameter_mm"], f"±{CONICAL_DIAMETER_TOL:.0%}", "mm",
+                       v0["diameter_ok"]),
+                figure("ring diameter, plate turned 30°", m30["diameter"], exp30["diameter_mm"],
+                       f"±{CONICAL_DIAMETER_TOL:.0%}", "mm", v30["diameter_ok"])]),
         Result("conical.offset", "4.1",
                "ring centre (power centroid) offset from the pinhole axis = the closed-form cone's "
                "(light travelling down the binormal): towards the second binormal's upper half",
@@ -526,7 +578,18 @@ def test_conical(cfg: Config) -> list[Result]:
                 "azimuth_error_30_deg": v30["azimuth_error_deg"],
                 "offset_rel_error": v0["offset_rel_error"], "offset_rel_error_30": v30["offset_rel_error"],
                 "expected_30": exp30["offset_mm"],
-                "profile_centre_mm": m0["centre"], "profile_centre_30_mm": m30["centre"]}, {}, 0.0),
+                "profile_centre_mm": m0["centre"], "profile_centre_30_mm": m30["centre"]}, {}, 0.0,
+               [figure("ring centre azimuth", m0["centroid_azimuth_deg"], exp0["offset_azimuth_deg"],
+                       f"±{CONICAL_AZIMUTH_TOL_DEG}", "°", abs(v0["azimuth_error_deg"]) <= CONICAL_AZIMUTH_TOL_DEG),
+                figure("ring centre distance from the pinhole axis", float(np.hypot(*m0["centroid"])),
+                       float(np.hypot(*exp0["offset_mm"])), f"±{CONICAL_OFFSET_TOL:.0%}", "mm",
+                       abs(v0["offset_rel_error"]) <= CONICAL_OFFSET_TOL),
+                figure("ring centre azimuth, plate turned 30°", m30["centroid_azimuth_deg"],
+                       exp30["offset_azimuth_deg"], f"±{CONICAL_AZIMUTH_TOL_DEG}", "°",
+                       abs(v30["azimuth_error_deg"]) <= CONICAL_AZIMUTH_TOL_DEG),
+                figure("ring centre distance, plate turned 30°", float(np.hypot(*m30["centroid"])),
+                       float(np.hypot(*exp30["offset_mm"])), f"±{CONICAL_OFFSET_TOL:.0%}", "mm",
+                       abs(v30["offset_rel_error"]) <= CONICAL_OFFSET_TOL)]),
         Result("conical.double_ring", "4.1", "two bright rings with a dark ring between, even in azimuth",
                {"bright_radii_mm": m0["bright_radii"], "dark_radius_mm": m0["dark_radius"],
                 "contrast": m0["contrast"], "sector_evenness": m0["sector_evenness"]},
@@ -534,16 +597,35 @@ def test_conical(cfg: Config) -> list[Result]:
                 "dark_radius_mm": exp0["diameter_mm"] / 2},
                f"contrast <= {CONICAL_CONTRAST_MAX}, bright < dark < bright, sector min/max >= "
                f"{CONICAL_EVENNESS_MIN}", _verdict(v0["double_ring_ok"] and v30["double_ring_ok"]),
-               {**common, "contrast_30": m30["contrast"], "sector_evenness_30": m30["sector_evenness"]}, {}, 0.0),
+               {**common, "contrast_30": m30["contrast"], "sector_evenness_30": m30["sector_evenness"]}, {}, 0.0,
+               [figure("dark ring / bright rings", m0["contrast"], None, f"≤ {CONICAL_CONTRAST_MAX}", "",
+                       m0["contrast"] <= CONICAL_CONTRAST_MAX),
+                figure("dark ring radius (between the bright rings)", m0["dark_radius"], exp0["diameter_mm"] / 2,
+                       f"{m0['bright_radii'][0]:.3f} .. {m0['bright_radii'][1]:.3f}", "mm",
+                       m0["bright_radii"][0] < m0["dark_radius"] < m0["bright_radii"][1]),
+                figure("sector power min / max", m0["sector_evenness"], None, f"≥ {CONICAL_EVENNESS_MIN}", "",
+                       m0["sector_evenness"] >= CONICAL_EVENNESS_MIN),
+                figure("dark / bright, plate turned 30°", m30["contrast"], None, f"≤ {CONICAL_CONTRAST_MAX}", "",
+                       m30["contrast"] <= CONICAL_CONTRAST_MAX),
+                figure("sector power min / max, plate turned 30°", m30["sector_evenness"], None,
+                       f"≥ {CONICAL_EVENNESS_MIN}", "", m30["sector_evenness"] >= CONICAL_EVENNESS_MIN)]),
         Result("conical.rotation_30", "4.1", "the _30 plate turns the pattern by 30 deg",
                {"offset_azimuth_turn_deg": turn_offset, "registration_turn_deg": turn_reg},
                turn_exp, f"{CONICAL_TURN_TOL_DEG} deg (both measures)",
                _verdict(abs(turn_offset - turn_exp) <= CONICAL_TURN_TOL_DEG
-                        and abs(turn_reg - turn_exp) <= CONICAL_TURN_TOL_DEG), common, {}, 0.0),
+                        and abs(turn_reg - turn_exp) <= CONICAL_TURN_TOL_DEG), common, {}, 0.0,
+               [figure("turn by the ring centres' azimuths", turn_offset, turn_exp, f"±{CONICAL_TURN_TOL_DEG}", "°",
+                       abs(turn_offset - turn_exp) <= CONICAL_TURN_TOL_DEG),
+                figure("turn by registration", turn_reg, turn_exp, f"±{CONICAL_TURN_TOL_DEG}", "°",
+                       abs(turn_reg - turn_exp) <= CONICAL_TURN_TOL_DEG)]),
         Result("conical.energy", "4.1",
                "power on the screen = power through the pinhole less what the two faces reflect",
                en["screen_over_hole"], en["expected"], f"{en['tolerance']:.2e} (4 sigma + 1e-4)",
-               _verdict(en["ok"]), {**common, **en, "tallies": res0.tallies}, {}, 0.0),
+               _verdict(en["ok"]), {**common, **en, "tallies": res0.tallies}, {}, 0.0,
+               [figure("screen power / power through the pinhole", en["screen_over_hole"], en["expected"],
+                       f"±{en['tolerance']:.1e}", "", en["ok"]),
+                figure("power through the pinhole vs étendue × radiance", 100 * en["hole_power_rel_error"], 0.0,
+                       "reported", "%", None)]),
     ]
     return out
 
@@ -563,15 +645,31 @@ def run(cfg: Config | None = None, progress=None) -> list[Result]:
         ("isotropic layers", lambda: [test_layers(cfg)]),
         ("melatopes", lambda: [test_melatopes(cfg, cache)]),
         ("rotation biaxial", lambda: [test_rotation(cfg, "conoscopy_biaxial", "conoscopy_biaxial_30", 2,
-                                                    cache, resolution=256, n_wl=4, r_max_frac=0.99)]),
+                                                    cache, resolution=cfg.rotation_biaxial_px,
+                                                    n_wl=cfg.rotation_biaxial_wl, r_max_frac=0.99)]),
         ("rotation calcite tilted", lambda: [test_rotation(cfg, "conoscopy_calcite_tilted",
                                                            "conoscopy_calcite_tilted_30", 1, cache)]),
         ("Michel-Levy colours", lambda: [test_michel_levy(cfg)]),
         ("conical refraction", lambda: test_conical(cfg)),
     ]
     out = []
-    for label, fn in steps:
+    t0 = time.perf_counter()
+    total = sum(STEP_WEIGHTS)
+    for k, (label, fn) in enumerate(steps):
         if progress:
-            progress(f"visual: {label} ...")
-        out.extend(fn())
+            done = sum(STEP_WEIGHTS[:k])
+            el = time.perf_counter() - t0
+            eta = f", ETA {el / done * (total - done):.0f} s" if done and el > 0 else ""
+            progress(f"visual [{k + 1}/{len(steps)}] {label} ... ({el:.0f} s so far{eta})")
+        t1 = time.perf_counter()
+        res = fn()
+        out.extend(res)
+        if progress:
+            for r in res:
+                progress(f"  {r.id}: {r.verdict}")
+            progress(f"  ({time.perf_counter() - t1:.1f} s)")
     return out
+
+
+#: relative cost of the steps of :func:`run` (seconds at the CI size on a shared 2-core machine): the ETA
+STEP_WEIGHTS = (38, 97, 163, 67, 42, 14, 63)
