@@ -63,7 +63,7 @@ def register(subparsers) -> None:
                    help="the full-size run: --cases 1000000; with --visual, the scenes' own resolutions")
     p.add_argument("--quick", action="store_true",
                    help="with --visual: the quick size (smaller images, fewer rays and wavelengths): about "
-                        "2 minutes on a busy 2-core machine, against about 8 for the default CI size")
+                        "2 minutes on a shared 2-core machine, against 3 to 8 for the default CI size")
     p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
     p.add_argument("--only", metavar="PATTERN", action="append", default=None,
                    help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")

@@ -101,7 +101,7 @@ def _rings(t, images, plt):
         b.axvline(x, **{**MEASURED, "lw": 0.8})
     b.set_xlabel("radius (px)")
     b.set_ylabel("transmittance (relative)")
-    b.set_title("radial profile against Γ(s) = d[√(n_o²−s²) − (n_o/n_e)√(n_e²−s²)]")
+    b.set_title("radial profile against the closed form Γ(s) = mλ", fontsize=10)
     b.legend(fontsize=7, loc="upper right")
     return fig
 

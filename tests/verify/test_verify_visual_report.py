@@ -56,7 +56,8 @@ def test_quick_report_opens_with_the_verdict_and_a_table_with_units(quick_report
         assert f"<td>{unit}</td>" in html, unit
     nums = re.findall(r'<td class="num">([^<]*)</td>', html)
     assert len(nums) > 2 * N_TESTS
-    assert all(len(re.sub(r"\D", "", x.split("e")[0])) <= 5 for x in nums), nums
+    significant = [re.sub(r"\D", "", x.split("e")[0]).lstrip("0") for x in nums]
+    assert all(len(d) <= 5 for d in significant), nums
     # progress: one line per test as it finished
     for t in doc["tests"]:
         assert f"  {t['id']}: pass\n" in p.stderr, t["id"]
