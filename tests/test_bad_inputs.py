@@ -50,6 +50,15 @@ BAD = [
     (["compare", "--photo", "{out}/r.exr", "--scene", "calcite_box", "-o", "{out}/c",
       "--spp", "0"], "--spp"),
     (["demo", "--quick", "-o", "{out}/r.exr"], "not a folder"),
+    (["verify", "--model", "sleep 1000", "--timeout", "0.5", "--startup-timeout", "0.5", "--json",
+      "{out}/r.exr"], "never answered"),
+    (["verify", "--model", "/nonexistent/model"], "cannot start"),
+    (["verify", "--model", ""], "the model command is empty"),
+    (["verify", "--timeout", "0"], "--timeout"),
+    (["verify", "--timeout", "nan"], "--timeout"),
+    (["verify", "--startup-timeout", "-1"], "--startup-timeout"),
+    (["verify", "--max-seconds", "-1"], "--max-seconds"),
+    (["verify", "--max-seconds", "inf"], "--max-seconds"),
 ]
 
 
