@@ -30,7 +30,8 @@ MAX_SCALE_CHANGE = 0.05
 MAX_REPROJECTION_PX = 1.0
 
 
-def _gate(name: str, value, threshold: str, unit: str, passed: bool) -> dict:
+def gate(name: str, value, threshold: str, unit: str, passed: bool) -> dict:
+    """One quality gate: a figure, what it needs (with its unit) and whether it holds."""
     return {"gate": name, "value": value, "threshold": threshold, "unit": unit,
             "passed": bool(passed)}
 
@@ -38,28 +39,28 @@ def _gate(name: str, value, threshold: str, unit: str, passed: bool) -> dict:
 def gates(record: dict, width: int, pose_rms_px: float | None) -> list[dict]:
     """The gates of a compare record (its ``registration`` and ``exposure``)."""
     reg = record["registration"]
-    out = [_gate("registration converged", bool(reg["converged"]), "yes", "", reg["converged"])]
+    out = [gate("registration converged", bool(reg["converged"]), "yes", "", reg["converged"])]
     cc = reg["correlation"]
-    out.append(_gate("registration correlation", None if math.isnan(cc) else round(cc, 4),
+    out.append(gate("registration correlation", None if math.isnan(cc) else round(cc, 4),
                      f">= {MIN_CORRELATION}", "", cc >= MIN_CORRELATION))
     warp = reg["warp"]
     shift = math.hypot(*reg["shift_px"])
-    out.append(_gate("registration shift", round(shift, 2),
+    out.append(gate("registration shift", round(shift, 2),
                      f"<= {MAX_SHIFT_FRACTION * width:.1f}", "px",
                      shift <= MAX_SHIFT_FRACTION * width))
     det = warp[0][0] * warp[1][1] - warp[0][1] * warp[1][0]
     scale = math.sqrt(abs(det)) - 1
-    out.append(_gate("registration scale change", round(100 * scale, 2),
+    out.append(gate("registration scale change", round(100 * scale, 2),
                      f"within +-{100 * MAX_SCALE_CHANGE:g}", "%", abs(scale) <= MAX_SCALE_CHANGE))
     g = record["exposure"]["gains_rgb"]
     lo, hi = GAIN_RANGE
-    out.append(_gate("exposure gain", [round(x, 3) for x in g], f"{lo:.2f} to {hi:.2f}", "",
+    out.append(gate("exposure gain", [round(x, 3) for x in g], f"{lo:.2f} to {hi:.2f}", "",
                      all(lo <= x <= hi for x in g)))
     spread = max(g) / min(g) if min(g) > 0 else math.inf
-    out.append(_gate("exposure gain spread (max/min)", round(spread, 3),
+    out.append(gate("exposure gain spread (max/min)", round(spread, 3),
                      f"<= {MAX_GAIN_SPREAD}", "", spread <= MAX_GAIN_SPREAD))
     if pose_rms_px is not None:
-        out.append(_gate("pose reprojection RMS", round(pose_rms_px, 3),
+        out.append(gate("pose reprojection RMS", round(pose_rms_px, 3),
                          f"<= {MAX_REPROJECTION_PX}", "px", pose_rms_px <= MAX_REPROJECTION_PX))
     return out
 

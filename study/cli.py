@@ -72,6 +72,7 @@ def run(args) -> int:
     doc = run_study(args.scene, out, plan=plan, seed=args.seed, progress=progress)
     n = sum(1 for p in doc["points"] if p["status"] == "measured")
     front = [f"{p['knob']} {p['value']}" for p in doc["points"] if p["pareto"]]
+    print(doc["verdict"])
     print(f"wrote {out}/index.html, study.csv, study.json ({n} measured points, "
           f"{doc['study_seconds']:.0f} s); Pareto front: {', '.join(front)}")
     return 0

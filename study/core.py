@@ -408,6 +408,7 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
 
     Returns the JSON document (``points``: the table's rows).
     """
+    from ..compare.verdict import verdict
     from .report import write_outputs
 
     plan = plan or Plan.full()
@@ -501,11 +502,45 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
         "paper": PAPER,
         "precision_local_model": local_precision,
         "study_seconds": time.perf_counter() - t_start,
+        "load_average": [load0, os.getloadavg()[0]],
         "columns": list(COLUMNS),
         "points": [p.row() for p in points],
     }
+    doc["gates"] = study_gates(doc)
+    doc["verdict"] = verdict(doc["gates"])
     write_outputs(doc, out_dir)
     return doc
+
+
+#: the reference's own noise must be below this share of the smallest error measured, or
+#: the errors are partly the reference's
+MAX_REFERENCE_NOISE_SHARE = 1 / 3
+#: largest rise of the load average during the study before its times are not comparable
+MAX_LOAD_RISE = 1.0
+
+
+def study_gates(doc: dict) -> list[dict]:
+    """Whether the study's figures can be trusted: the reference converged well past the
+    errors, every setting was measured or its absence explained, and the machine's load held
+    (times taken at different loads are not comparable)."""
+    from ..compare.verdict import gate
+
+    rows = doc["points"]
+    errs = [r["rel_rmse"] for r in rows if r["status"] == "measured" and r.get("rel_rmse")]
+    ref_noise = doc["reference"].get("relative_noise")
+    least = min(errs) if errs else None
+    out = [gate("reference noise / smallest error",
+                None if ref_noise is None or not least else round(ref_noise / least, 3),
+                f"<= {MAX_REFERENCE_NOISE_SHARE:.2f}", "",
+                ref_noise is not None and bool(least)
+                and ref_noise <= MAX_REFERENCE_NOISE_SHARE * least)]
+    failed = [r for r in rows if r["status"] == "unavailable"
+              and str(r.get("note", "")).startswith("renderer:")]
+    out.append(gate("settings the renderer failed on", len(failed), "0", "", not failed))
+    rise = doc["load_average"][1] - doc["load_average"][0]
+    out.append(gate("load average rise during the study", round(rise, 2),
+                    f"<= {MAX_LOAD_RISE:g}", "", rise <= MAX_LOAD_RISE))
+    return out
 
 
 def scale_points(points, resolution):

@@ -144,6 +144,9 @@ def html_page(doc, pngs: dict) -> str:
     imgs = "".join(f'<figure><img alt="{e(n)}" src="data:image/png;base64,'
                    f'{base64.b64encode(b).decode()}"><figcaption>{e(n)}</figcaption></figure>'
                    for n, b in pngs.items())
+    gates = "".join(f"<tr><td>{e(g['gate'])}</td><td>{e(str(g['value']))}</td>"
+                    f"<td>{e(g['threshold'])}</td><td>{'pass' if g['passed'] else '<b>FAIL</b>'}"
+                    "</td></tr>" for g in doc.get("gates", []))
     eff = "".join(f"<li><b>{e(k)}</b>: {'on' if v['on'] else 'off'} &mdash; {e(v['reason'])}</li>"
                   for k, v in doc["effects"].items())
     return f"""<!doctype html><html><head><meta charset="utf-8">
@@ -151,7 +154,10 @@ def html_page(doc, pngs: dict) -> str:
 <style>body{{font-family:sans-serif;margin:1.5em;max-width:1400px}}
 table{{border-collapse:collapse;font-size:12px}}td,th{{border:1px solid #ccc;padding:2px 5px}}
 tr.front{{background:#eef7ee}}img{{max-width:100%}}</style></head><body>
+<p id="verdict" style="font-size:1.3em;font-weight:bold;padding:.3em .6em;background:{'#d8f0d8' if doc.get('verdict', '').startswith('PASS') else '#f6d0d0'}">{e(doc.get('verdict', ''))}</p>
 <h1>What accuracy costs in time: {e(doc['scene'])}</h1>
+<table id="gates"><tr><th>quality gate</th><th>value</th><th>needs</th><th>result</th></tr>
+{gates}</table>
 <p>{W}&times;{H} pixels, seed {doc['seed']}, crystalbox {e(doc['crystalbox_version'])},
 {e(doc['created'])}. Each point varies one setting of the baseline (the scene's own settings at
 {doc['baseline']['spp']} spp), or two on a grid, and is compared with a converged reference

@@ -86,3 +86,32 @@ def test_pareto_front_closed_form():
            for i, (t, e) in enumerate([(1, 1.0), (2, 0.5), (3, 0.6), (4, 0.2), (2, 0.5)])]
     # (3, 0.6) is dominated by (2, 0.5); the two equal (2, 0.5) do not dominate each other
     assert pareto_front(pts) == [0, 1, 4, 3]
+
+
+@pytest.mark.slow
+def test_report_opens_with_its_verdict_and_gates(quick_study):
+    """The verdict is the page's first line and study.json's; a reference noisier than a third
+    of the smallest error, a renderer failure or a load that rose by more than 1 fails it."""
+    import copy
+
+    from crystalbox.compare.verdict import verdict
+    from crystalbox.study.core import study_gates
+
+    out, doc = quick_study
+    html = (out / "index.html").read_text()
+    body = html[html.index("<body>") + len("<body>"):].lstrip()
+    assert body.startswith('<p id="verdict"') and doc["verdict"] in body.split("</p>")[0]
+    assert [g["gate"] for g in doc["gates"]] == [
+        "reference noise / smallest error", "settings the renderer failed on",
+        "load average rise during the study"]
+    least = min(p["rel_rmse"] for p in doc["points"] if p["status"] == "measured"
+                and p["rel_rmse"])
+    assert doc["gates"][0]["value"] == pytest.approx(
+        doc["reference"]["relative_noise"] / least, abs=1e-3)
+    bad = copy.deepcopy(doc)
+    bad["reference"]["relative_noise"] = least
+    bad["load_average"] = [0.5, 2.0]
+    bad["points"][0] = dict(bad["points"][0], status="unavailable", note="renderer: out of memory")
+    gates = study_gates(bad)
+    assert [g["passed"] for g in gates] == [False, False, False]
+    assert verdict(gates).startswith("FAIL: reference noise")
