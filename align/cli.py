@@ -32,9 +32,13 @@ outward) makes align look for both edges of each wall's top strip.  Box edges th
 camera does not explain (a strip the model lacks, a wall the box does not have) are refused
 with the reason; then set box.wall_thickness_mm, or use --no-box-edges or --points.
 
+example:
+  crystalbox align photos/bare.dng --scene calibration/scene.toml -o pose.json
+
 exit status: 0 aligned; 2 bad input, features not found, too few points, an RMS
 reprojection error above --max-reprojection-px, or box edges that disagree with the fit
-(the overlay is still written)."""
+(the overlay of what was found is written beside, as POSE.overlay.failed.png; an earlier
+good pose, camera TOML and overlay are left as they were)."""
 
 
 def register(subparsers) -> None:

@@ -16,10 +16,17 @@ def register(subparsers) -> None:
     info.add_argument("--force", action="append", default=[], metavar="EFFECT=on|off",
                       help="force an effect on or off (repeatable)")
     info.set_defaults(func=_info)
-    check = sub.add_parser("check", help="load a scene and report the first error, if any")
-    check.add_argument("scene")
+    check = sub.add_parser("check", help="load a scene and report the first error, if any",
+                           description="Load SCENE with every check the renderer makes and print "
+                                       "'ok' or the first error (file, line, field); exit 0 "
+                                       "or 2.",
+                           epilog="example: crystalbox scene check my_scene.toml")
+    check.add_argument("scene", help="scene file, or the name of a bundled scene")
     check.set_defaults(func=_check)
-    lst = sub.add_parser("list", help="list the bundled scenes")
+    lst = sub.add_parser("list", help="list the bundled scenes",
+                         description="Print the names of the bundled scenes (data/scenes/*.toml); "
+                                     "every command that takes a SCENE accepts such a name.",
+                         epilog="example: crystalbox scene list")
     lst.set_defaults(func=_list)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 

@@ -28,7 +28,8 @@ def register(subparsers) -> None:
                     "effect switched off; measure trace time and the error against a "
                     "converged reference (relative RMSE, mean CIEDE2000, mean FLIP). Writes "
                     "DIR/study.csv, study.json, error_vs_time.png, pareto.png, index.html; "
-                    "the reference is cached in DIR/reference.npz and reused by reruns.")
+                    "the reference is cached in DIR/reference.npz and reused by reruns.",
+        epilog="example: crystalbox study calcite_box -o study --quick")
     p.add_argument("scene", help="scene file, or the name of a bundled scene")
     p.add_argument("-o", "--output", required=True, help="output folder (created if missing)")
     p.add_argument("--resolution", type=_resolution,
@@ -36,7 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a small plan (tiny resolution, few points) for tests and a first look")
     p.add_argument("--seed", type=int, help="random seed (default: the scene's)")
-    p.add_argument("--reference-spp", type=int, help="spp of the converged reference")
+    p.add_argument("--reference-spp", type=int,
+                   help="spp of the converged reference (default: the plan's)")
     p.add_argument("--baseline-spp", type=int,
                    help="spp of every point that does not vary spp")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
