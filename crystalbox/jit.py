@@ -65,3 +65,22 @@ def precision(name: str = "float64") -> Precision:
     if name in ("float64", "f64", "double"):
         return Precision("float64", ad.Float64, ad.UInt, ad.Bool, ad.Int, 2.0**-53)
     raise ValueError(f"unknown precision {name!r}: expected 'float32' or 'float64'")
+
+
+#: Dr.Jit reads a NumPy array's memory in place and compiles the load's alignment into the
+#: kernel: an array that happens to sit on a 64-byte boundary gives another kernel (another
+#: hash) than one that does not, so the same computation misses the kernel cache by chance
+ALIGN_BYTES = 64
+
+
+def aligned(a):
+    """A C-contiguous copy of ``a`` on a :data:`ALIGN_BYTES` boundary, for Dr.Jit arrays made
+    from NumPy: the kernel then does not depend on where NumPy allocated."""
+    import numpy as np
+
+    a = np.asarray(a)
+    buf = np.empty(a.nbytes + ALIGN_BYTES, np.uint8)
+    start = (-buf.ctypes.data) % ALIGN_BYTES
+    out = buf[start:start + a.nbytes].view(a.dtype).reshape(a.shape)
+    out[...] = a
+    return out

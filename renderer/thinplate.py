@@ -125,7 +125,7 @@ def transmitted_field(layers, ambient, directions, wavelengths_nm, polarizer_axi
         (world frame); ``|E · a|²`` is the power through an analyzer ``a``
         relative to the power behind the polarizer.
     """
-    from ..jit import drjit, precision as get_precision
+    from ..jit import aligned, drjit, precision as get_precision
 
     dr = drjit()
     from .localmodel import cmath as cm
@@ -158,19 +158,19 @@ def transmitted_field(layers, ambient, directions, wavelengths_nm, polarizer_axi
         m1 = min(M, m0 + m_per_chunk)
         dm = np.repeat(d[m0:m1], L, axis=0)
         wlm = np.tile(wl, m1 - m0)
-        k0 = F(2 * math.pi / wlm)
+        k0 = F(aligned(2 * math.pi / wlm))
         Nv = tuple(F(float(x)) for x in N)
-        s_in = tuple(F(dm[:, i]) for i in range(3))
+        s_in = tuple(F(aligned(dm[:, i])) for i in range(3))
         # polarizer: transmission axis made transverse to the wave normal
         E0 = []
         for p in p_all:
             pt = transverse(p, dm, N)
-            E0.append(cm.cv(tuple(F(pt[:, i]) for i in range(3))))
+            E0.append(cm.cv(tuple(F(aligned(pt[:, i])) for i in range(3))))
 
         def med_arrays(i):
             n, axes = sorted_media[i]
             iso = media[i].kind == "isotropic"
-            nn = [F(np.tile(n[j], m1 - m0)) for j in range(3)]
+            nn = [F(aligned(np.tile(n[j], m1 - m0))) for j in range(3)]
             ax = tuple(tuple(float(x) for x in axes[j]) for j in range(3))
             return itf.medium(P, nn, ax, isotropic=iso)
 
@@ -204,7 +204,7 @@ def transmitted_field(layers, ambient, directions, wavelengths_nm, polarizer_axi
                         new[key] = (contribs, w.wave_normal, None if key == "iso" else w.sheet, w.q)
             if i < len(media) - 1:
                 # through layer i: exp(-i k0 q d), q < 0 for waves leaving the face downwards
-                dnm = F(np.repeat(thick[i - 1][m0:m1], L))
+                dnm = F(aligned(np.repeat(thick[i - 1][m0:m1], L)))
                 for key, (fv, wn, sheet, q) in list(new.items()):
                     arg = -k0 * dnm * q.re
                     mag = dr.exp(k0 * dnm * q.im)
