@@ -43,6 +43,20 @@ def _fit_linear(B, v, m):
     return coef, r
 
 
+def _resolved_channels(img: np.ndarray) -> np.ndarray:
+    """The channels that resolve a strip a few pixels wide: green alone of an RGB image.
+
+    A Bayer sensor samples red and blue every other row and column, so a demosaicked
+    strip 2-4 px wide is undersampled there and its red and blue edges move with the
+    strip's phase against the mosaic (measured on the photo simulator's demosaicked
+    DNGs: a strip along the rows 0.4 px too wide, the outer edges of the side walls'
+    strips 0.07 px out); green, sampled on a quincunx, halves both.  The strip is a
+    cut card edge, grey against a dark inside and beyond, so green sees its contrast.
+    """
+    img = np.asarray(img)
+    return img[..., 1:2] if img.ndim == 3 and img.shape[2] == 3 else img
+
+
 def sample_strips(img: np.ndarray, inner_px: np.ndarray, outer_px: np.ndarray, reach: float,
                   *, noise: float | None = None, half_width: float = 4.0, step: float = 0.25,
                   strip: int = 3):
@@ -73,7 +87,7 @@ def sample_strips(img: np.ndarray, inner_px: np.ndarray, outer_px: np.ndarray, r
     along = np.arange(-strip, strip + 1, dtype=float)
     P = (inner_px[:, None, None, :] + d[None, :, None, None] * n[:, None, None, :]
          + along[None, None, :, None] * tang[:, None, None, :])
-    v = sample_stack(img, P, linear=True).mean(axis=2)  # (N, D, C)
+    v = sample_stack(_resolved_channels(img), P, linear=True).mean(axis=2)  # (N, D, C)
     # search: the pair of edges (d1, d1 + w) with the most squared derivative
     e = (np.gradient(v, step, axis=1) ** 2).sum(-1)
     cand = np.arange(-reach, reach + 1e-9, step)
