@@ -10,7 +10,12 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("scene", help="inspect and check scene files",
                               description="Inspect and check crystalbox scene files (TOML).")
     sub = p.add_subparsers(dest="scene_command", metavar="ACTION")
-    info = sub.add_parser("info", help="print a scene's content and its effect set with reasons")
+    info = sub.add_parser("info", help="print a scene's content and its effect set with reasons",
+                          description="Print what SCENE holds and which effects (dispersion, "
+                                      "polarization, birefringence, ...) the renderer will "
+                                      "simulate for it, each with its reason.",
+                          epilog="example: crystalbox scene info calcite_box --force "
+                                 "dispersion=off")
     info.add_argument("scene", help="scene file, or the name of a bundled scene")
     info.add_argument("--json", action="store_true", help="print JSON instead of text")
     info.add_argument("--force", action="append", default=[], metavar="EFFECT=on|off",
