@@ -97,6 +97,9 @@ def test_report_opens_in_chromium(demo_run, tmp_path):
     assert console == []
     im = cv2.imread(str(shot))
     assert im is not None and im.shape[0] > 500
-    # the photo and render occupy the top of the page: many coloured (non-grey) pixels
-    top = im[150:450, :900].astype(float)
-    assert (top.std(axis=2) > 20).mean() > 0.05
+    # the verdict opens the page, on its pass colour (#d8f0d8; BGR here)
+    head = im[:120].astype(float)
+    assert (np.abs(head - [216, 240, 216]).max(axis=2) < 6).mean() > 0.02
+    # the photo and render follow in the first screen: many coloured (non-grey) pixels
+    first = im[:, :900].astype(float)
+    assert (first.std(axis=2) > 20).mean() > 0.05
