@@ -3,11 +3,9 @@
 Steps (:func:`calibrate`)
 -------------------------
 1. Decode both photos to linear camera RGB (:func:`crystalbox.calibrate.photo.read_linear`).
-2. White sheet: refuse a clipped or badly exposed sheet; smooth it (Gaussian, σ = 5 px)
-   and use it as the flat field, which removes vignetting *and* the lamp's fall-off
-   together: ``N = bare / white`` is the balanced camera RGB (the sheet = 1) of every
-   pixel the sheet covered. The white balance (camera neutral, G = 1) is the median of
-   the sheet's channel ratios.
+2. Flat field: the white shot smoothed (Gaussian, σ = 5 px,
+   :func:`crystalbox.calibrate.white.white_flat`), which removes vignetting *and* the lamp's
+   fall-off together: ``N = bare / white`` is the balanced camera RGB (the sheet = 1).
 3. Find the texture in ``N`` with the texture finder align uses too
    (:mod:`crystalbox.calibrate.texture_finder`: the grey border's outline, the cell region's,
    or the lattice of cell corners when the border or rows run out of the frame); the visible
@@ -19,16 +17,21 @@ Steps (:func:`calibrate`)
    lens distortion and the remaining error of the homography. A grid that does not match the
    scene (edges in the middle of cells, the border on coloured cells, most cells "hidden") is
    refused, naming the rows x columns visible.
-4. Each visible cell's colour: a trimmed mean (20 % off each end, per channel) of ``N``
+4. The white sheet, found around the texture's outline
+   (:func:`crystalbox.calibrate.white.find_sheet`: connected, of the sheet's chromaticity; a clipped sheet refused, AsShotNeutral compared);
+   the white balance (camera neutral, G = 1) is the median of its channel ratios inside the
+   outline, and only the sheet is measured.
+5. Each visible cell's colour: a trimmed mean (20 % off each end, per channel) of ``N``
    sampled over the inner ``inner_fraction`` of the cell, with its spread (standard
    deviation and standard error); the same for the border. Every cell gets a status
    (:func:`measure_cells`: measured, out_of_frame, off_sheet, clipped, hidden); too few
    measured cells are refused.
-5. Colour: ``T`` = balanced camera RGB -> XYZ (D65) from the RAW's ColorMatrix and the
-   measured neutral (:func:`crystalbox.calibrate.colorimetry.camera_to_xyz_d65`), or,
-   when the file has none (TIFF), fitted to the texture's nominal colours with the white
-   held fixed; cell colours in linear sRGB are ``M_sRGB T b``.
-6. Write, all or nothing (a temporary directory renamed into place): ``texture.exr``
+6. Colour: ``T`` = balanced camera RGB -> XYZ (D65) from the camera's colour description
+   (DNG tags, or LibRaw's matrix) and the measured neutral
+   (:func:`crystalbox.calibrate.colorimetry.camera_to_xyz`), or, when there is none (TIFF),
+   fitted to the measured cells' nominal colours with the white held fixed; cell colours in
+   linear sRGB are ``M_sRGB T b``.
+7. Write, all or nothing (a temporary directory renamed into place): ``texture.exr``
    (the virtual texture with the measured cells recoloured, linear sRGB), ``cells.json``
    (every cell's status and measured colour in balanced camera RGB, XYZ and linear sRGB,
    with spread), ``white_balance.json``,
