@@ -59,7 +59,7 @@ def register(subparsers) -> None:
                     "compare; prints the comparison's verdict and where the report is. Exit "
                     "status 1 when a quality gate fails (see compare --help).",
         epilog="example: crystalbox demo --quick -o /tmp/demo   (about 1 minute on 2 cores; "
-               "the full size about 6)")
+               "the full size about 2)")
     d.add_argument("-o", "--output", default="crystalbox-demo", metavar="DIR",
                    help="output folder (default crystalbox-demo)")
     d.add_argument("--quick", action="store_true", help="reduced size (tests, CI)")
