@@ -161,7 +161,7 @@ def find_sheet(white: Photo, flat: dict, texture_mask: np.ndarray, *,
     bright = lum > 0.12 * np.percentile(lum, 99.0)
     return {
         "valid": sheet, "neutral": neutral,
-        "neutral_margin": None if neutral_margin is None else neutral_margin,
+        "neutral_margin": neutral_margin,
         "as_shot_neutral": as_shot, "as_shot_relative_difference": as_shot_diff,
         "sheet_fraction_of_frame": frac,
         "lit_not_sheet_fraction_of_frame": float((bright & ~sheet).mean()),
