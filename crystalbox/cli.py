@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "crystalbox.verify.cli",  # verify, interface
     "crystalbox.calibrate.cli",  # simulate-photo, calibrate
     "crystalbox.align.cli",  # align
+    "crystalbox.site.cli",  # site build, site add, site add-test
 )
 
 

@@ -119,12 +119,9 @@ def format_table(results, *, quiet=False) -> str:
 
 def _suite_hash() -> str:
     """Hash of the suite's own source: the 'input' that fixes every request and expected value."""
-    from ..paths import sha256_files
+    from .hashes import numerical_suite_sha256
 
-    here = Path(__file__).resolve().parent
-    paths = sorted((here / "numerical").glob("*.py")) + [here / n for n in ("closed_forms.py", "batch.py",
-                                                                             "protocol.py")]
-    return sha256_files(*paths)[:16]
+    return numerical_suite_sha256()
 
 
 def run_verify(args) -> int:

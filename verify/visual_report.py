@@ -163,19 +163,15 @@ def write_report(results, out_dir: Path, *, size: str, elapsed: float) -> dict:
     n_pass = sum(r.verdict == "pass" for r in results)
     n_fail = sum(r.verdict == "FAIL" for r in results)
     n_blk = sum(r.verdict == "blocked" for r in results)
-    src = Path(__file__).resolve().parent
-    from .. import colour
-    from ..paths import sha256_files
+    from .hashes import visual_suite_sha256
 
-    suite_sha = sha256_files(src / "visual.py", src / "visual_measure.py",
-                             src / "../renderer/thinplate.py", Path(colour.__file__))
     from ..scenes.loader import load_scene
 
     scenes = {n: load_scene(n).sha256 for n in (
         "conoscopy_calcite", "conoscopy_biaxial", "conoscopy_biaxial_30", "conoscopy_calcite_tilted",
         "conoscopy_calcite_tilted_30", "conical_refraction", "conical_refraction_30")}
     tests = [r.as_dict() for r in results]
-    doc = {"verdict": verdict_line(tests), "crystalbox_version": __version__, "suite_sha256": suite_sha[:16],
+    doc = {"verdict": verdict_line(tests), "crystalbox_version": __version__, "suite_sha256": visual_suite_sha256(),
            "scenes_sha256": scenes, "size": size, "python": platform.python_version(),
            "elapsed_s": round(elapsed, 2), "passed": n_fail == 0, "complete": n_blk == 0,
            "summary": f"{n_pass} pass, {n_fail} fail, {n_blk} blocked", "tests": tests}
