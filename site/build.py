@@ -299,7 +299,7 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
     for ch, set_name, _k in C.numerical_tests():
         cs = sets.get(set_name) or {"inputs_html": "<p>Every answer of every case set.</p>",
                                     "links_html": all_sets_html,
-                                    "provenance": [f"case sets sha256 " + ", ".join(
+                                    "provenance": ["case sets sha256 " + ", ".join(
                                         f"{n} {s['sha256'][:12]}" for n, s in sets.items())]}
         t = {"id": ch.id, "kind": "numerical", "section": ch.section, "effect": C.CASE_SET_EFFECT.get(set_name, set_name),
              "summary": ch.statement, "page": P.page_name("numerical", ch.id), "check": ch, "case_set": cs,
@@ -362,10 +362,11 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
 
     # pages
     for t in site["tests"]:
-        html = (P.numerical_page(t, site) if t["kind"] == "numerical" else
-                t["html"] if "html" in t else P.visual_page(t, site))
         if "html" in t:
-            html = P.layout(f"{t['id']} (contributed {t['ckind']}, §{t['section']})", t["html"], t["provenance"], site)
+            html = P.layout(f"{t['id']} (contributed {t['kind']} test, §{t['section']})", t["html"], t["provenance"],
+                            site)
+        else:
+            html = P.numerical_page(t, site) if t["kind"] == "numerical" else P.visual_page(t, site)
         (out / t["page"]).write_text(html)
     for a in site["algorithms"]:
         if a["runs"]:
@@ -430,7 +431,7 @@ def _contributed(ct: dict, out: Path) -> dict:
         body += "<h2>Expected invariants</h2><pre>" + P.e(json.dumps(exp["expect"], indent=1)) + "</pre>"
         body += "<h2>Inputs</h2>" + inputs_summary([s for s in ct["source_text"].splitlines() if s.strip()])
     body += f"<details><summary>the {ext} file</summary><pre>{P.e(ct['source_text'])}</pre></details>"
-    return {"id": ct["id"], "kind": ct["kind"], "ckind": ct["kind"], "section": ct["section"], "effect": ct["effect"],
+    return {"id": ct["id"], "kind": ct["kind"], "section": ct["section"], "effect": ct["effect"],
             "summary": ct["statement"], "page": page, "html": body,
             "provenance": [f"contributed test sha256 {ct['sha256'][:16]}"]}
 

@@ -16,6 +16,14 @@ STATUS_CLASS = {"pass": "pass", "fail": "fail", "unsupported": "unsupported", "b
                 "not run": "notrun"}
 
 
+def section_group(section: str) -> str:
+    """The paper section a test's section string starts with ("3.2 st.1" -> "3.2"): the index's filter."""
+    import re
+
+    m = re.match(r"\d+(\.\d+)?", section)
+    return m.group(0) if m else section
+
+
 def page_name(kind: str, test_id: str) -> str:
     return f"{'n' if kind == 'numerical' else 'v'}-{test_id}.html"
 
@@ -41,7 +49,7 @@ def status_cell(cell: dict | None) -> str:
 
 def index_page(site: dict) -> str:
     tests, algos = site["tests"], site["algorithms"]
-    sections = sorted({t["section"] for t in tests}, key=lambda s: [(0, int(x), "") if x.isdigit() else (1, 0, x)
+    sections = sorted({section_group(t["section"]) for t in tests}, key=lambda s: [(0, int(x), "") if x.isdigit() else (1, 0, x)
                                                                       for x in s.split(".")])
     effects = sorted({t["effect"] for t in tests})
     statuses = ["pass", "fail", "unsupported", "blocked", "not run"]
@@ -55,7 +63,7 @@ def index_page(site: dict) -> str:
     for t in tests:
         cells = [site["cells"].get((a["key"], t["id"])) for a in algos]
         st = " ".join(sorted({c["status"] for c in cells if c} or {"not run"}))
-        rows.append(f"<tr class='test' data-section='{e(t['section'])}' data-effect='{e(t['effect'])}' "
+        rows.append(f"<tr class='test' data-section='{e(section_group(t['section']))}' data-effect='{e(t['effect'])}' "
                     f"data-statuses='{e(st)}' id='row-{e(t['id'])}'>"
                     f"<td><a href='{e(t['page'])}'>{e(t['id'])}</a></td><td>{e(t['kind'])}</td>"
                     f"<td>§{e(t['section'])}</td><td>{e(t['effect'])}</td><td>{e(t['summary'])}</td>"

@@ -29,8 +29,9 @@ def read_json(path: Path, what: str):
     except UnicodeDecodeError:
         raise UserError(f"the {what} is not UTF-8 text", file=str(path)) from None
     except json.JSONDecodeError as exc:
-        end = " (the file ends early: truncated?)" if exc.pos >= len(raw.rstrip()) else ""
-        raise UserError(f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}{end}",
+        ends_early = exc.pos >= len(raw.rstrip()) or exc.msg.startswith("Unterminated")
+        end = "; the file ends before the document does: truncated?" if ends_early else ""
+        raise UserError(f"not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno}){end}",
                         file=str(path)) from None
 
 

@@ -20,7 +20,7 @@ function cbFilter() {
 function cbPixels(img, w, h) {
   const c = document.createElement("canvas");
   c.width = w; c.height = h;
-  const g = c.getContext("2d");
+  const g = c.getContext("2d", {willReadFrequently: true});
   g.drawImage(img, 0, 0, w, h);
   return g.getImageData(0, 0, w, h);
 }
@@ -31,9 +31,9 @@ function cbShowDiff(userImg) {
   const a = cbPixels(ref, w, h), b = cbPixels(userImg, w, h);
   const yours = document.getElementById("yours"), diff = document.getElementById("diff");
   [yours, diff].forEach((c) => { c.width = w; c.height = h; });
-  yours.getContext("2d").putImageData(b, 0, 0);
+  yours.getContext("2d", {willReadFrequently: true}).putImageData(b, 0, 0);
   const gain = Number(document.getElementById("gain").value) || 1;
-  const d = diff.getContext("2d").createImageData(w, h);
+  const d = diff.getContext("2d", {willReadFrequently: true}).createImageData(w, h);
   let sum = 0, max = 0, differing = 0;
   for (let i = 0; i < a.data.length; i += 4) {
     let m = 0;
@@ -46,7 +46,7 @@ function cbShowDiff(userImg) {
     if (m > 0) differing += 1;
     if (m > max) max = m;
   }
-  diff.getContext("2d").putImageData(d, 0, 0);
+  diff.getContext("2d", {willReadFrequently: true}).putImageData(d, 0, 0);
   const n = w * h;
   const sized = (userImg.naturalWidth === w && userImg.naturalHeight === h) ? "" :
     " (your image, " + userImg.naturalWidth + "x" + userImg.naturalHeight + ", was scaled to " + w + "x" + h + ")";
