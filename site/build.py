@@ -255,7 +255,12 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
 
     t0 = time.perf_counter()
     if out.exists() and not out.is_dir():
-        raise UserError("exists and is not a folder", file=str(out), field="-o")
+        raise UserError("exists and is not a folder", file=str(out), field="--output")
+    if photos is not None and not photos.is_dir():
+        raise UserError("the photos folder does not exist", file=str(photos), field="--photos")
+    con = store.read()  # a store that is not one is refused before anything is written
+    if con is not None:
+        con.close()
     out.mkdir(parents=True, exist_ok=True)
     for sub in ("assets", "records", "cases"):
         (out / sub).mkdir(exist_ok=True)

@@ -41,8 +41,8 @@ def register(subparsers) -> None:
     b.add_argument("-o", "--output", metavar="DIR", required=True, help="the site's folder (created)")
     store_arg(b)
     b.add_argument("--quick", action="store_true",
-                   help=f"reduced sizes: small reference images, verify --visual --quick, and "
-                        f"{200} random energy cases")
+                   help="reduced sizes: small reference images, verify --visual --quick, and 200 random "
+                        "energy cases (when the bundled model's results are computed)")
     b.add_argument("--photos", metavar="DIR", default=None,
                    help="a 'crystalbox demo' folder (or simulate-photo output) whose shots the box scene's page "
                         "shows (simulated shots are labelled so)")

@@ -59,6 +59,21 @@ BAD = [
     (["verify", "--startup-timeout", "-1"], "--startup-timeout"),
     (["verify", "--max-seconds", "-1"], "--max-seconds"),
     (["verify", "--max-seconds", "inf"], "--max-seconds"),
+    (["site", "add", "{out}/r.exr", "--algorithm", "a", "--version", "1", "--store", "{out}/s.sqlite"],
+     "not valid JSON"),
+    (["site", "add", "{out}/none.json", "--algorithm", "a", "--version", "1", "--store", "{out}/s.sqlite"],
+     "results file does not exist"),
+    (["site", "add", "{out}/r.exr", "--algorithm", " ", "--version", "1", "--store", "{out}/s.sqlite"],
+     "--algorithm"),
+    (["site", "add", "{out}/r.exr", "--algorithm", "a", "--version", "1", "--store", "{out}"], "--store"),
+    (["site", "add", "{out}/r.exr", "--algorithm", "a", "--version", "1", "--store", "{out}/r.exr"],
+     "not a crystalbox results store"),
+    (["site", "add-test", "{out}/r.exr", "--expected", "{out}/r.exr", "--store", "{out}/s.sqlite"],
+     "expected a scene file (.toml)"),
+    (["site", "build", "-o", "{out}/r.exr", "--store", "{out}/s.sqlite"], "not a folder"),
+    (["site", "build", "-o", "{out}/site", "--photos", "{out}/none", "--store", "{out}/s.sqlite"],
+     "photos folder does not exist"),
+    (["site", "build", "-o", "{out}/site", "--store", "{out}/r.exr"], "not a crystalbox results store"),
 ]
 
 
