@@ -258,6 +258,8 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
         raise UserError("exists and is not a folder", file=str(out), field="--output")
     if photos is not None and not photos.is_dir():
         raise UserError("the photos folder does not exist", file=str(photos), field="--photos")
+    if run and not store.path.parent.is_dir():
+        raise UserError("the store's folder does not exist", file=str(store.path.parent), field="--store")
     con = store.read()  # a store that is not one is refused before anything is written
     if con is not None:
         con.close()
@@ -279,9 +281,8 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
 
     # the twin: Mitsuba's own path integrator as a second algorithm
     want = (lambda tid: only is None or any(fnmatch.fnmatchcase(tid, p) for p in only))
-    twin = None
-    if want("box.glass_twin"):
-        twin = R.twin_comparison(out / "renders", quick=quick, progress=progress)
+    twin = R.twin_comparison(out / "renders", quick=quick, compute=want("box.glass_twin"), progress=progress)
+    if twin is not None:
         key = f"mitsuba-path@{twin['mitsuba_version']}"
         site["algorithms"].append({"key": key, "label": f"Mitsuba path {twin['mitsuba_version']}",
                                    "note": "Mitsuba 3's own path integrator on the isotropic twin (dispersion off)",

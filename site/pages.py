@@ -108,7 +108,8 @@ def numerical_page(t: dict, site: dict) -> str:
     wording = ("<p>Paper (Debelov &amp; Kozlov) §" + e(ch.section) + ". "
                + (f"As printed: <b>{e(err[0]['printed'])}</b> ({e(err[0]['where'])}). The physics: "
                   f"{e(err[0]['physics'])}. See <a href='errata.html'>the errata</a>.</p>" if err else
-                  "The suite tests the statement as the paper makes it (no erratum applies).</p>"))
+                  "The statement above is the paper's as the suite tests it; docs/errata.md lists no "
+                  "correction for it.</p>"))
     if ch.erratum:
         wording += f"<p>Erratum noted by the suite: {e(ch.erratum)}.</p>"
     cs = t["case_set"]

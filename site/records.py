@@ -56,8 +56,8 @@ def status_of(t: dict, file: str, i: int) -> str:
     v = t.get("verdict")
     if v is None and isinstance(t.get("passed"), bool):
         v = "pass" if t["passed"] else "fail"
-    if not isinstance(v, str) or v.lower() not in ("pass", "fail", "blocked"):
-        raise UserError(f"expected a 'status' or a 'verdict' (pass, FAIL, blocked), found {v!r}", file=file,
+    if not isinstance(v, str) or v.lower() not in STATUSES:
+        raise UserError(f"expected a 'status' or a 'verdict' ({', '.join(STATUSES)}), found {v!r}", file=file,
                         field=f"tests[{i}].verdict")
     v = v.lower()
     if v == "fail" and t.get("message") == "not run":

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -56,7 +57,11 @@ def reference_render(scene, scene_file: Path, out_dir: Path, *, quick: bool, pro
         if rec.get("key") == key and (rec.get("refused") or exr.is_file()):
             rec["cached"] = True
             return rec
-    cmd = ["crystalbox", "render", scene_file.name, "-o", exr.name, *args, "--quiet"]
+    from ..scenes.loader import resolve_scene_path
+
+    # a bundled scene by its name, so the command runs as shown anywhere
+    shown = scene.name if resolve_scene_path(scene.name).resolve() == scene_file.resolve() else scene_file.name
+    cmd = ["crystalbox", "render", shown, "-o", exr.name, *args, "--quiet"]
     if progress:
         progress(f"rendering {scene.name} ({' '.join(args)})")
     t0 = time.perf_counter()
@@ -91,13 +96,14 @@ def mitsuba_export(scene, out_dir: Path) -> dict:
     return {"xml": xml.name, "files": files, "warnings": list(warnings)}
 
 
-def twin_comparison(out_dir: Path, *, quick: bool, progress=None) -> dict:
+def twin_comparison(out_dir: Path, *, quick: bool, compute: bool = True, progress=None) -> dict | None:
     """crystalbox's tracer and Mitsuba's own ``path`` integrator on the isotropic twin (cached).
 
     Mitsuba's dielectric has one index, so both render the twin at n(589.3 nm) with continuous
     wavelengths (dispersion off), as tests/renderer/test_parity_mitsuba.py does. The figure is
     the relative difference of the mean luminance; both are unbiased estimates of the same
-    image, so it is within noise of 0 (the renderer test's global gate: 2 %)."""
+    image, so it is within noise of 0 (the renderer test's global gate: 2 %). With ``compute`` False
+    only a cached comparison is returned (None without one)."""
     from dataclasses import replace
 
     from .. import __version__
@@ -113,6 +119,8 @@ def twin_comparison(out_dir: Path, *, quick: bool, progress=None) -> dict:
         if rec.get("key") == key and all((out_dir / rec[k]).is_file() for k in ("ours_png", "mitsuba_png")):
             rec["cached"] = True
             return rec
+    if not compute:
+        return None
     if progress:
         progress(f"the isotropic twin: crystalbox and Mitsuba path, {res[0]}x{res[1]}, {spp} spp")
     import drjit as dr
@@ -123,18 +131,10 @@ def twin_comparison(out_dir: Path, *, quick: bool, progress=None) -> dict:
     from ..renderer.settings import settings_from_scene
     from ..renderer.world import build_mitsuba
 
-    class _Args:
-        resolution = res
-        spectral = None
-        observer = "cie1931"
-        depth = None
-        no_polarization = False
-        spp = None
-        seed = None
-
     variant = "llvm_ad_spectral_polarized"
     mi = mitsuba(variant)
-    rs, settings, _, _ = settings_from_scene(scene, _Args)
+    # the scene's own settings at this resolution (settings_from_scene reads only what it is given)
+    rs, settings, _, _ = settings_from_scene(scene, SimpleNamespace(resolution=res))
     settings = replace(settings, dispersion=False, spectral=sp.SpectralSettings(mode="continuous"), max_depth=12)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -74,6 +74,7 @@ BAD = [
     (["site", "build", "-o", "{out}/site", "--photos", "{out}/none", "--store", "{out}/s.sqlite"],
      "photos folder does not exist"),
     (["site", "build", "-o", "{out}/site", "--store", "{out}/r.exr"], "not a crystalbox results store"),
+    (["site", "build", "-o", "{out}/site", "--store", "{out}/none/s.sqlite"], "the store's folder does not exist"),
 ]
 
 
