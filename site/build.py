@@ -221,7 +221,7 @@ def _scene_section(name: str, scene, scene_file: Path, out: Path, *, quick: bool
                     + (f"<p>What the export approximates:</p><ul>{warn}</ul>" if warn else ""))
     ref_png = None
     if render:
-        rec = R.reference_render(scene, scene_file, out / "renders", quick=quick, progress=progress)
+        rec = R.reference_render(scene, scene_file, out / "renders", quick=quick, stem=name, progress=progress)
     else:
         rec = {"refused": "not rendered in this build (excluded by --only)"}
     if rec.get("refused"):
@@ -240,7 +240,7 @@ def _scene_section(name: str, scene, scene_file: Path, out: Path, *, quick: bool
         prov = [f"scene <code>{name}</code> sha256 {scene.sha256[:16]}; reference image computed "
                 f"{P.e(rec['computed_utc'])} on {P.e(rec['machine'])} by <code>{P.e(rec['command'])}</code> "
                 f"({rec['seconds']:.1f} s)"]
-    html = (f"<h2>Scene <code>{name}</code></h2><p>{P.e(scene.description)}</p>"
+    html = (f"<h2>Scene <code>{P.e(scene.name)}</code></h2><p>{P.e(scene.description)}</p>"
             f"<p><a href='scenes/{name}/{name}.toml' download>{name}.toml</a> (sha256 {scene.sha256[:16]}; the "
             "format: <a href='format.html'>scene format reference</a>)</p>"
             f"<details><summary>the scene file</summary><pre>{P.e(text)}</pre></details>"
@@ -364,7 +364,7 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
         site["tests"].append(t)
 
     for ct in store.contributed_tests():
-        site["tests"].append(_contributed(ct, out))
+        site["tests"].append(_contributed(ct, out, quick=quick, render=want(ct["id"]), progress=progress))
 
     # pages
     for t in site["tests"]:
@@ -386,7 +386,8 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
 def _report_images(out: Path, rec: dict) -> str:
     """The images ``verify --visual`` measured (kept in the site's visual-report/ when it ran here)."""
     names = list(rec.get("images") or []) + ([rec["overlay"][:-4]] if rec.get("overlay") else [])
-    figs = [f"<figure><img src='visual-report/{P.e(n)}.png' alt='{P.e(n)}'><figcaption>{P.e(n)}</figcaption></figure>"
+    figs = [f"<figure><img src='visual-report/{P.e(n)}.png' alt='{P.e(n)}'"
+            f"{' class=wide' if n.endswith('.overlay') else ''}><figcaption>{P.e(n)}</figcaption></figure>"
             for n in names if (out / "visual-report" / f"{n}.png").is_file()]
     if not figs:
         return ""
@@ -419,7 +420,7 @@ def _photos_html(photos: list[dict]) -> str:
     return "<h2>Photos</h2>" + "".join(figs)
 
 
-def _contributed(ct: dict, out: Path) -> dict:
+def _contributed(ct: dict, out: Path, *, quick: bool, render: bool, progress) -> dict:
     exp = json.loads(ct["expected"])
     page = P.page_name(ct["kind"], ct["id"])
     d = out / "contributed"
@@ -437,9 +438,21 @@ def _contributed(ct: dict, out: Path) -> dict:
         body += "<h2>Expected invariants</h2><pre>" + P.e(json.dumps(exp["expect"], indent=1)) + "</pre>"
         body += "<h2>Inputs</h2>" + inputs_summary([s for s in ct["source_text"].splitlines() if s.strip()])
     body += f"<details><summary>the {ext} file</summary><pre>{P.e(ct['source_text'])}</pre></details>"
+    prov = [f"contributed test sha256 {ct['sha256'][:16]}"]
+    if ct["kind"] == "visual":
+        from ..scenes.loader import load_scene
+
+        try:
+            scene = load_scene(src)
+        except UserError as exc:
+            # the scene names files that were not contributed with it
+            body += f"<p>The scene does not load on its own here, so it has no export or reference image: {P.e(str(exc))}</p>"
+        else:
+            sec = _scene_section(ct["id"], scene, src, out, quick=quick, render=render, progress=progress)
+            body += sec["html"] + (P.drop_box(sec["ref_png"], scene.name) if sec["ref_png"] else "")
+            prov += sec["provenance"]
     return {"id": ct["id"], "kind": ct["kind"], "section": ct["section"], "effect": ct["effect"],
-            "summary": ct["statement"], "page": page, "html": body,
-            "provenance": [f"contributed test sha256 {ct['sha256'][:16]}"]}
+            "summary": ct["statement"], "page": page, "html": body, "provenance": prov}
 
 
 def _doc_pages(out: Path, site: dict) -> None:

@@ -146,6 +146,10 @@ def parse_record(path: Path, contributed: dict[str, dict]) -> dict:
                 raise UserError(f"a result of the contributed test {tid!r} must carry its sha256 "
                                 f"{contributed[tid]['sha256'][:16]}... (found {t.get('sha256')!r})", file=file,
                                 field=f"tests[{i}].sha256")
+        elif kind == "contributed" and tid in C.numerical_ids() | C.VISUAL_IDS:
+            raise UserError(f"test {tid!r} is a bundled test, but the record has no suite_sha256 (numerical) or "
+                            "scenes_sha256 (visual): add the file crystalbox verify wrote, which names the "
+                            "suite it ran", file=file, field="suite_sha256")
         elif tid not in known:
             raise UserError(f"unknown test {tid!r}: not a {kind if kind != 'contributed' else 'contributed'} "
                             "test of this crystalbox (see 'crystalbox verify --list' and docs/site.md)",

@@ -41,17 +41,21 @@ def _last_error(stderr: str) -> str:
     return (lines[-1] if lines else stderr.strip()[-600:]).split("error:", 1)[-1].strip()
 
 
-def reference_render(scene, scene_file: Path, out_dir: Path, *, quick: bool, progress=None) -> dict:
-    """``crystalbox render`` of ``scene`` into ``out_dir`` (cached): a record of the files, the command,
-    the settings, the time and machine, or of the reason it was not rendered."""
+def reference_render(scene, scene_file: Path, out_dir: Path, *, quick: bool, stem: str | None = None,
+                     progress=None) -> dict:
+    """``crystalbox render`` of ``scene`` into ``out_dir``/``stem``.exr (cached; ``stem`` defaults to the
+    scene's name): a record of the files, the command, the settings, the time and machine, or of the
+    reason it was not rendered."""
     from .. import __version__
+
+    stem = stem or scene.name
 
     out_dir.mkdir(parents=True, exist_ok=True)
     size = SIZES[_camera_kind(scene)][0 if quick else 1]
     args = [f"--{k}={v}" for k, v in size.items()]
     key = _key(scene.sha256, args, __version__)
-    sidecar = out_dir / f"{scene.name}.site.json"
-    exr = out_dir / f"{scene.name}.exr"
+    sidecar = out_dir / f"{stem}.site.json"
+    exr = out_dir / f"{stem}.exr"
     if sidecar.is_file():
         rec = json.loads(sidecar.read_text())
         if rec.get("key") == key and (rec.get("refused") or exr.is_file()):

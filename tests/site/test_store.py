@@ -145,3 +145,21 @@ def test_contributed_tests_are_checked_by_the_bundled_schemas(built_site, store_
                    store, check=False)
     assert p.returncode == 2 and f"already holds a test '{CONTRIB_CASES_ID}'" in p.stderr
     assert _sha(store) == before
+
+
+def test_results_of_a_contributed_test_carry_its_hash(store_copy, tmp_path):
+    store, _doc, _ = store_copy
+    sha = sqlite3.connect(store).execute("SELECT sha256 FROM tests WHERE id = ?", (CONTRIB_CASES_ID,)).fetchone()[0]
+    row = {"id": CONTRIB_CASES_ID, "status": "pass", "worst_error": 1e-16, "tolerance": 1e-12}
+    bad = tmp_path / "contrib_nohash.json"
+    bad.write_text(json.dumps({"tests": [row]}))
+    _refused(store, bad, "must carry its sha256")
+    # a bundled test in a record that names no suite
+    bundled = tmp_path / "no_suite.json"
+    bundled.write_text(json.dumps({"tests": [{"id": "snell.refraction", "verdict": "pass"}]}))
+    _refused(store, bundled, "no suite_sha256")
+    good = tmp_path / "contrib.json"
+    good.write_text(json.dumps({"tests": [{**row, "sha256": sha}]}))
+    crystalbox("site", "add", good, "--algorithm", "mine", "--version", "1", "--store", store)
+    st = sqlite3.connect(store).execute("SELECT status, figure FROM results WHERE algorithm = 'mine'").fetchall()
+    assert st == [("pass", 1e-16)]
