@@ -31,6 +31,8 @@ from .records import case_set_lines
 from .store import Store, machine, utc_now
 
 BUNDLED = "crystalbox"
+#: the file that marks a folder as a site ``site build`` wrote (and may write again)
+MARKER = ".crystalbox-site.json"
 QUICK_CASES = 200
 _DOCS = Path(__file__).resolve().parent.parent / "docs"
 
@@ -256,6 +258,10 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
     t0 = time.perf_counter()
     if out.exists() and not out.is_dir():
         raise UserError("exists and is not a folder", file=str(out), field="--output")
+    marker = out / MARKER
+    if out.is_dir() and any(out.iterdir()) and not marker.is_file():
+        raise UserError(f"the folder holds files and is not a site crystalbox built (no {MARKER}): give a new or "
+                        "empty folder, or one an earlier 'site build' wrote", file=str(out), field="--output")
     if photos is not None and not photos.is_dir():
         raise UserError("the photos folder does not exist", file=str(photos), field="--photos")
     if run and not store.path.parent.is_dir():
@@ -264,6 +270,7 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
     if con is not None:
         con.close()
     out.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps({"crystalbox_version": __version__, "built_utc": utc_now()}) + "\n")
     for sub in ("assets", "records", "cases"):
         (out / sub).mkdir(exist_ok=True)
     for f in ("site.css", "site.js"):

@@ -71,6 +71,7 @@ BAD = [
     (["site", "add-test", "{out}/r.exr", "--expected", "{out}/r.exr", "--store", "{out}/s.sqlite"],
      "expected a scene file (.toml)"),
     (["site", "build", "-o", "{out}/r.exr", "--store", "{out}/s.sqlite"], "not a folder"),
+    (["site", "build", "-o", "{out}", "--store", "{out}/s.sqlite"], "not a site crystalbox built"),
     (["site", "build", "-o", "{out}/site", "--photos", "{out}/none", "--store", "{out}/s.sqlite"],
      "photos folder does not exist"),
     (["site", "build", "-o", "{out}/site", "--store", "{out}/r.exr"], "not a crystalbox results store"),
