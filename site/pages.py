@@ -62,7 +62,7 @@ def index_page(site: dict) -> str:
     rows = []
     for t in tests:
         cells = [site["cells"].get((a["key"], t["id"])) for a in algos]
-        st = " ".join(sorted({c["status"] for c in cells if c} or {"not run"}))
+        st = "|".join(sorted({c["status"] for c in cells if c} or {"not run"}))
         rows.append(f"<tr class='test' data-section='{e(section_group(t['section']))}' data-effect='{e(t['effect'])}' "
                     f"data-statuses='{e(st)}' id='row-{e(t['id'])}'>"
                     f"<td><a href='{e(t['page'])}'>{e(t['id'])}</a></td><td>{e(t['kind'])}</td>"

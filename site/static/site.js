@@ -7,7 +7,7 @@ function cbFilter() {
   let shown = 0, total = 0;
   document.querySelectorAll("tr.test").forEach((tr) => {
     total += 1;
-    const statuses = (tr.dataset.statuses || "").split(" ");
+    const statuses = (tr.dataset.statuses || "").split("|");
     const ok = (!section || tr.dataset.section === section) && (!effect || tr.dataset.effect === effect) &&
       (!status || statuses.indexOf(status) >= 0);
     tr.style.display = ok ? "" : "none";

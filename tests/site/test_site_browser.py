@@ -125,6 +125,11 @@ def test_matrix_filter(built_site, browser):
     assert sorted(_visible_rows(browser)) == sorted(UNSUPPORTED)
     Select(browser.find_element("id", "f-status")).select_by_value("fail")
     assert FAILED in _visible_rows(browser)
+    # no algorithm has a result of the conoscope tests in this store (its visual record is the Michel-Levy one)
+    Select(browser.find_element("id", "f-status")).select_by_value("not run")
+    shown = _visible_rows(browser)
+    assert "conoscopy.calcite.rings" in shown and CONTRIB_SCENE_ID in shown
+    assert not set(suite) & set(shown) and "colours.michel_levy" not in shown
     Select(browser.find_element("id", "f-status")).select_by_value("")
     Select(browser.find_element("id", "f-section")).select_by_value("3.2")
     brewster = [ch.id for _, ch in numerical.catalogue() if re.match(r"3\.2\b", ch.section)]
