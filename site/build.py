@@ -186,7 +186,9 @@ def _run_page(a: dict, site: dict, out: Path) -> None:
     parts = []
     for r in a["runs"]:
         doc = json.loads(r["document"])
-        rec_name = f"records/{_slug(a['key'])}-{r['kind']}.json"
+        # one file per run: a second run of the same kind (other tests) carries its run id
+        first = next(x for x in a["runs"] if x["kind"] == r["kind"])
+        rec_name = f"records/{_slug(a['key'])}-{r['kind']}" + ("" if first is r else f"-{r['id']}") + ".json"
         (out / rec_name).write_text(json.dumps(doc, indent=1))
         meta = {k: v for k, v in doc.items() if k != "tests"}
         parts.append(f"<h2>{P.e(r['kind'])} run</h2>" + P._table([
