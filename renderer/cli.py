@@ -22,7 +22,15 @@ examples:
 
 stopping: --spp is a limit; --target-error and --time-budget stop sooner when reached. With a
 target and no --spp the limit is --max-spp (default: %d x the scene's spp), so the target is
-what stops it; when a limit stops the render first, a warning says so.""" % TARGET_SPP_FACTOR
+what stops it; when a limit stops the render first, a warning says so.
+
+conoscope scenes (a coherent plate between polarizers, a conoscope camera; e.g.
+conoscopy_calcite) are rendered by the thin-plate coherent model, the one `crystalbox verify
+--visual` measures: R, G, B the light through the analyzer, S0-S3 the light before it (on the
+tracer's basis), all relative to the light behind the polarizer (Y = 1). It is deterministic:
+--resolution, --precision (default float64 there) and --quiet apply; the sampling, pass,
+checkpoint and effect options are refused. Screen-camera scenes (conical_refraction) go to the
+forward light tracer, --spp read as rays per screen pixel. See docs/renderer.md.""" % TARGET_SPP_FACTOR
 
 STOPPED_BY = {"spp": "the spp limit", "target_error": "the target error",
               "time_budget": "the time budget"}
@@ -63,9 +71,10 @@ def register(subparsers) -> None:
                    help="override the scene's effect analysis (crystalbox scene info); "
                         "the tracer honours polarization, dispersion and absorption; an effect "
                         "forced off is recorded as an approximation")
-    p.add_argument("--precision", choices=("float32", "float64"), default="float32",
+    p.add_argument("--precision", choices=("float32", "float64"),
                    help="precision of the local model at every interface (the kernels stay "
-                        "float32; float64 costs about 2x per interface; default: %(default)s)")
+                        "float32; float64 costs about 2x per interface; default: float32, and "
+                        "float64 for the thin-plate model of conoscope scenes)")
     p.add_argument("--pass-spp", type=positive_int,
                    help="samples per pixel per pass (memory bound; default: as many as fit "
                         "2^20 paths, e.g. 5 at 480x435)")
@@ -100,6 +109,9 @@ def run(args) -> int:
     scene = load_scene(args.scene)
     if getattr(scene.camera, "kind", "") == "screen":
         return _run_bench(scene, args, out)
+    from . import conoscope_render
+    if conoscope_render.is_conoscope_scene(scene):
+        return conoscope_render.run(scene, args, out)
     rs, settings, spp, seed = settings_from_scene(scene, args)
     if args.spp is None and targeted:
         spp = args.max_spp or TARGET_SPP_FACTOR * scene.render.spp

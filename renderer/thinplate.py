@@ -251,6 +251,37 @@ def analyzer_power(E: np.ndarray, analyzer_axis, directions, system_axis=(0.0, 0
     return np.abs(np.einsum("mlk,mk->ml", E, at)) ** 2
 
 
+def stokes_basis(directions, right, up) -> tuple[np.ndarray, np.ndarray]:
+    """``(e1, e2)`` (M, 3) each: the crystal tracer's Stokes frame for light travelling along
+    ``directions`` into the camera: ``e1`` = image ``right`` made transverse to the ray (image
+    ``up`` where the ray runs along ``right``), ``e2 = k × e1`` (image up at the centre)."""
+    d = np.asarray(directions, float).reshape(-1, 3)
+
+    def transverse_to(v):
+        v = np.asarray(v, float)
+        return v - (d @ v)[:, None] * d
+
+    e1 = transverse_to(right)
+    n = np.linalg.norm(e1, axis=1, keepdims=True)
+    e1 = np.where(n > 1e-6, e1, transverse_to(up))
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(d, e1)
+
+
+def field_stokes(E: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> np.ndarray:
+    """Stokes vectors (M, L, 4) of the fields ``E`` (M, L, 3) on the frame ``(e1, e2)`` (M, 3).
+
+    The interface protocol's convention (docs/interface-protocol.md; time dependence
+    exp(−iωt)): with ``E1 = E · e1``, ``E2 = E · e2``: S0 = |E1|² + |E2|², S1 = |E1|² − |E2|²,
+    S2 = 2 Re(E1* E2), S3 = 2 Im(E1* E2); S0 is the power relative to the incident field's.
+    """
+    E1 = np.einsum("mlk,mk->ml", E, e1)
+    E2 = np.einsum("mlk,mk->ml", E, e2)
+    c = np.conj(E1) * E2
+    return np.stack([np.abs(E1) ** 2 + np.abs(E2) ** 2, np.abs(E1) ** 2 - np.abs(E2) ** 2,
+                     2 * c.real, 2 * c.imag], -1)
+
+
 # ----------------------------------------------------------------------------- colour
 
 def illuminant_spd(name: str, wavelengths_nm) -> np.ndarray:
@@ -289,7 +320,10 @@ class ConoscopeImage:
     ``T_turns``: (K, H, W, L), one per turn of the polarizer-analyzer pair
     (``turns_deg``; ``T = T_turns[0]``); ``T_parallel``: with the analyzer
     parallel to the polarizer (first turn), when asked for; ``xyz``, ``rgb``
-    (linear sRGB): (H, W, 3) of ``T``; ``valid``: pixels inside r_max.
+    (linear sRGB): (H, W, 3) of ``T``; ``valid``: pixels inside r_max; ``stokes``, when
+    asked for: (H, W, 4) Stokes vectors of the light before the analyzer (behind the plate,
+    first turn) on :func:`stokes_basis`, each component's spectrum integrated as ``Y`` is
+    (:func:`spectra_to_xyz`), so relative to the light behind the polarizer (Y = 1).
     """
 
     T: np.ndarray
@@ -303,6 +337,7 @@ class ConoscopeImage:
     illuminant: str
     T_parallel: np.ndarray | None = None
     settings: dict = field(default_factory=dict)
+    stokes: np.ndarray | None = None
 
     @property
     def luminance(self) -> np.ndarray:
@@ -330,17 +365,19 @@ def _turn_z(v, deg):
     return R @ np.asarray(v, float)
 
 
-def conoscope_image(scene, *, resolution: int | None = None, wavelengths_nm=None,
+def conoscope_image(scene, *, resolution: int | tuple[int, int] | None = None, wavelengths_nm=None,
                     isotropic_layers: bool = True, turns_deg=(0.0,), parallel: bool = False,
-                    illuminant: str | None = None, precision: str = "float64") -> ConoscopeImage:
+                    illuminant: str | None = None, precision: str = "float64",
+                    stokes: bool = False) -> ConoscopeImage:
     """Render a conoscopy scene (one coherent plate, a polarizer, an analyzer, a conoscope camera).
 
-    ``resolution``: square image side in pixels (default: the scene's);
+    ``resolution``: square image side in pixels, or ``(width, height)`` (default: the scene's);
     ``wavelengths_nm``: default the scene's fixed set; ``isotropic_layers=False``
     keeps only the anisotropic layers (the paper: the cover glass, balsam and
     slide may be neglected); ``turns_deg``: turn the polarizer and the analyzer
     together about the plate normal by each of these angles (one image each,
-    the interface solves shared); ``parallel``: also the parallel-analyzer spectra.
+    the interface solves shared); ``parallel``: also the parallel-analyzer spectra;
+    ``stokes``: also the Stokes vectors of the light before the analyzer.
     """
     from ..scenes.model import ConoscopeCamera
 
@@ -364,7 +401,8 @@ def conoscope_image(scene, *, resolution: int | None = None, wavelengths_nm=None
     if resolution is not None:
         from dataclasses import replace
 
-        cam = replace(cam, width_px=int(resolution), height_px=int(resolution))
+        w, h = (resolution, resolution) if np.isscalar(resolution) else resolution
+        cam = replace(cam, width_px=int(w), height_px=int(h))
     dirs, valid = cam.pixel_directions()  # specimen -> observer: the light's direction
     if wavelengths_nm is None:
         wavelengths_nm = scene.render.spectral.wavelengths_nm or (scene.render.spectral.reference_nm,)
@@ -388,6 +426,12 @@ def conoscope_image(scene, *, resolution: int | None = None, wavelengths_nm=None
         Tp = np.zeros((H, W, len(wl)))
         Tp[valid] = analyzer_power(E[0], p_axes[0], d_valid, normal)
     xyz = spectra_to_xyz(T_turns[0], wl, illuminant)
+    S = None
+    if stokes:
+        e1, e2 = stokes_basis(d_valid, cam.right, cam.up)
+        S = np.zeros((H, W, 4))
+        S[valid] = np.moveaxis(spectra_to_xyz(np.moveaxis(field_stokes(E[0], e1, e2), -1, 0),
+                                              wl, illuminant)[..., 1], 0, -1)
     settings = {"model": "thin-plate coherent (crystalbox.renderer.thinplate)", "resolution": [W, H],
                 "wavelengths_nm": wl.tolist(), "illuminant": illuminant,
                 "isotropic_layers": isotropic_layers, "turns_deg": list(turns),
@@ -397,7 +441,7 @@ def conoscope_image(scene, *, resolution: int | None = None, wavelengths_nm=None
                            for lay in layers],
                 "precision": precision}
     return ConoscopeImage(T_turns[0], wl, valid, dirs, xyz, xyz_to_linear_srgb(xyz), T_turns, turns,
-                          illuminant, Tp, settings)
+                          illuminant, Tp, settings, S)
 
 
 def conoscope_directions(cam, x, y) -> np.ndarray:
