@@ -19,6 +19,7 @@ EPILOG = """\
 examples:
   crystalbox render calcite_box -o out.exr --spp 256 --resolution 240x218
   crystalbox render calcite_box -o out.exr --target-error 0.02 --max-spp 8192
+  crystalbox render conoscopy_calcite -o fig16.exr --resolution 200x200
 
 stopping: --spp is a limit; --target-error and --time-budget stop sooner when reached. With a
 target and no --spp the limit is --max-spp (default: %d x the scene's spp), so the target is
@@ -38,13 +39,16 @@ STOPPED_BY = {"spp": "the spp limit", "target_error": "the target error",
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "render", help="render a scene with the polarized spectral crystal tracer",
+        "render", help="render a scene with the polarized spectral crystal tracer (conoscope "
+                       "scenes: the thin-plate coherent model)",
         description="Render SCENE (a scene file or a bundled scene name) to a linear OpenEXR "
                     "with colour channels R, G, B and the Stokes channels S0-S3, a PNG preview "
                     "and a JSON record of the settings. Renders in passes, checkpointing after "
                     "each; an interrupted render (Ctrl-C, SIGTERM) resumes when run again. A "
                     "checkpoint that cannot be read or was left by other settings is renamed "
-                    "aside (OUT.exr.ckpt.TAG.npz), never deleted.",
+                    "aside (OUT.exr.ckpt.TAG.npz), never deleted. Conoscope scenes go to the "
+                    "thin-plate coherent model and screen-camera scenes to the forward light "
+                    "tracer (see below).",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene")
     p.add_argument("-o", "--output", required=True, help="output OpenEXR file")
