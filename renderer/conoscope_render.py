@@ -89,7 +89,13 @@ def render_conoscope(scene, *, resolution=None, precision: str = "float64", wave
     W, H = tuple(resolution) if resolution else (cam.width_px, cam.height_px)
     wl = wavelengths_nm
     if wl is None:
-        wl = scene.render.spectral.wavelengths_nm or (scene.render.spectral.reference_nm,)
+        if scene.render.spectral.mode != "fixed":
+            raise UserError("the thin-plate model evaluates a fixed set of wavelengths (its "
+                            f"quadrature), got mode = {scene.render.spectral.mode!r}; give "
+                            "spectral = { mode = \"fixed\", count = 21, range_nm = [380.0, 780.0] }",
+                            file=str(scene.path) if scene.path else None,
+                            field="render.spectral.mode")
+        wl = scene.render.spectral.wavelengths_nm
     wl = np.atleast_1d(np.asarray(wl, float))
     if progress:
         print(f"thin-plate model: {W}x{H} directions x {len(wl)} wavelengths ({precision})",

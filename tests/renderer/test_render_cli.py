@@ -29,7 +29,16 @@ def test_render_command_writes_exr_png_json(tmp_path, capsys):
 def test_unsupported_scene_objects_are_named(tmp_path, capsys):
     from crystalbox.cli import main
 
-    rc = main(["render", "conoscopy_calcite", "-o", str(tmp_path / "x.exr")])
+    from crystalbox.paths import data_path
+
+    # a plate seen by the box's pinhole camera: neither the tracer nor the thin-plate model
+    # (conoscope cameras only) renders it
+    text = (data_path("scenes") / "calcite_box.toml").read_text()
+    plate = (data_path("scenes") / "conoscopy_calcite.toml").read_text()
+    plate = plate[plate.index("[[plates]]"):plate.index("[[polarizers]]")]
+    scene = tmp_path / "box_with_plate.toml"
+    scene.write_text(text + "\n" + plate)
+    rc = main(["render", str(scene), "-o", str(tmp_path / "x.exr")])
     err = capsys.readouterr().err
     assert rc == 2 and "plates" in err and "Traceback" not in err
     assert not (tmp_path / "x.exr").exists()

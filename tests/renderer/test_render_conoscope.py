@@ -232,6 +232,21 @@ def test_parser_defaults_pass_and_each_refusal_names_its_option():
     check_options(build_parser().parse_args(base + ["--spectral", "fixed", "--observer", "cie1931"]))
 
 
+def test_a_continuous_spectrum_scene_is_refused_by_name(tmp_path, capsys):
+    from crystalbox.cli import main
+    from crystalbox.paths import data_path
+
+    text = (data_path("scenes") / "conoscopy_calcite.toml").read_text()
+    old = 'spectral = { mode = "fixed", count = 21, range_nm = [380.0, 780.0] }'
+    assert old in text
+    scene = tmp_path / "cont.toml"
+    scene.write_text(text.replace(old, 'spectral = { mode = "continuous" }'))
+    assert main(["render", str(scene), "-o", str(tmp_path / "x.exr")]) == 2
+    err = capsys.readouterr().err
+    assert "render.spectral.mode" in err and "fixed set of wavelengths" in err
+    assert not any(tmp_path.glob("x.*"))
+
+
 def _bundled_scenes():
     from crystalbox.paths import data_path
 
