@@ -13,7 +13,7 @@ measures), written in the tracer's file layout: channels ``R G B S0 S1 S2 S3``.
 * **Stokes** (S0-S3): the light *before the analyzer* (behind the plate), on the tracer's basis,
   each component's spectrum weighted by the CIE 1931 ȳ as Y is, on the same scale as the colour.
   For an ideal analyzer whose axis makes ψ with e1 the colour's Y is (S0 + cos 2ψ S1 +
-  sin 2ψ S2) / 2 pixel by pixel; S3 is what a quarter-wave plate before the analyzer would show.
+  sin 2ψ S2) / 2 pixel by pixel; S3 (the circular part) does not enter a linear analyzer's reading.
 
 The model is deterministic (one plane wave per pixel direction and wavelength), so the options
 of sampling, passes and checkpoints have nothing to act on and are refused (:data:`REFUSED`).
