@@ -477,7 +477,8 @@ def from_scene(scene, *, px_per_mm: float = 4.0) -> RenderScene:
     if unsupported:
         names = ", ".join(f"{k} ({len(v)})" for k, v in unsupported)
         raise UserError(f"the crystal tracer does not render {names} yet; it renders box walls, "
-                        "area lamps, polarizers, crystals and cameras", file=where,
+                        "area lamps, polarizers, crystals and cameras (plates render under a "
+                        "conoscope camera, through the thin-plate model)", file=where,
                         field=unsupported[0][0])
     crystals = []
     for c in scene.crystals:

@@ -642,6 +642,11 @@ def loads_scene(text: str, path: str | Path = "<string>") -> M.Scene:
         col = f", column {m.group(2)}" if m else ""
         raise UserError(f"invalid TOML: {msg}{col}", file=str(file), line=line) from None
     ctx = _Ctx(file, text)
+    if str(doc.get("format", "")).startswith("crystalbox-numerical-tests/"):
+        # the one other TOML format under data/scenes: say what it is rather than list its fields
+        raise UserError("this is the numerical case set of `crystalbox verify` (format "
+                        f"{doc['format']!r}), not a scene; the scenes are: "
+                        f"{', '.join(bundled_scenes())}", file=str(file), field="format")
     _validate(ctx, doc, S.SCENE)
 
     box = _box(ctx, doc["box"], ["box"]) if "box" in doc else None

@@ -9,6 +9,7 @@ import pytest
 
 #: (argv with {out} for the output folder, a fragment the message must contain)
 BAD = [
+    (["render", "numerical_tests", "-o", "{out}/r.exr"], "numerical case set of `crystalbox verify`"),
     (["render", "calcite_box", "-o", "{out}/r.exr", "--pass-spp", "0"], "--pass-spp"),
     (["render", "calcite_box", "-o", "{out}/r.exr", "--spp", "0"], "--spp"),
     (["render", "calcite_box", "-o", "{out}/r.exr", "--depth", "-3"], "--depth"),
