@@ -36,6 +36,12 @@ examples:
 
 A model that hangs or dies fails the test it was answering at once; it is restarted once per
 run, and a model that never answers stops the run after --startup-timeout + --timeout seconds.
+
+A model may answer a request it cannot handle with {"id": ..., "error": {"code": "unsupported"}}:
+those cases are left out of every test, a test with no case left is reported "unsupported"
+(neither passed nor failed), and the exit status is 0 when every other test passes.
+Adapters for other implementations: --model 'python -m crystalbox.verify.adapters.mitsuba_fresnel'
+or 'python -m crystalbox.verify.adapters.pyelli' (docs/verify.md).
 """
 
 
@@ -44,7 +50,8 @@ def register(subparsers) -> None:
         "verify", help="run the paper's numerical tests against a local model",
         description="Run the numerical test suite (Debelov & Kozlov, section 3, plus energy conservation "
                     "and the hard cases) against a local model speaking the interface protocol "
-                    "(docs/interface-protocol.md). Exit status 1 when a test fails.",
+                    "(docs/interface-protocol.md). Exit status 1 when a test fails; tests the model answers "
+                    "only with 'unsupported' are reported as unsupported and do not fail the run.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", metavar="CMD", default=None,
                    help="command that starts the model (shell-split); default: the bundled "
@@ -88,15 +95,16 @@ def _fmt_err(x: float) -> str:
 def format_table(results, *, quiet=False) -> str:
     rows = [("test", "section", "statement", "tolerance", "worst error", "verdict")]
     for r in results:
-        if quiet and r.passed:
+        if quiet and r.ok:
             continue
         o = r.outcome
         stmt = r.check.statement
         if len(stmt) > 72:
             stmt = stmt[:69] + "..."
         tol = f"{r.check.tolerance:g}" + (f" {r.check.unit}" if r.check.unit else "")
-        rows.append((r.check.id, r.check.section, stmt, tol, _fmt_err(o.worst),
-                     "pass" if r.passed else "FAIL"))
+        status = r.status
+        rows.append((r.check.id, r.check.section, stmt, tol, "-" if status == "unsupported" else _fmt_err(o.worst),
+                     {"pass": "pass", "fail": "FAIL", "not_run": "FAIL (not run)"}.get(status, status)))
     widths = [max(len(row[i]) for row in rows) for i in range(6)]
     lines = []
     for j, row in enumerate(rows):
@@ -106,12 +114,18 @@ def format_table(results, *, quiet=False) -> str:
     details = []
     for r in results:
         o = r.outcome
-        if not r.passed:
+        if r.status == "unsupported":
+            if not quiet:
+                details.append(f"  {r.check.id}: unsupported by the model ({o.unsupported} requests)")
+        elif not r.passed:
             where = f" (worst case {o.worst_case})" if o.worst_case else ""
             details.append(f"  {r.check.id}: {o.failures} of {o.cases} cases over tolerance{where}"
                            + (f"; {o.message}" if o.message else ""))
         elif o.message and not quiet:
             details.append(f"  {r.check.id}: {o.message[6:] if o.message.startswith('note: ') else o.message}")
+        if r.passed and o.unsupported and not quiet:
+            details.append(f"  {r.check.id}: judged on the {o.cases} supported cases; {o.unsupported} requests "
+                           f"answered unsupported")
     if details:
         lines += ["", "details:"] + details
     return "\n".join(lines)
@@ -125,6 +139,36 @@ def _suite_hash() -> str:
     paths = sorted((here / "numerical").glob("*.py")) + [here / n for n in ("closed_forms.py", "batch.py",
                                                                              "protocol.py")]
     return sha256_files(*paths)[:16]
+
+
+#: the protocol's optional version request (docs/interface-protocol.md, "Version request")
+VERSION_REQUEST = {"id": "version_info", "version_info": True}
+
+
+def model_info(session, bundled: bool) -> dict:
+    """Name and version of the model: the bundled one's own, else its answer to the version
+    request (sent after the suite, so it cannot disturb the run), else the command as its name."""
+    from .. import __version__
+    from .protocol import ModelFailure
+
+    info = {"name": session.command, "version": None, "protocol": None, "command": session.command}
+    if bundled:
+        return dict(info, name="crystalbox", version=__version__, protocol=1)
+    if session.given_up is not None or session.valid_answers == 0:
+        return info
+    # the probe is not part of the suite: its failures and its request are not the run's
+    n_failures, given_up, n_requests = len(session.failures), session.given_up, session.timing.requests
+    try:
+        answer = session.solve([VERSION_REQUEST])[0]
+    except ModelFailure:
+        answer = {}
+    finally:
+        del session.failures[n_failures:]
+        session.given_up, session.timing.requests = given_up, n_requests
+    if isinstance(answer, dict) and isinstance(answer.get("model"), str) and "error" not in answer:
+        info.update(name=answer["model"], version=None if answer.get("version") is None else str(answer["version"]),
+                    protocol=answer.get("protocol"))
+    return info
 
 
 def run_verify(args) -> int:
@@ -181,6 +225,8 @@ def run_verify(args) -> int:
         results = numerical.run_suite(session, cfg, select=select,
                                       progress=None if args.quiet else (lambda m: print("  " + m, file=sys.stderr,
                                                                                         flush=True)))
+        elapsed = time.perf_counter() - t0
+        info = model_info(session, bundled=args.model is None) if args.json else None
     finally:
         session.close()
     if session.never_answered:
@@ -188,11 +234,13 @@ def run_verify(args) -> int:
         raise UserError(f"the model {session.command!r} never answered: {session.failures[0]} (it must "
                         "answer each JSON line on its stdin with one JSON line on its stdout, flushed: "
                         "docs/interface-protocol.md)", field="--model")
-    elapsed = time.perf_counter() - t0
-    failed = [r for r in results if not r.passed]
+    failed = [r for r in results if not r.ok]
+    counts = {k: sum(r.status == k for r in results) for k in ("pass", "fail", "unsupported", "not_run")}
     print(format_table(results, quiet=args.quiet))
     rate = session.timing.requests / session.timing.seconds if session.timing.seconds else 0.0
-    print(f"\n{len(results) - len(failed)} of {len(results)} tests pass; {session.timing.requests} requests "
+    unsupported = f" ({counts['unsupported']} unsupported by the model)" if counts["unsupported"] else ""
+    print(f"\n{counts['pass']} of {len(results) - counts['unsupported']} tests pass{unsupported}; "
+          f"{session.timing.requests} requests "
           f"in {elapsed:.1f} s ({rate:,.0f} answers/s through the protocol), model started {session.starts} "
           f"time(s)" + (f"; {len(session.failures)} model failure(s)" if session.failures else ""))
     stopped = None
@@ -203,10 +251,19 @@ def run_verify(args) -> int:
             stopped = f"stopped: the model {session.command!r} was not tried again after: {session.given_up}"
         print(stopped)
     if args.json:
+        suite_sha = _suite_hash()
+        tests = []
+        for r in results:
+            t = r.as_dict()
+            t.update(model_name=info["name"], model_version=info["version"], suite_sha256=suite_sha,
+                     crystalbox_version=__version__)
+            tests.append(t)
         doc = {
+            "format": "crystalbox-verify-results/1",
             "crystalbox_version": __version__,
-            "suite_sha256": _suite_hash(),
+            "suite_sha256": suite_sha,
             "model": session.command,
+            "model_info": info,
             "settings": {"cases": cases, "seed": args.seed, "timeout_s": args.timeout,
                          "startup_timeout_s": args.startup_timeout, "max_seconds": max_seconds,
                          "only": patterns},
@@ -217,7 +274,8 @@ def run_verify(args) -> int:
             "model_failures": session.failures,
             "stopped": stopped,
             "passed": not failed,
-            "tests": [r.as_dict() for r in results],
+            "counts": counts,
+            "tests": tests,
         }
         path = Path(args.json)
         tmp = path.with_name(path.name + f".tmp{os.getpid()}")

@@ -3,7 +3,12 @@
 A :class:`Check` states one property of the local model with a tolerance; its ``measure``
 turns the answers of a :class:`CaseSet` (a :class:`Context`) into one error per case.
 :func:`evaluate` reduces those errors to an :class:`Outcome` (worst error, worst case,
-failures over the tolerance), and a :class:`Result` gives the verdict.
+failures over the tolerance), and a :class:`Result` gives the status: ``pass``, ``fail``,
+``unsupported`` or ``not_run``.
+
+Cases the model answers with an ``unsupported`` error (docs/interface-protocol.md,
+"Errors") are left out of every measure (:func:`drop_unsupported`): a check is judged on the
+cases the model claims to answer, and it is ``unsupported`` when none is left.
 """
 from __future__ import annotations
 
@@ -26,12 +31,15 @@ class Outcome:
     failures: int = 0
     worst_case: str | None = None
     message: str = ""
+    #: requests of the check's case set (for the ``all.*`` laws: of the run) answered "unsupported"
+    unsupported: int = 0
 
     def merge(self, other: "Outcome") -> "Outcome":
         if other.worst > self.worst or (self.worst_case is None and other.worst_case is not None):
             self.worst, self.worst_case = other.worst, other.worst_case
         self.cases += other.cases
         self.failures += other.failures
+        self.unsupported += other.unsupported
         if other.message and not self.message:
             self.message = other.message
         return self
@@ -79,20 +87,41 @@ class Result:
     check: Check
     outcome: Outcome
     set_name: str
+    case_set_sha256: str | None = None
+
+    @property
+    def status(self) -> str:
+        """``pass``, ``fail``, ``unsupported`` (every case the check would judge was answered
+        "unsupported") or ``not_run`` (the run stopped before the check's cases were answered)."""
+        o = self.outcome
+        if o.message.startswith("not run"):
+            return "not_run"
+        clean = not o.message or o.message.startswith("note:")
+        if clean and o.cases == 0 and o.unsupported > 0:
+            return "unsupported"
+        return "pass" if clean and o.failures == 0 and o.cases > 0 else "fail"
 
     @property
     def passed(self) -> bool:
-        o = self.outcome
-        return (not o.message or o.message.startswith("note:")) and o.failures == 0 and o.cases > 0
+        return self.status == "pass"
+
+    @property
+    def ok(self) -> bool:
+        """Not held against the model: passed, or not answerable by it."""
+        return self.status in ("pass", "unsupported")
 
     def as_dict(self) -> dict:
         o = self.outcome
+        status = self.status
+        verdict = {"pass": "pass", "fail": "FAIL", "unsupported": "unsupported", "not_run": "FAIL"}[status]
         return {"id": self.check.id, "section": self.check.section, "statement": self.check.statement,
-                "tolerance": self.check.tolerance, "unit": self.check.unit,
-                "worst_error": (o.worst if math.isfinite(o.worst) else str(o.worst)),
+                "tolerance": self.check.tolerance, "unit": self.check.unit, "status": status,
+                "worst_error": (None if status == "unsupported" else
+                                o.worst if math.isfinite(o.worst) else str(o.worst)),
                 "worst_case": o.worst_case, "cases": o.cases, "failures": o.failures,
-                "verdict": "pass" if self.passed else "FAIL", "message": o.message,
-                "erratum": self.check.erratum, "case_set": self.set_name}
+                "unsupported_requests": o.unsupported,
+                "verdict": verdict, "message": o.message,
+                "erratum": self.check.erratum, "case_set": self.set_name, "case_set_sha256": self.case_set_sha256}
 
 
 def evaluate(err, ids, tol) -> Outcome:
@@ -105,6 +134,38 @@ def evaluate(err, ids, tol) -> Outcome:
     i = int(np.argmax(err))
     return Outcome(worst=float(err[i]), cases=int(err.size), failures=int(np.sum(err > tol)),
                    worst_case=str(ids[i]))
+
+
+def unsupported_ids(requests, responses) -> set:
+    """Ids of the requests answered with an ``unsupported`` error."""
+    out = set()
+    for req, resp in zip(requests, responses):
+        err = resp.get("error") if isinstance(resp, dict) else None
+        if isinstance(err, dict) and err.get("code") == "unsupported":
+            out.add(req.get("id"))
+    return out
+
+
+def _from_unsupported(case_id, ids: set) -> bool:
+    """True for a request id in ``ids``, or an id derived from one by suffixes (``exit-003-o`` from
+    ``exit-003``: the measures name chained cases so)."""
+    s = str(case_id)
+    while True:
+        if s in ids:
+            return True
+        if "-" not in s:
+            return False
+        s = s.rsplit("-", 1)[0]
+
+
+def drop_unsupported(err, ids, unsupported: set):
+    """The measure's (errors, case ids) without the cases that come from an unsupported request."""
+    if not unsupported:
+        return err, ids
+    ids = list(ids)
+    keep = np.array([not _from_unsupported(i, unsupported) for i in ids], dtype=bool)
+    err = np.asarray(err, dtype=float).ravel()
+    return err[keep], [i for i, k in zip(ids, keep) if k]
 
 
 # ---------------------------------------------------------------------------- measure helpers

@@ -3,10 +3,14 @@
 Requests are grouped in case sets; a set is sent to the model in one pipelined batch
 (a set with a ``follow_up`` sends a second batch built from the first answers: the
 parallel exit through a second face), and all of its checks run on the answers. Every
-answer of every set is also checked against the laws of :mod:`.laws`.
+answer of every set is also checked against the laws of :mod:`.laws`. Answers with an
+``unsupported`` error are left out of every check and counted
+(:func:`~.framework.drop_unsupported`, :attr:`~.framework.Outcome.unsupported`).
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from typing import Callable
@@ -18,7 +22,7 @@ from ..protocol import ModelFailure
 from .birefringence import BIREF_NORMAL, BIREF_OBLIQUE, EXIT
 from .brewster import BREWSTER
 from .energy import ENERGY
-from .framework import CaseSet, Check, Config, Context, Outcome, Result, evaluate
+from .framework import CaseSet, Check, Config, Context, Outcome, Result, drop_unsupported, evaluate, unsupported_ids
 from .hard import CRITICAL, FIG15, GRAZING, NEAR_AXIS
 from .laws import UNIVERSAL
 from .protocol_checks import PROTOCOL
@@ -45,7 +49,17 @@ def catalogue() -> list[tuple[CaseSet | None, Check]]:
     return [(cs, ch) for cs in CASE_SETS for ch in cs.checks] + [(None, ch) for ch in UNIVERSAL]
 
 
-def _run_measure(check, ctx_or_args, raw=False):
+def requests_sha256(requests: list[dict], h=None):
+    """Hash of requests as the suite sends them (canonical JSON, one per line); pass ``h`` to extend one."""
+    h = h or hashlib.sha256()
+    for r in requests:
+        h.update(json.dumps(r, sort_keys=True, separators=(",", ":")).encode() + b"\n")
+    return h
+
+
+def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None):
+    """One check on one batch; ``unsupported``: ids of its requests answered "unsupported"."""
+    unsupported = unsupported or set()
     try:
         out = check.measure(*ctx_or_args) if raw else check.measure(ctx_or_args)
     except MalformedResponse as exc:
@@ -54,7 +68,11 @@ def _run_measure(check, ctx_or_args, raw=False):
         return Outcome(worst=math.inf, cases=1, failures=1,
                        message=f"answers do not fit the protocol: {type(exc).__name__}: {exc}")
     note = out[2] if len(out) > 2 else ""
-    o = evaluate(out[0], out[1], check.tolerance)
+    err, ids = drop_unsupported(out[0], out[1], unsupported)
+    if unsupported and np.asarray(err).size == 0:
+        return Outcome(unsupported=len(unsupported))
+    o = evaluate(err, ids, check.tolerance)
+    o.unsupported = len(unsupported)
     if note:
         o.message = note
     return o
@@ -75,6 +93,8 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
     universal = {ch.id: Outcome() for ch in UNIVERSAL}
     any_universal = any(select(ch.id) for ch in UNIVERSAL)
     told_refusal = False
+    hashes: dict[str, str] = {}
+    all_hash = hashlib.sha256()
     for n_set, cs in enumerate(CASE_SETS):
         wanted = [ch for ch in cs.checks if select(ch.id)]
         if not wanted and not any_universal:
@@ -92,13 +112,18 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
         failed = ""
         t0 = time.perf_counter()
         n_req = 0
+        n_unsupported = 0
+        set_hash = hashlib.sha256()
         for reqs, data in case_set_requests(n_set, cfg):
             n_req += len(reqs)
+            requests_sha256(reqs, set_hash)
             try:
                 resp = session.solve(reqs)
+                unsup = unsupported_ids(reqs, resp)
                 if cs.raw:
+                    n_unsupported += len(unsup)
                     for ch in wanted:
-                        o = _run_measure(ch, (reqs, resp), raw=True)
+                        o = _run_measure(ch, (reqs, resp), raw=True, unsupported=unsup)
                         outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
                     continue
                 b = Batch(reqs, resp)
@@ -107,15 +132,18 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                     reqs2 = cs.follow_up(b, data)
                     n_req += len(reqs2)
                     b2 = Batch(reqs2, session.solve(reqs2))
+                    unsup = unsup | unsupported_ids(reqs2, b2.responses)
+                n_unsupported += len(unsup)
                 ctx = Context(b, data, b2)
                 for ch in wanted:
-                    o = _run_measure(ch, ctx)
+                    o = _run_measure(ch, ctx, unsupported=unsup)
                     outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
                 for bb in (b, b2):
                     if bb is None:
                         continue
+                    bu = unsupported_ids(bb.requests, bb.responses)
                     for ch in UNIVERSAL:
-                        universal[ch.id].merge(_run_measure(ch, bb))
+                        universal[ch.id].merge(_run_measure(ch, bb, unsupported=bu))
             except ModelFailure as exc:
                 for ch in wanted:
                     outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
@@ -131,16 +159,19 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                                               message=f"malformed answer: {exc}")
                 failed = f"malformed answer: {exc}"
                 break
+        hashes[cs.name] = set_hash.hexdigest()[:16]
+        all_hash.update(hashes[cs.name].encode())
         for ch in wanted:
-            results[ch.id] = Result(ch, outcomes[ch.id] or Outcome(message="not run"), cs.name)
+            results[ch.id] = Result(ch, outcomes[ch.id] or Outcome(message="not run"), cs.name, hashes[cs.name])
         if progress:
             progress(f"{cs.name}: {n_req} requests in {time.perf_counter() - t0:.2f} s"
+                     + (f", {n_unsupported} answered unsupported" if n_unsupported else "")
                      + (f": FAIL, {failed}" if failed else ""))
     out = [results[ch.id] for cs in CASE_SETS for ch in cs.checks if ch.id in results]
     for ch in UNIVERSAL:
         if select(ch.id):
             o = universal[ch.id]
-            if o.cases == 0 and not o.message:
+            if o.cases == 0 and not o.message and not o.unsupported:
                 o.message = "no answers to check"
-            out.append(Result(ch, o, "all"))
+            out.append(Result(ch, o, "all", all_hash.hexdigest()[:16]))
     return out
