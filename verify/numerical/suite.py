@@ -60,6 +60,12 @@ def requests_sha256(requests: list[dict], h=None):
 def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None):
     """One check on one batch; ``unsupported``: ids of its requests answered "unsupported"."""
     unsupported = unsupported or set()
+    batches = [ctx_or_args[0]] if raw else [ctx_or_args.b, ctx_or_args.b2] if isinstance(ctx_or_args, Context) \
+        else [ctx_or_args]
+    n_requests = sum(len(b) for b in batches if b is not None)
+    if unsupported and n_requests <= len(unsupported):
+        # every request of the batch was answered "unsupported": nothing to measure
+        return Outcome(unsupported=len(unsupported))
     try:
         out = check.measure(*ctx_or_args) if raw else check.measure(ctx_or_args)
     except MalformedResponse as exc:
@@ -139,7 +145,7 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                     o = _run_measure(ch, ctx, unsupported=unsup)
                     outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
                 for bb in (b, b2):
-                    if bb is None:
+                    if bb is None or len(bb) == 0:
                         continue
                     bu = unsupported_ids(bb.requests, bb.responses)
                     for ch in UNIVERSAL:
