@@ -109,10 +109,14 @@ def change_basis(J, old, new) -> np.ndarray:
 
 
 def s_direction(normal, k, e1_incident) -> np.ndarray:
-    """The protocol's e1 of an isotropic wave: normalize(normal x k); the incident e1 at normal incidence."""
+    """The protocol's e1 of an isotropic wave: normalize(normal x k); the incident e1 at normal
+    incidence. Made exactly orthogonal to the normal: near normal incidence normal x k is mostly
+    rounding and would tilt a frame built on it."""
     v = np.cross(normal, k)
-    nv = np.linalg.norm(v)
-    return v / nv if nv > 1e-300 else np.asarray(e1_incident, float)
+    if np.linalg.norm(v) < 1e-12:
+        v = np.asarray(e1_incident, float)
+    v = v - np.dot(v, normal) * normal
+    return v / np.linalg.norm(v)
 
 
 def iso_wave(kind, k, n, power, J_sp, s) -> dict:

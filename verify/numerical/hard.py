@@ -26,7 +26,8 @@ ARAGONITE = (1.530, 1.680, 1.685)
 
 def m_energy_signed_note(c):
     err, ids = m_energy(c)
-    excess = np.max(np.where(c.b.answered, c.b.power_sum() - 1, np.inf)) if len(c.b) else 0.0
+    # over the answered cases (unanswered ones fail through err; unsupported ones are not judged)
+    excess = np.max(np.where(c.b.answered, c.b.power_sum() - 1, -np.inf)) if np.any(c.b.answered) else 0.0
     return err, ids, f"note: largest excess of the power sum over 1: {excess:.3g}"
 
 

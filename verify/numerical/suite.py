@@ -66,6 +66,10 @@ def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None):
     if unsupported and n_requests <= len(unsupported):
         # every request of the batch was answered "unsupported": nothing to measure
         return Outcome(unsupported=len(unsupported))
+    b2 = None if raw or not isinstance(ctx_or_args, Context) else ctx_or_args.b2
+    if b2 is not None and len(b2) and all(i in unsupported for i in b2.ids):
+        # a chained set is judged on its second stage, which the model does not answer
+        return Outcome(unsupported=len(unsupported))
     try:
         out = check.measure(*ctx_or_args) if raw else check.measure(ctx_or_args)
     except MalformedResponse as exc:
