@@ -154,8 +154,8 @@ def model_info(session, bundled: bool) -> dict:
     info = {"name": session.command, "version": None, "protocol": None, "command": session.command}
     if bundled:
         return dict(info, name="crystalbox", version=__version__, protocol=1)
-    if session.given_up is not None or session.valid_answers == 0:
-        return info
+    if session.given_up is not None or session.valid_answers == 0 or session._proc is None:
+        return info  # the probe must not start (or restart) the model
     # the probe is not part of the suite: its failures and its request are not the run's
     n_failures, given_up, n_requests = len(session.failures), session.given_up, session.timing.requests
     try:

@@ -289,8 +289,8 @@ def handle_line(line: str) -> dict:
         return solve_request(req)
     except RequestError as exc:
         return {"id": rid, "error": {"code": exc.code, "message": exc.message}}
-    except Exception as exc:  # never stop serving: report and go on
-        return {"id": rid, "error": {"code": "unsupported", "message": f"internal error: {type(exc).__name__}: {exc}"}}
+    except Exception as exc:  # never stop serving: report and go on (a failure, not "unsupported")
+        return {"id": rid, "error": {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}}
 
 
 def serve(stdin=None, stdout=None) -> int:

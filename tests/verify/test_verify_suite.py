@@ -42,8 +42,9 @@ def test_broken_model_fails_every_test_and_the_run_goes_on(tmp_path):
     assert p.returncode == 1
     assert len(tests) == 43 and not doc["passed"]
     assert doc["model_starts"] == 1 and not doc["model_failures"]
+    # error objects are finite and list no waves to be insane: those two laws hold; every other test fails
     failing = [k for k, t in tests.items() if t["verdict"] != "FAIL"]
-    assert failing == [], failing
+    assert failing == ["all.finite", "all.sanity"], failing
 
 
 @pytest.mark.slow

@@ -73,6 +73,8 @@ class CaseSet:
     follow_up: Callable | None = None  # (Batch, data) -> requests of the second stage
     chunks: Callable | None = None  # (config) -> number of chunks (random sets)
     raw: bool = False  # measures take (requests, responses) instead of a Context
+    #: request ids an "unsupported" answer does not excuse (an invalid request must be called invalid)
+    judged: tuple[str, ...] = ()
 
 
 @dataclass

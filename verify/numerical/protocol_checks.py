@@ -37,4 +37,4 @@ def m_protocol(requests, responses):
 PROTOCOL = CaseSet("protocol", build_protocol, [
     Check("protocol.invalid_request", "protocol", "a request without 'normal' gets an error object (code "
           "invalid_request, message naming the field) and the model keeps answering", 0.0, m_protocol),
-], raw=True)
+], raw=True, judged=("protocol-missing-normal",))

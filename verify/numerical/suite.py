@@ -129,7 +129,7 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
             requests_sha256(reqs, set_hash)
             try:
                 resp = session.solve(reqs)
-                unsup = unsupported_ids(reqs, resp)
+                unsup = unsupported_ids(reqs, resp) - set(cs.judged)
                 if cs.raw:
                     n_unsupported += len(unsup)
                     for ch in wanted:
