@@ -147,11 +147,9 @@ def _arr(x) -> np.ndarray:
     return np.asarray(x, dtype=float)
 
 
-def solve_request(req: dict) -> dict:
-    """Answer one parsed request (raises RequestError for a bad one)."""
-    from ..jit import precision
-    from ..renderer import localmodel as lm
-
+def parse_geometry(req) -> tuple:
+    """A request's interface: (normal, incident medium, transmitted medium, 'incident' object, wave
+    normal), validated (RequestError naming the field); the adapters validate with it too."""
     if not isinstance(req, dict):
         raise RequestError("invalid_request", "a request must be a JSON object")
     if "wavelength_nm" in req:
@@ -169,7 +167,15 @@ def solve_request(req: dict) -> dict:
     if np.dot(s, normal) >= 0:
         raise RequestError("invalid_request",
                            "'incident.wave_normal' must point towards the interface (wave_normal . normal < 0)")
+    return normal, mi_, mt_, inc, s
 
+
+def solve_request(req: dict) -> dict:
+    """Answer one parsed request (raises RequestError for a bad one)."""
+    from ..jit import precision
+    from ..renderer import localmodel as lm
+
+    normal, mi_, mt_, inc, s = parse_geometry(req)
     P = precision("float64")
     F = P.Float
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..server import PROTOCOL_VERSION, RequestError, _coherency_json, _num, _vec, parse_medium
+from ..server import PROTOCOL_VERSION, RequestError, _coherency_json, _num, _vec, parse_geometry
 
 
 class Unsupported(RequestError):
@@ -49,24 +49,8 @@ class Request:
 
 def parse_request(req) -> Request:
     """Validate ``req`` (RequestError ``invalid_request`` naming the field)."""
-    if not isinstance(req, dict):
-        raise RequestError("invalid_request", "a request must be a JSON object")
-    if "wavelength_nm" in req:
-        _num(req["wavelength_nm"], "wavelength_nm", 1e-9)
-    normal = _vec(req.get("normal"), "normal")
-    media = req.get("media")
-    if not isinstance(media, dict):
-        raise RequestError("invalid_request", "'media' must be an object with 'incident' and 'transmitted'")
-    m_in = parse_medium(media.get("incident"), "media.incident")
-    m_out = parse_medium(media.get("transmitted"), "media.transmitted")
-    inc = req.get("incident")
-    if not isinstance(inc, dict):
-        raise RequestError("invalid_request", "'incident' must be an object")
-    k = _vec(inc.get("wave_normal"), "incident.wave_normal")
-    if np.dot(k, normal) >= 0:
-        raise RequestError("invalid_request",
-                           "'incident.wave_normal' must point towards the interface (wave_normal . normal < 0)")
-    out = Request(req.get("id"), normal, k, m_in, m_out, media["incident"], media["transmitted"])
+    normal, m_in, m_out, inc, k = parse_geometry(req)
+    out = Request(req.get("id"), normal, k, m_in, m_out, req["media"]["incident"], req["media"]["transmitted"])
     if m_in["kind"] != "isotropic":
         out.mode = inc.get("mode")
         out.power = _num(inc.get("power", 1.0), "incident.power", 0.0)
