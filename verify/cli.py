@@ -71,6 +71,10 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true",
                    help="with --visual: the quick size (smaller images, fewer rays and wavelengths): about "
                         "2 minutes on a shared 2-core machine, against 3 to 8 for the default CI size")
+    p.add_argument("--precision", choices=("float64", "float32"), default="float64",
+                   help="the arithmetic the model works in: float32 raises the tolerances below 1e-4 "
+                        "(dimensionless and angles) to 1e-4 and scales the condition-based ones by "
+                        "float32's epsilon (docs/verify.md, 'Precision tiers'; default: %(default)s)")
     p.add_argument("--seed", type=int, default=20260114, help="random seed (default 20260114)")
     p.add_argument("--only", metavar="PATTERN", action="append", default=None,
                    help="run only the tests whose id matches this glob (repeatable), e.g. 'brewster.*'")
@@ -101,7 +105,7 @@ def format_table(results, *, quiet=False) -> str:
         stmt = r.check.statement
         if len(stmt) > 72:
             stmt = stmt[:69] + "..."
-        tol = f"{r.check.tolerance:g}" + (f" {r.check.unit}" if r.check.unit else "")
+        tol = f"{r.tolerance:g}" + (f" {r.check.unit}" if r.check.unit else "")
         status = r.status
         rows.append((r.check.id, r.check.section, stmt, tol, "-" if status == "unsupported" else _fmt_err(o.worst),
                      {"pass": "pass", "fail": "FAIL", "not_run": "FAIL (not run)"}.get(status, status)))
@@ -124,7 +128,7 @@ def format_table(results, *, quiet=False) -> str:
         elif o.message and not quiet:
             details.append(f"  {r.check.id}: {o.message[6:] if o.message.startswith('note: ') else o.message}")
         if r.passed and o.unsupported and not quiet:
-            details.append(f"  {r.check.id}: judged on the {o.cases} supported cases; {o.unsupported} requests "
+            details.append(f"  {r.check.id}: judged on {o.cases} answered cases; {o.unsupported} requests "
                            f"answered unsupported")
     if details:
         lines += ["", "details:"] + details
@@ -206,7 +210,7 @@ def run_verify(args) -> int:
 
     if patterns and not any(select(ch.id) for _, ch in numerical.catalogue()):
         raise UserError(f"no test matches {', '.join(patterns)} (see 'crystalbox verify --list')", field="--only")
-    cfg = numerical.Config(cases=cases, seed=args.seed)
+    cfg = numerical.Config(cases=cases, seed=args.seed, precision=args.precision)
     def waiting(seconds):
         print(f"  waiting for the model ({seconds:.0f} s)", file=sys.stderr, flush=True)
 
@@ -255,7 +259,8 @@ def run_verify(args) -> int:
         tests = []
         for r in results:
             t = r.as_dict()
-            t.update(model_name=info["name"], model_version=info["version"], suite_sha256=suite_sha,
+            t.update(model_name=info["name"], model_version=info["version"], precision=args.precision,
+                     suite_sha256=suite_sha,
                      crystalbox_version=__version__)
             tests.append(t)
         doc = {
@@ -264,7 +269,7 @@ def run_verify(args) -> int:
             "suite_sha256": suite_sha,
             "model": session.command,
             "model_info": info,
-            "settings": {"cases": cases, "seed": args.seed, "timeout_s": args.timeout,
+            "settings": {"cases": cases, "seed": args.seed, "precision": args.precision, "timeout_s": args.timeout,
                          "startup_timeout_s": args.startup_timeout, "max_seconds": max_seconds,
                          "only": patterns},
             "python": platform.python_version(),

@@ -118,6 +118,23 @@ def test_mitsuba_fresnel_through_the_suite(tmp_path):
     assert doc["counts"]["fail"] == sum(t["status"] == "fail" for t in tests.values())
 
 
+def test_mitsuba_fresnel_passes_at_its_own_precision(tmp_path):
+    """Judged as the float32 model it is (docs/verify.md, "Precision tiers"), Mitsuba's Fresnel passes
+    every isotropic test, the hard ones around the critical angle and at grazing incidence included,
+    and is still unsupported on the anisotropic ones: the matrix's honest row for it."""
+    p, tests, doc = verify(tmp_path, MITSUBA, "--cases", "200", "--precision", "float32")
+    assert doc["settings"]["precision"] == "float32" and tests["snell.refraction"]["precision"] == "float32"
+    for t in ISOTROPIC + ["hard.critical_tir", "hard.critical_energy", "hard.critical_fresnel",
+                          "hard.grazing_energy", "energy.random"]:
+        assert tests[t]["status"] == "pass", tests[t]
+    # the tier raised the 1e-12 tolerances, not the published or exact ones
+    assert tests["snell.refraction"]["tolerance"] == 1e-4
+    assert tests["brewster.s_published"]["tolerance"] == 5e-5 and tests["tir.no_refracted"]["tolerance"] == 0
+    for t in ANISOTROPIC:
+        assert tests[t]["status"] == "unsupported", tests[t]
+    assert p.returncode == 0 and doc["counts"]["fail"] == 0
+
+
 def test_pyelli_through_the_suite(tmp_path):
     pytest.importorskip("elli")
     p, tests, doc = verify(tmp_path, PYELLI, "--cases", "200")

@@ -88,6 +88,17 @@ def test_mutant_is_caught(tmp_path, mutant, caught_by):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("mutant,caught_by", MUTANTS[:3], ids=[m[0] for m in MUTANTS[:3]])
+def test_mutant_is_caught_at_float32(tmp_path, mutant, caught_by):
+    """The float32 tier's looser tolerances still fail a wrong formula."""
+    only = [a for c in caught_by for a in ("--only", c)]
+    p, tests, _ = run_json(tmp_path, "--model", " ".join(mutant_cmd(mutant)), "--precision", "float32", *only)
+    assert p.returncode == 1
+    for c in caught_by:
+        assert tests[c]["verdict"] == "FAIL", (c, tests[c])
+
+
+@pytest.mark.slow
 def test_bundled_model_full_suite(tmp_path):
     """The whole default suite (reduced random size) against the bundled model; JSON records provenance."""
     p, tests, doc = run_json(tmp_path, "--cases", "2000")

@@ -110,7 +110,7 @@ BIREF_NORMAL = CaseSet("biref-normal", build_biref_normal, [
     Check("biref.walkoff", "3.3", "e-ray walk-off: tan theta_ray = (n_o/n_e)^2 tan theta_wave", 1e-12, m_walkoff,
           unit="rad"),
     Check("biref.walkoff_published", "3.3", "calcite at 589.3 nm, wave normal at 45 deg to the axis: "
-          "walk-off 6.232 deg (published)", 5e-4, m_walkoff_published, unit="deg"),
+          "walk-off 6.232 deg (published)", 5e-4, m_walkoff_published, unit="deg", published=True),
 ])
 
 

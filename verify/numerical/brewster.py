@@ -86,5 +86,5 @@ BREWSTER = CaseSet("brewster", build_brewster, [
           "R_s = ((n1^2-n2^2)/(n1^2+n2^2))^2, and the refracted wave exists (statement 3 is FALSE)",
           1e-12, m_brewster_s, erratum="statement 3 says the refracted ray vanishes and R = 1"),
     Check("brewster.s_published", "3.2 st.3*", "glass n = 1.5: R_s = 0.1479 at theta_B = 56.31 deg "
-          "(published)", 5e-5, m_brewster_s_published),
+          "(published)", 5e-5, m_brewster_s_published, published=True),
 ])

@@ -33,6 +33,8 @@ class Outcome:
     message: str = ""
     #: requests of the check's case set (for the ``all.*`` laws: of the run) answered "unsupported"
     unsupported: int = 0
+    #: the tolerance the errors were judged against (the check's own, or its precision tier's)
+    tolerance: float | None = None
 
     def merge(self, other: "Outcome") -> "Outcome":
         if other.worst > self.worst or (self.worst_case is None and other.worst_case is not None):
@@ -40,6 +42,8 @@ class Outcome:
         self.cases += other.cases
         self.failures += other.failures
         self.unsupported += other.unsupported
+        if self.tolerance is None:
+            self.tolerance = other.tolerance
         if other.message and not self.message:
             self.message = other.message
         return self
@@ -54,6 +58,8 @@ class Check:
     measure: Callable  # (Context) -> (errors array, case ids)
     erratum: str | None = None
     unit: str = ""
+    #: a published figure: its tolerance is the figure's quoted digits, the same at every precision
+    published: bool = False
 
 
 @dataclass
@@ -77,11 +83,34 @@ class CaseSet:
     judged: tuple[str, ...] = ()
 
 
+#: Precision tiers: (machine epsilon, tolerance floor). The suite's tolerances are stated for a
+#: model that works in float64. A float32 model (Mitsuba's Python variants, most GPU renderers)
+#: rounds every input and step to 6e-8; the suite's grazing cases (cos theta down to 1e-3) amplify
+#: that by up to 1/cos theta, to about 6e-5. The float32 tier raises dimensionless and angle
+#: tolerances below 1e-4 to 1e-4: above what float32 rounding reaches, and still some 100x below
+#: the errors of a wrong formula (an s/p or o/e swap, a lost phase: 1e-2 and more). Published
+#: figures (their own units), exact checks (tolerance 0) and condition-scaled ones keep their own.
+PRECISIONS = {"float64": (float(np.finfo(np.float64).eps), 0.0),
+              "float32": (float(np.finfo(np.float32).eps), 1e-4)}
+
+
 @dataclass
 class Config:
     cases: int = 5000  # random cases for energy conservation
     seed: int = 20260114
     chunk: int = 50000
+    precision: str = "float64"  # the model's arithmetic: a key of PRECISIONS
+
+    @property
+    def eps(self) -> float:
+        return PRECISIONS[self.precision][0]
+
+    def tolerance(self, check: "Check") -> float:
+        """The tolerance ``check`` is judged against at this precision tier."""
+        floor = PRECISIONS[self.precision][1]
+        if not check.published and check.unit in ("", "rad") and 0.0 < check.tolerance < floor:
+            return floor
+        return check.tolerance
 
 
 @dataclass
@@ -104,6 +133,10 @@ class Result:
         return "pass" if clean and o.failures == 0 and o.cases > 0 else "fail"
 
     @property
+    def tolerance(self) -> float:
+        return self.check.tolerance if self.outcome.tolerance is None else self.outcome.tolerance
+
+    @property
     def passed(self) -> bool:
         return self.status == "pass"
 
@@ -117,7 +150,7 @@ class Result:
         status = self.status
         verdict = {"pass": "pass", "fail": "FAIL", "unsupported": "unsupported", "not_run": "FAIL"}[status]
         return {"id": self.check.id, "section": self.check.section, "statement": self.check.statement,
-                "tolerance": self.check.tolerance, "unit": self.check.unit, "status": status,
+                "tolerance": self.tolerance, "unit": self.check.unit, "status": status,
                 "worst_error": (None if status == "unsupported" else
                                 o.worst if math.isfinite(o.worst) else str(o.worst)),
                 "worst_case": o.worst_case, "cases": o.cases, "failures": o.failures,

@@ -15,9 +15,8 @@ import numpy as np
 from .. import closed_forms as cf
 from .cases import (ANISO, STOKES, UNIAXIALS, biaxial, incidence, iso, physical_incidence, random_frame,
                     random_medium, random_stokes, request, rotate_away, uniaxial)
-from .framework import CaseSet, Check, m_energy, missing, take
+from .framework import PRECISIONS, CaseSet, Check, m_energy, missing, take
 
-EPS = np.finfo(float).eps
 #: The paper's hypothetical biaxial crystal (n_alpha, n_beta, n_gamma).
 HYPOTHETICAL = (1.3, 1.4, 1.5)
 #: Aragonite's principal indices (mineral data).
@@ -159,7 +158,7 @@ def build_critical(rng, cfg):
                     reqs.append(request(f"critical-{len(reqs):03d}", N[0], iso(n1), iso(n2), k, stokes=S, e1=e1))
                     rows.append((n1, n2, N[0], k, S, e1, side, th, d))
     n_iso = len(reqs)
-    aniso_side = []
+    aniso_side, aniso_d = [], []
     for crystal in UNIAXIALS[:2]:  # the o wave leaving a uniaxial crystal into air
         tc = math.asin(1 / crystal[0])
         for d in (1e-9, 1e-7, 1e-3):
@@ -169,6 +168,7 @@ def build_critical(rng, cfg):
                 med = uniaxial(*crystal, cf.random_unit(rng, 1)[0])
                 reqs.append(request(f"critical-{len(reqs):03d}", N[0], med, iso(1.0), k, mode="o"))
                 aniso_side.append(side)
+                aniso_d.append(d)
     n1, n2, N, k, S, e1 = (np.array([r[j] for r in rows]) for j in range(6))
     side = np.array([r[6] for r in rows])
     th = np.array([r[7] for r in rows])
@@ -201,8 +201,15 @@ def build_critical(rng, cfg):
     k2 = incidence(N, th - side * h, cf.unit(cf.tangential(k, N)))
     exp2 = cf.isotropic_interface(n1, n2, N, k2, S, e1)
     dR = np.abs(exp["power_r"] - exp2["power_r"]) / h
-    tol = 1e-12 + 8 * EPS * dR
-    return reqs, dict(n_iso=n_iso, exp=exp, side=side, tol=tol, aniso_side=np.array(aniso_side))
+    eps, floor = PRECISIONS[cfg.precision]
+    tol = max(1e-12, floor) + 8 * eps * dR
+    # The side of the critical angle a model can tell: its rounding of the unit wave normal moves
+    # the angle by a few eps, and on the wrong side R jumps (to 1, or away from it), which no
+    # tolerance on the slope covers. Cases closer than 16 eps are judged only where that is below
+    # the nearest one (float64: all of them; float32: the 1e-3 rad cases).
+    d_all = np.concatenate([dd, np.array(aniso_d)])
+    return reqs, dict(n_iso=n_iso, exp=exp, side=side, tol=tol, aniso_side=np.array(aniso_side),
+                      decidable=d_all > 16 * eps)
 
 
 def m_critical_flag(c):
@@ -211,12 +218,14 @@ def m_critical_flag(c):
     nt = b.count(1)
     above = side > 0
     err = np.where(above, (nt > 0) | ~b.tir, (nt == 0) | b.tir).astype(float)
-    return np.where(b.answered, err, np.inf), b.ids
+    keep = d["decidable"]
+    return np.where(b.answered, err, np.inf)[keep], np.asarray(b.ids)[keep]
 
 
 def m_critical_fresnel(c):
     err, ids = m_iso_fresnel(c)
-    return err / c.data["tol"], ids
+    keep = c.data["decidable"][:len(err)]
+    return (err / c.data["tol"])[keep], np.asarray(ids)[keep]
 
 
 CRITICAL = CaseSet("hard-critical", build_critical, [

@@ -121,7 +121,7 @@ SNELL = CaseSet("snell", build_snell, [
     Check("snell.fresnel_powers", "3.1", "reflected and refracted powers follow the Fresnel equations "
           "(s, p, partially polarized and unpolarized input)", 1e-12, m_fresnel),
     Check("snell.fresnel_published", "3.1", "glass n = 1.5 from air at 45 deg: R_s = 0.092013, "
-          "R_p = 0.008466 (published)", 1e-6, m_fresnel_published),
+          "R_p = 0.008466 (published)", 1e-6, m_fresnel_published, published=True),
     Check("snell.polarization", "3.1", "polarization transfer: coherency and Stokes vector of every wave "
           "from the Fresnel amplitudes", 1e-12, m_iso_polarization),
 ])

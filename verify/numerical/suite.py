@@ -57,8 +57,9 @@ def requests_sha256(requests: list[dict], h=None):
     return h
 
 
-def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None):
-    """One check on one batch; ``unsupported``: ids of its requests answered "unsupported"."""
+def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None, cfg: Config | None = None):
+    """One check on one batch; ``unsupported``: ids of its requests answered "unsupported";
+    ``cfg`` gives the precision tier whose tolerance judges the errors."""
     unsupported = unsupported or set()
     batches = [ctx_or_args[0]] if raw else [ctx_or_args.b, ctx_or_args.b2] if isinstance(ctx_or_args, Context) \
         else [ctx_or_args]
@@ -81,7 +82,9 @@ def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None):
     err, ids = drop_unsupported(out[0], out[1], unsupported)
     if unsupported and np.asarray(err).size == 0:
         return Outcome(unsupported=len(unsupported))
-    o = evaluate(err, ids, check.tolerance)
+    tol = (cfg or Config()).tolerance(check)
+    o = evaluate(err, ids, tol)
+    o.tolerance = tol
     o.unsupported = len(unsupported)
     if note:
         o.message = note
@@ -133,7 +136,7 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                 if cs.raw:
                     n_unsupported += len(unsup)
                     for ch in wanted:
-                        o = _run_measure(ch, (reqs, resp), raw=True, unsupported=unsup)
+                        o = _run_measure(ch, (reqs, resp), raw=True, unsupported=unsup, cfg=cfg)
                         outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
                     continue
                 b = Batch(reqs, resp)
@@ -146,14 +149,14 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                 n_unsupported += len(unsup)
                 ctx = Context(b, data, b2)
                 for ch in wanted:
-                    o = _run_measure(ch, ctx, unsupported=unsup)
+                    o = _run_measure(ch, ctx, unsupported=unsup, cfg=cfg)
                     outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
                 for bb in (b, b2):
                     if bb is None or len(bb) == 0:
                         continue
                     bu = unsupported_ids(bb.requests, bb.responses)
                     for ch in UNIVERSAL:
-                        universal[ch.id].merge(_run_measure(ch, bb, unsupported=bu))
+                        universal[ch.id].merge(_run_measure(ch, bb, unsupported=bu, cfg=cfg))
             except ModelFailure as exc:
                 for ch in wanted:
                     outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
