@@ -42,8 +42,9 @@ def test_broken_model_fails_every_test_and_the_run_goes_on(tmp_path):
     assert p.returncode == 1
     assert len(tests) == 43 and not doc["passed"]
     assert doc["model_starts"] == 1 and not doc["model_failures"]
+    # error objects are finite and list no waves to be insane: those two laws hold; every other test fails
     failing = [k for k, t in tests.items() if t["verdict"] != "FAIL"]
-    assert failing == [], failing
+    assert failing == ["all.finite", "all.sanity"], failing
 
 
 @pytest.mark.slow
@@ -84,6 +85,17 @@ def test_mutant_is_caught(tmp_path, mutant, caught_by):
     p, tests, _ = run_json(tmp_path, *only)
     for c in caught_by:
         assert tests[c]["verdict"] == "pass", (c, tests[c])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mutant,caught_by", MUTANTS[:3], ids=[m[0] for m in MUTANTS[:3]])
+def test_mutant_is_caught_at_float32(tmp_path, mutant, caught_by):
+    """The float32 tier's looser tolerances still fail a wrong formula."""
+    only = [a for c in caught_by for a in ("--only", c)]
+    p, tests, _ = run_json(tmp_path, "--model", " ".join(mutant_cmd(mutant)), "--precision", "float32", *only)
+    assert p.returncode == 1
+    for c in caught_by:
+        assert tests[c]["verdict"] == "FAIL", (c, tests[c])
 
 
 @pytest.mark.slow
