@@ -14,6 +14,7 @@ import inspect
 import json
 import math
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -56,15 +57,33 @@ def _run(cmd: list[str], what: str, progress) -> subprocess.CompletedProcess:
     return p
 
 
-def bundled_results(store: Store, out: Path, *, quick: bool, run: bool, progress) -> None:
-    """Make sure the store holds the bundled model's numerical and visual results of this version."""
+#: other implementations served over the protocol (verify/adapters, docs/verify.md): name, module,
+#: the precision tier they are judged at (Mitsuba's Python variants are single precision)
+ADAPTERS = {"mitsuba-fresnel": ("crystalbox.verify.adapters.mitsuba_fresnel", "float32"),
+            "pyelli": ("crystalbox.verify.adapters.pyelli", "float64")}
+
+
+def bundled_results(store: Store, out: Path, *, quick: bool, run: bool, adapters=(), progress=None) -> None:
+    """Make sure the store holds the bundled model's numerical and visual results of this version, and
+    the adapters' numerical results (under the name and version each reports)."""
     from .. import __version__
 
     work = out / "_work"
+    cases = str(QUICK_CASES if quick else 5000)
+    for name in adapters:
+        if not run or store.has_algorithm(name):
+            continue
+        module, precision = ADAPTERS[name]
+        work.mkdir(parents=True, exist_ok=True)
+        rec = work / f"{name}.json"
+        _run(["verify", "--model", f"{shlex.quote(sys.executable)} -m {module}", "--precision", precision, "--cases", cases,
+              "--json", str(rec), "--quiet"], f"the numerical suite through the {name} adapter", progress)
+        info = json.loads(rec.read_text()).get("model_info") or {}
+        add_results(store, rec, name, str(info.get("version") or "unknown"))
     if not store.has_run(BUNDLED, __version__, "numerical") and run:
         work.mkdir(parents=True, exist_ok=True)
         rec = work / "numerical.json"
-        _run(["verify", "--cases", str(QUICK_CASES if quick else 5000), "--json", str(rec), "--quiet"],
+        _run(["verify", "--cases", cases, "--json", str(rec), "--quiet"],
              "the numerical suite", progress)
         add_results(store, rec, BUNDLED, __version__)
     if not store.has_run(BUNDLED, __version__, "visual") and run:
@@ -143,7 +162,7 @@ def write_case_sets(out: Path, cases: int, seed: int) -> dict:
         lines = list(case_set_lines(k, cases, seed))
         text = "\n".join(lines) + "\n"
         (d / f"{cs.name}.jsonl").write_text(text)
-        sha = hashlib.sha256(text.encode()).hexdigest()
+        sha = hashlib.sha256(text.encode()).hexdigest()  # = the suite's case_set_sha256 (its first 16 digits)
         note = (" Its second stage (the exit through the parallel face) is built from the model's first "
                 "answers, so only the first stage is in the file." if cs.follow_up else "")
         sets[cs.name] = {
@@ -170,8 +189,11 @@ def _algorithms(store: Store):
         a["runs"].append(r)
     for a in by_key.values():
         kinds = ", ".join(sorted({r["kind"] for r in a["runs"]}))
-        models = sorted({json.loads(r["document"]).get("model") or "" for r in a["runs"]} - {""})
+        docs = [json.loads(r["document"]) for r in a["runs"]]
+        models = sorted({d.get("model") or "" for d in docs} - {""})
+        tiers = sorted({(d.get("settings") or {}).get("precision") or "" for d in docs} - {""})
         a["note"] = f"{kinds} results" + (f", model {', '.join(models)}" if models else "") + \
+            (f", judged at the {', '.join(tiers)} precision tier" if tiers else "") + \
             f"; added {a['runs'][0]['added_utc']} on {a['runs'][0]['added_on']}"
     cells = {}
     for row in store.results():
@@ -253,7 +275,7 @@ def _scene_section(name: str, scene, scene_file: Path, out: Path, *, quick: bool
 
 
 def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos: Path | None = None,
-               only: list[str] | None = None, progress=None) -> dict:
+               only: list[str] | None = None, adapters=tuple(ADAPTERS), progress=None) -> dict:
     from .. import __version__
     from ..scenes.loader import load_scene, resolve_scene_path
 
@@ -278,7 +300,7 @@ def build_site(out: Path, store: Store, *, quick: bool, run: bool = True, photos
     for f in ("site.css", "site.js"):
         shutil.copyfile(Path(__file__).resolve().parent / "static" / f, out / "assets" / f)
     photo_list = R.photo_previews(photos, out / "photos") if photos is not None else []
-    bundled_results(store, out, quick=quick, run=run, progress=progress)
+    bundled_results(store, out, quick=quick, run=run, adapters=adapters, progress=progress)
     algos, cells = _algorithms(store)
     site = {"algorithms": algos, "cells": cells, "tests": [],
             "intro": "The numerical and visual tests of Debelov & Kozlov's paper on verifying crystal rendering, "

@@ -49,6 +49,9 @@ def register(subparsers) -> None:
     b.add_argument("--only", metavar="PATTERN", action="append", default=None,
                    help="render reference images only for the visual tests matching this glob (repeatable); "
                         "every test still gets its page")
+    b.add_argument("--adapters", metavar="LIST", default="mitsuba-fresnel,pyelli",
+                   help="the adapters of other implementations whose numerical results the build computes when "
+                        "the store lacks them (comma-separated; 'none': none; default: %(default)s)")
     b.add_argument("--no-run", action="store_true",
                    help="do not compute the bundled model's results: show only what the store holds")
     b.set_defaults(func=run_build)
@@ -89,8 +92,14 @@ def run_build(args) -> int:
     if out.exists() and not out.is_dir():
         raise UserError("exists and is not a folder", file=str(out), field="--output")
     photos = Path(args.photos) if args.photos else None
+    from .build import ADAPTERS
+
+    adapters = [a.strip() for a in args.adapters.split(",") if a.strip() and a.strip() != "none"]
+    unknown = [a for a in adapters if a not in ADAPTERS]
+    if unknown:
+        raise UserError(f"unknown adapter {unknown[0]!r} (known: {', '.join(ADAPTERS)}, or 'none')", field="--adapters")
     info = build_site(out, Store(args.store), quick=args.quick, run=not args.no_run, photos=photos,
-                      only=args.only, progress=_progress)
+                      only=args.only, adapters=adapters, progress=_progress)
     print(f"wrote {out / 'index.html'}: {info['tests']} tests, algorithms: {', '.join(info['algorithms']) or 'none'} "
           f"({info['seconds']:.1f} s)")
     return 0

@@ -49,10 +49,10 @@ def kind_of(doc, file: str) -> str:
 def status_of(t: dict, file: str, i: int) -> str:
     s = t.get("status")
     if s is not None:
-        if not isinstance(s, str) or s.lower() not in STATUSES:
+        if _status_word(s) not in STATUSES:
             raise UserError(f"status {s!r} is not one of {', '.join(STATUSES)}", file=file,
                             field=f"tests[{i}].status")
-        return s.lower()
+        return _status_word(s)
     v = t.get("verdict")
     if v is None and isinstance(t.get("passed"), bool):
         v = "pass" if t["passed"] else "fail"
@@ -63,6 +63,11 @@ def status_of(t: dict, file: str, i: int) -> str:
     if v == "fail" and t.get("message") == "not run":
         return "not run"
     return v
+
+
+def _status_word(s) -> str | None:
+    """A status as the store spells it (``verify --json`` writes ``not_run``)."""
+    return s.lower().replace("_", " ") if isinstance(s, str) else None
 
 
 def _num(x):
@@ -162,40 +167,48 @@ def parse_record(path: Path, contributed: dict[str, dict]) -> dict:
     case_set = None
     if kind == "numerical":
         settings = doc.get("settings") or {}
-        case_set = case_set_sha256(int(settings.get("cases", 5000)), int(settings.get("seed", 20260114)))
-        if doc.get("case_set_sha256") not in (None, case_set):
-            raise UserError(f"case_set_sha256 {doc['case_set_sha256']!r} is not the suite's for its settings "
-                            f"({case_set})", file=file, field="case_set_sha256")
+        try:
+            hashes = case_set_hashes(int(settings.get("cases", 5000)), int(settings.get("seed", 20260114)))
+        except (TypeError, ValueError):
+            raise UserError("expected whole numbers of cases and a seed", file=file, field="settings") from None
+        case_set = hashes["all"]
+        for r in rows:
+            t = r["record"]
+            got, name = t.get("case_set_sha256"), t.get("case_set")
+            if name == "all" and settings.get("only"):
+                continue  # a run of some sets: its laws saw those sets only
+            if got is not None and name in hashes and got != hashes[name]:
+                raise UserError(f"case_set_sha256 {got!r} of case set {name!r} is not the suite's for the record's "
+                                f"settings (cases {settings.get('cases')}, seed {settings.get('seed')}): "
+                                f"{hashes[name]}", file=file, field=f"tests[{r['index']}].case_set_sha256")
     return {"kind": kind, "doc": doc, "rows": rows, "suite_sha256": suite, "case_set_sha256": case_set,
             "source_sha256": hashlib.sha256(raw).hexdigest()}
 
 
 def case_set_lines(n_set: int, cases: int, seed: int):
-    """The JSON lines of case set ``n_set``'s requests, as the suite sends them (first stage)."""
+    """The JSON lines of case set ``n_set``'s requests as the suite sends them (first stage), written as
+    the suite hashes them (:func:`~crystalbox.verify.numerical.suite.requests_sha256`): the sha256 of
+    the lines, each ended by a newline, is the record's ``case_set_sha256``."""
     from ..verify import numerical
 
     cfg = numerical.Config(cases=cases, seed=seed)
     for reqs, _data in numerical.case_set_requests(n_set, cfg):
         for r in reqs:
-            yield json.dumps(r, sort_keys=True, default=_default)
+            yield json.dumps(r, sort_keys=True, separators=(",", ":"))
 
 
-def _default(x):
-    import numpy as np
-
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(type(x).__name__)
-
-
-def case_set_sha256(cases: int, seed: int) -> str:
-    """16 hex digits over every case set's requests (at ``cases`` random cases and ``seed``)."""
+def case_set_hashes(cases: int, seed: int) -> dict[str, str]:
+    """16 hex digits of each case set's requests, by set name, and under ``all`` the hash of the whole
+    run (the ``all.*`` laws see every set), as ``crystalbox verify`` records them."""
     from ..verify import numerical
+    from ..verify.numerical.suite import requests_sha256
 
-    h = hashlib.sha256()
-    for k in range(len(numerical.CASE_SETS)):
-        for line in case_set_lines(k, cases, seed):
-            h.update(line.encode() + b"\n")
-    return h.hexdigest()[:16]
+    out, whole = {}, hashlib.sha256()
+    for k, cs in enumerate(numerical.CASE_SETS):
+        h = hashlib.sha256()
+        for reqs, _data in numerical.case_set_requests(k, numerical.Config(cases=cases, seed=seed)):
+            requests_sha256(reqs, h)
+        out[cs.name] = h.hexdigest()[:16]
+        whole.update(out[cs.name].encode())
+    out["all"] = whole.hexdigest()[:16]
+    return out

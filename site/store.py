@@ -157,6 +157,9 @@ class Store:
     def contributed_tests(self) -> list[dict]:
         return self._rows("SELECT * FROM tests ORDER BY id")
 
+    def has_algorithm(self, algorithm: str) -> bool:
+        return bool(self._rows("SELECT id FROM runs WHERE algorithm = ?", (algorithm,)))
+
     def has_run(self, algorithm: str, version: str, kind: str) -> bool:
         return bool(self._rows("SELECT id FROM runs WHERE algorithm = ? AND version = ? AND kind = ?",
                                (algorithm, version, kind)))

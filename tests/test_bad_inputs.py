@@ -97,6 +97,8 @@ BAD = [
      "expected a scene file (.toml)"),
     (["site", "build", "-o", "{out}/r.exr", "--store", "{out}/s.sqlite"], "not a folder"),
     (["site", "build", "-o", "{out}", "--store", "{out}/s.sqlite"], "not a site crystalbox built"),
+    (["site", "build", "-o", "{out}/site", "--adapters", "povray", "--store", "{out}/s.sqlite"],
+     "unknown adapter 'povray'"),
     (["site", "build", "-o", "{out}/site", "--photos", "{out}/none", "--store", "{out}/s.sqlite"],
      "photos folder does not exist"),
     (["site", "build", "-o", "{out}/site", "--store", "{out}/r.exr"], "not a crystalbox results store"),

@@ -1,6 +1,7 @@
 """One small site, built once for the module's tests (tiny sizes: about a minute on 2 busy cores).
 
-What goes in: the bundled model's numerical results computed by ``site build --quick`` itself,
+What goes in: the bundled model's numerical results and the Mitsuba Fresnel adapter's, computed
+by ``site build --quick`` itself,
 a visual record made by the real visual suite at a tiny size (the Michel-Lévy strip, the
 quickest test) and added with ``site add``, a second algorithm's record, simulated photos, and
 two contributed tests (a scene and a case set) added with ``site add-test``.
@@ -74,7 +75,8 @@ def built_site(tmp_path_factory):
     _contributed(tmp, store)
     crystalbox("simulate-photo", "calcite_box", "-o", tmp / "photos", "--size", "120x80", "--crystal-spp", "1")
     out = tmp / "site"
-    crystalbox("site", "build", "-o", out, "--store", store, "--quick", "--only", "box.*", "--photos", tmp / "photos")
+    crystalbox("site", "build", "-o", out, "--store", store, "--quick", "--only", "box.*", "--photos", tmp / "photos",
+               "--adapters", "mitsuba-fresnel")
     # a second algorithm: the bundled record re-labelled, with 'status' fields (unsupported, fail)
     doc = json.loads((out / "records" / "crystalbox_0.1.0-numerical.json").read_text())
     for t in doc["tests"]:
@@ -83,7 +85,7 @@ def built_site(tmp_path_factory):
     crystalbox("site", "add", tmp / "partial.json", "--algorithm", "partial", "--version", "1", "--store", store)
     t0 = time.perf_counter()
     p = crystalbox("site", "build", "-o", out, "--store", store, "--quick", "--only", "box.*",
-                   "--photos", tmp / "photos")
+                   "--photos", tmp / "photos", "--adapters", "mitsuba-fresnel")
     return {"out": out, "store": store, "tmp": tmp, "rebuild_s": time.perf_counter() - t0, "stderr": p.stderr}
 
 

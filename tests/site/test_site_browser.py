@@ -121,8 +121,13 @@ def test_matrix_filter(built_site, browser):
     # two algorithms' columns plus Mitsuba's; every numerical test of the suite is a row
     suite = [ch.id for _, ch in numerical.catalogue()]
     assert set(suite) <= set(all_rows)
+    import sqlite3
+
+    con = sqlite3.connect(built_site["store"])
+    unsupported = {t for (t,) in con.execute("SELECT DISTINCT test_id FROM results WHERE status = 'unsupported'")}
+    assert set(UNSUPPORTED) <= unsupported
     Select(browser.find_element("id", "f-status")).select_by_value("unsupported")
-    assert sorted(_visible_rows(browser)) == sorted(UNSUPPORTED)
+    assert sorted(_visible_rows(browser)) == sorted(unsupported)
     Select(browser.find_element("id", "f-status")).select_by_value("fail")
     assert FAILED in _visible_rows(browser)
     # no algorithm has a result of the conoscope tests in this store (its visual record is the Michel-Levy one)
@@ -140,8 +145,8 @@ def test_matrix_filter(built_site, browser):
     assert browser.find_element("id", "shown").text == f"1 of {len(all_rows)} tests shown"
     # each cell links to its full record
     Select(browser.find_element("id", "f-effect")).select_by_value("")
-    cell = browser.find_element("css selector", f"tr[id='row-{UNSUPPORTED[0]}'] td.unsupported a")
-    assert cell.get_attribute("href").endswith(f"run-partial_1.html#{UNSUPPORTED[0]}")
+    cells = browser.find_elements("css selector", f"tr[id='row-{UNSUPPORTED[0]}'] td.unsupported a")
+    assert any(c.get_attribute("href").endswith(f"run-partial_1.html#{UNSUPPORTED[0]}") for c in cells)
 
 
 def _canvas_rgb(driver, cid):
@@ -208,3 +213,21 @@ def test_screenshot_is_not_blank(built_site, browser, page):
     ink = np.abs(im - bg).max(axis=2) > 60
     assert ink.mean() > 0.01
     assert len(np.unique(im[ink].astype(int) // 32, axis=0)) > 3
+
+
+def test_mitsuba_fresnel_is_unsupported_not_failed_on_anisotropic_tests(built_site):
+    """The adapter of Mitsuba's own Fresnel answers isotropic interfaces only: its column passes the
+    isotropic sections (3.1, 3.2) and says "unsupported", never "fail", on the birefringence tests."""
+    import sqlite3
+
+    from crystalbox.verify import numerical
+
+    con = sqlite3.connect(built_site["store"])
+    st = dict(con.execute("SELECT test_id, status FROM results WHERE algorithm = 'mitsuba-fresnel'"))
+    isotropic = [ch.id for cs, ch in numerical.catalogue() if cs is not None and cs.name in ("snell", "tir", "brewster")]
+    assert isotropic and all(st[t] == "pass" for t in isotropic), {t: st[t] for t in isotropic}
+    biref = [t for t in st if t.startswith("biref.")]
+    assert biref and all(st[t] == "unsupported" for t in biref)
+    index = (built_site["out"] / "index.html").read_text()
+    row = re.search(r"<tr class='test'[^>]*id='row-biref.walkoff'>(.*?)</tr>", index).group(1)
+    assert "<td class='unsupported'><a href='run-mitsuba-fresnel_" in row
