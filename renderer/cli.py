@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..distributed import add_argument as add_dask_argument, optional as dask_client
 from ..errors import UserError
 from ..paths import check_writable_dir
 from .settings import (effects_record, parse_resolution, positive_float, positive_int,
@@ -77,6 +78,7 @@ def register(subparsers) -> None:
                    help="start afresh (an existing checkpoint is renamed aside)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines (one per pass; rewritten in place on a terminal)")
+    add_dask_argument(p)
     p.set_defaults(func=run)
 
 
@@ -105,10 +107,11 @@ def run(args) -> int:
         spp = args.max_spp or TARGET_SPP_FACTOR * scene.render.spp
     effects = effects_record(scene, args)
     try:
-        image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
-                             resume=not args.no_resume, progress=not args.quiet,
-                             time_budget_s=args.time_budget, target_error=args.target_error,
-                             effects=effects)
+        with dask_client(args.dask) as client:
+            image, meta = render(rs, settings, spp=spp, seed=seed, out=out, pass_spp=args.pass_spp,
+                                 resume=not args.no_resume, progress=not args.quiet,
+                                 time_budget_s=args.time_budget, target_error=args.target_error,
+                                 effects=effects, client=client)
     except KeyboardInterrupt as exc:
         print(f"crystalbox render: {exc}")
         return 130

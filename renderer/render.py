@@ -146,7 +146,7 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
            pass_spp: int | None = None, resume: bool = True, progress: bool = False,
            time_budget_s: float | None = None, target_error: float | None = None,
            effects: dict | None = None, extra_metadata: dict | None = None,
-           max_passes: int | None = None):
+           max_passes: int | None = None, client=None, on_pass=None):
     """Render ``rs``; returns ``(image (H, W, 7) per-sample mean, metadata)``.
 
     With ``out`` set, writes ``out`` (EXR), ``out`` with ``.png`` and ``.json``, and a
@@ -154,6 +154,11 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     other settings is renamed aside, never deleted). ``spp`` is the limit; ``time_budget_s`` and
     ``target_error`` may stop the render sooner. ``max_passes`` stops early after that many
     passes in this call (for tests of the resume logic), keeping the checkpoint.
+
+    ``client`` (a :class:`distributed.Client`, see :mod:`crystalbox.distributed`) traces the
+    passes as tasks on its workers (:mod:`.distributed`); they are merged here in pass order,
+    so the image is the same as without it, bit for bit. ``on_pass(passes_done)`` is called
+    after each pass is merged and checkpointed.
     """
     if spp < 1:
         raise UserError(f"expected spp >= 1, got {spp}", field="render.spp")
@@ -166,14 +171,17 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     key = _key(doc)
     ckpt = Path(str(out) + ".ckpt.npz") if out is not None else None
     show = _Progress(sys.stderr, progress)
-    t_setup = time.perf_counter()
-    tracer = Tracer(rs, settings)
-    setup_s = time.perf_counter() - t_setup
+    if client is None:
+        source = SerialPasses(rs, settings)
+    else:
+        from .distributed import DistributedPasses
+
+        source = DistributedPasses(client, rs, settings)
     total = np.zeros((H, W, len(CHANNELS)))
     pass_lum_sq = np.zeros((H, W))
     passes_done = spp_done = 0
     elapsed_before = 0.0
-    # path counts of the passes before this call (from the checkpoint); the tracer counts its own
+    # path counts of the passes before this call (from the checkpoint); counts_run adds this call's
     counts_before = {"lost_paths": 0, "truncated_paths": 0}
     resumed = False
     set_aside = None
@@ -193,8 +201,10 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
             show.say(f"resuming from {ckpt.name}: {spp_done} spp done")
     ckpt_ok = ckpt is not None  # the checkpoint on disk holds every pass done so far
 
+    counts_run = dict.fromkeys(counts_before, 0)
+
     def counts():
-        return {k: counts_before[k] + tracer.stats[k] for k in counts_before}
+        return {k: counts_before[k] + counts_run[k] for k in counts_before}
 
     def save():
         nonlocal ckpt_ok
@@ -218,6 +228,9 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
     this_call = 0
     err = relative_rmse_estimate(total[..., 3], pass_lum_sq, passes_done, spp_done, pass_spp)
     interrupted = False
+    lost = None
+    todo = source.passes((i, min(pass_spp, spp - i * pass_spp), seed, i * pass_spp)
+                         for i in range(passes_done, n_passes))
     with _Interrupt():
         try:
             while True:
@@ -234,8 +247,10 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
                     stop_reason = "max_passes"
                     break
                 k = min(pass_spp, spp - passes_done * pass_spp)
-                img = tracer.render_pass(passes_done, k, seed, sample_offset=passes_done * pass_spp)
-                trace_s += tracer.last_trace_s
+                img, pass_trace_s, pass_counts = next(todo)
+                trace_s += pass_trace_s
+                for name in counts_run:
+                    counts_run[name] += pass_counts[name]
                 total += img
                 pass_lum_sq += (img[..., 3] / k) ** 2
                 passes_done += 1
@@ -253,10 +268,23 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
                                 target_error=target_error, time_budget_s=time_budget_s)
                     show.line(f"pass {passes_done}/{n_passes}  {spp_done} spp  {format_duration(elapsed)}  "
                               f"{rate:.3g} M paths/s  est. rel. RMSE {format_error(err)}  "
-                              f"ETA {format_duration(eta)}")
+                              f"ETA {format_duration(eta)}{source.status()}")
+                if on_pass is not None:
+                    on_pass(passes_done)
         except KeyboardInterrupt:
             interrupted = True
+        except UserError as exc:
+            if not getattr(exc, "lost_source", False):
+                raise
+            lost = exc
+        finally:
+            todo.close()
     show.end()
+    if lost is not None:
+        where = (f"the checkpoint {ckpt} holds them: run the same command again to resume"
+                 if ckpt_ok and spp_done else "no checkpoint holds them")
+        raise UserError(f"{lost.detail} after {passes_done} of {n_passes} passes ({spp_done} spp) "
+                        f"were merged; {where}", field=lost.field)
     if interrupted:
         where = (f"; run the same command again to resume from {ckpt}" if ckpt_ok and spp_done
                  else "")
@@ -276,17 +304,42 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
         "effects": effects or {}, "stop_reason": stop_reason,
         "target_error": target_error, "time_budget_s": time_budget_s,
         "estimated_relative_rmse": err if math.isfinite(err) else None,
-        "timings_s": {"setup": setup_s, "trace_this_run": trace_s, "elapsed_total": elapsed},
+        "timings_s": {"setup": source.setup_s, "trace_this_run": trace_s, "elapsed_total": elapsed},
         "resumed": resumed, "paths_lost": counts()["lost_paths"],
         "paths_truncated_at_max_depth": counts()["truncated_paths"],
     }
     if set_aside is not None:
         meta["checkpoint_set_aside"] = str(set_aside)
+    meta.update(source.metadata())
     if extra_metadata:
         meta.update(extra_metadata)
     if out is not None and stop_reason != "max_passes":
         _write_outputs(Path(out), image, meta, ckpt if ckpt_ok else None, spp_done)
     return image, meta
+
+
+class SerialPasses:
+    """Passes traced in this process, one after the other, by one :class:`Tracer`."""
+
+    def __init__(self, rs, settings: TraceSettings):
+        t = time.perf_counter()
+        self.tracer = Tracer(rs, settings)
+        self.setup_s = time.perf_counter() - t
+
+    def passes(self, plan):
+        """For each ``(pass index, spp, seed, sample offset)`` of ``plan``, in order:
+        ``(sums (H, W, 7), trace seconds, path counts of the pass)``; traced when asked for."""
+        tr = self.tracer
+        for index, k, seed, offset in plan:
+            before = dict(tr.stats)
+            img = tr.render_pass(index, k, seed, sample_offset=offset)
+            yield img, tr.last_trace_s, {n: tr.stats[n] - before[n] for n in before}
+
+    def status(self) -> str:
+        return ""
+
+    def metadata(self) -> dict:
+        return {}
 
 
 def _write_outputs(out: Path, image, meta, ckpt: Path | None, spp_done: int) -> None:
