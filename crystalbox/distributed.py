@@ -14,10 +14,12 @@ the total and the workers alive. The units of work themselves live with their ro
 """
 from __future__ import annotations
 
+import asyncio
 import os
 import re
 import sys
 import time
+from concurrent.futures import CancelledError
 from contextlib import contextmanager
 
 from .errors import UserError
@@ -155,6 +157,10 @@ def connect(spec: str, *, stream=None):
                         field="--dask") from None
     stream = stream or sys.stderr
     n_local = local_workers(spec)
+    # what goes wrong is said once, in words (UserError); Dask's own log would add tracebacks
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.ERROR)
     cluster = None
     client = None
     try:
@@ -182,7 +188,8 @@ def connect(spec: str, *, stream=None):
         print(f"dask: {where}, {len(info)} worker(s) ready", file=stream, flush=True)
         yield client
     finally:
-        # a lost scheduler makes closing slow; the job has already said what happened
+        # a lost scheduler makes closing slow and loud; the job has already said what happened
+        log.setLevel(logging.CRITICAL + 1)
         if client is not None:
             try:
                 client.close(timeout=5)
@@ -193,6 +200,7 @@ def connect(spec: str, *, stream=None):
                 cluster.close(timeout=10)
             except Exception:
                 pass
+        log.setLevel(level)
 
 
 @contextmanager
@@ -271,9 +279,6 @@ def run_in_order(client, tasks, *, progress: JobProgress | None = None, window: 
     Closing the generator early cancels what is still in flight. A scheduler gone for
     :data:`LOST_SCHEDULER_S` raises :class:`SchedulerLost`; a task's own exception is raised
     when its turn comes (a worker killed under it is Dask's to retry elsewhere)."""
-    import asyncio
-    from concurrent.futures import CancelledError
-
     import distributed
 
     tasks = iter(enumerate(tasks))
@@ -300,6 +305,8 @@ def run_in_order(client, tasks, *, progress: JobProgress | None = None, window: 
                     distributed.wait([fut], timeout=1.0)
                 except TimeoutError:
                     pass
+                except (OSError, CancelledError, asyncio.CancelledError) as exc:
+                    raise SchedulerLost(_lost_words(exc), field="--dask") from None
                 if fut.done():
                     break
                 check_scheduler(client, lost)
@@ -309,9 +316,9 @@ def run_in_order(client, tasks, *, progress: JobProgress | None = None, window: 
                 check_scheduler(client, [time.monotonic() - LOST_SCHEDULER_S])
             try:
                 value = fut.result()
-            except (CancelledError, asyncio.CancelledError) as exc:
-                raise SchedulerLost(f"the Dask scheduler dropped the job ({exc})",
-                                    field="--dask") from None
+            except (OSError, CancelledError, asyncio.CancelledError) as exc:
+                # CommClosedError (an OSError): the scheduler went while sending the result
+                raise SchedulerLost(_lost_words(exc), field="--dask") from None
             except distributed.KilledWorker as exc:
                 raise SchedulerLost(f"task {nxt} killed every worker it ran on ({exc})",
                                     field="--dask") from None
@@ -327,6 +334,12 @@ def run_in_order(client, tasks, *, progress: JobProgress | None = None, window: 
                 f.cancel()
             except Exception:
                 pass
+
+
+def _lost_words(exc) -> str:
+    why = ("the connection was lost" if isinstance(exc, (CancelledError, OSError))
+           or "connection" in str(exc).lower() else type(exc).__name__)
+    return f"the Dask scheduler went away ({why})"
 
 
 def _token() -> str:

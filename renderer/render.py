@@ -281,7 +281,8 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
             todo.close()
     show.end()
     if lost is not None:
-        where = (f"the checkpoint {ckpt} holds them: run the same command again to resume"
+        where = (f"the checkpoint {ckpt} holds them: run the same command again (with --dask at "
+                 "a running scheduler, or without --dask) to resume"
                  if ckpt_ok and spp_done else "no checkpoint holds them")
         raise UserError(f"{lost.detail} after {passes_done} of {n_passes} passes ({spp_done} spp) "
                         f"were merged; {where}", field=lost.field)
