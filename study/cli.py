@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..distributed import add_argument as add_dask_argument, optional as dask_client
 from ..errors import UserError
 
 
@@ -42,6 +43,7 @@ def register(subparsers) -> None:
     p.add_argument("--baseline-spp", type=int,
                    help="spp of every point that does not vary spp")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_dask_argument(p)
     p.set_defaults(func=run)
 
 
@@ -71,7 +73,9 @@ def run(args) -> int:
         print("crystalbox study: warning: the reference has fewer than 4x the largest "
               "point's spp; its own noise will dominate the errors", file=sys.stderr)
     progress = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-    doc = run_study(args.scene, out, plan=plan, seed=args.seed, progress=progress)
+    with dask_client(args.dask) as client:
+        doc = run_study(args.scene, out, plan=plan, seed=args.seed, progress=progress,
+                        client=client)
     n = sum(1 for p in doc["points"] if p["status"] == "measured")
     front = [f"{p['knob']} {p['value']}" for p in doc["points"] if p["pareto"]]
     print(doc["verdict"])

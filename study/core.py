@@ -216,7 +216,7 @@ def effect_switch(name: str, rs, settings):
 HALF_SEED_OFFSET = 500_009
 
 
-def _timed_render(rs, settings, spp, seed, effects=None, repeats: int = 1):
+def _timed_render(rs, settings, spp, seed, effects=None, repeats: int = 1, client=None):
     """(image, metadata list, trace seconds, warm-up seconds, noise image or None).
 
     A 1-spp warm-up render first (kernel compilation and cache lookups, its time
@@ -230,16 +230,16 @@ def _timed_render(rs, settings, spp, seed, effects=None, repeats: int = 1):
     from ..renderer.render import render
 
     t = time.perf_counter()
-    render(rs, settings, spp=1, seed=seed + 7919)
+    render(rs, settings, spp=1, seed=seed + 7919, client=client)
     warm = time.perf_counter() - t
     def once():
         if spp < 2:
-            image, meta = render(rs, settings, spp=spp, seed=seed, effects=effects)
+            image, meta = render(rs, settings, spp=spp, seed=seed, effects=effects, client=client)
             return image, [meta], float(meta["timings_s"]["elapsed_total"]), None
         h1 = spp // 2
-        a, ma = render(rs, settings, spp=h1, seed=seed, effects=effects)
+        a, ma = render(rs, settings, spp=h1, seed=seed, effects=effects, client=client)
         b, mb = render(rs, settings, spp=spp - h1, seed=seed + HALF_SEED_OFFSET,
-                       effects=effects)
+                       effects=effects, client=client)
         w = h1 / spp
         # E (a - b)^2 = s^2 (1/h1 + 1/h2) and var(image) = s^2 / spp, so
         # var(image) = (a - b)^2 h1 h2 / spp^2 (one degree of freedom per pixel and channel)
@@ -282,7 +282,7 @@ def reference_settings(settings):
                                              observer=settings.spectral.observer))
 
 
-def converged_reference(rs, settings, spp, seed, out_dir: Path, *, progress=None):
+def converged_reference(rs, settings, spp, seed, out_dir: Path, *, progress=None, client=None):
     """The reference image and its record, from ``out_dir/reference.npz`` when its key
     matches, else rendered and cached there (written to a temporary name, then renamed)."""
     ref_settings = reference_settings(settings)
@@ -302,7 +302,8 @@ def converged_reference(rs, settings, spp, seed, out_dir: Path, *, progress=None
     if progress:
         progress(f"reference: {spp} spp, continuous wavelengths, depth {REFERENCE_DEPTH} ...")
     t = time.perf_counter()
-    image, metas, _, _, var = _timed_render(rs, ref_settings, spp, ref_seed)
+    # with a client its passes are tasks (the image is the serial one bit for bit)
+    image, metas, _, _, var = _timed_render(rs, ref_settings, spp, ref_seed, client=client)
     info = {"key": key, "spp": spp, "seed": ref_seed, "settings": ref_settings.to_dict(),
             "seconds": time.perf_counter() - t,
             "relative_noise": metrics.relative_noise(var, image),
@@ -402,11 +403,60 @@ def plan_points(plan: Plan, settings, effect_set):
     return todo
 
 
+def _measure_point(pt, kind, the_rs, st, spp, seed, reference, ref_var, ref_noise, eff, repeats,
+                   local_precision):
+    """One point measured (in this process or as a task on a worker); a setting the renderer
+    refuses makes the point "unavailable" with the renderer's words."""
+    try:
+        _measure(pt, the_rs, st, spp, seed, reference, ref_var, ref_noise, eff, repeats)
+    except UserError as exc:
+        pt.status, pt.note = "unavailable", f"renderer: {exc}"
+        pt.spp, pt.depth, pt.precision = spp, st.max_depth, st.precision
+        pt.spectral = spectral_label(st.spectral)
+        if kind == "precision" and local_precision:
+            pt.note += "; " + _precision_note(local_precision)
+    return pt, _where()
+
+
+def _where() -> str:
+    """The Dask worker running this, or "here"."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "here"
+
+
+def _measure_all(jobs, client, progress):
+    """The measured points of ``jobs`` (argument tuples of :func:`_measure_point`) in order,
+    with where each ran: in this process, or as tasks on ``client``'s workers."""
+    if client is None:
+        for n, job in enumerate(jobs):
+            if progress:
+                progress(f"[{n + 1}/{len(jobs)}] {job[0].knob}: {job[0].value}")
+            yield _measure_point(*job)
+        return
+    from ..distributed import JobProgress, run_in_order
+
+    # the reference and its variance travel to each worker once, not with every point
+    shared = client.scatter([jobs[0][6], jobs[0][7]], broadcast=True, hash=False) if jobs else []
+    line = JobProgress(client, "study", len(jobs), "points", enabled=progress is not None)
+    tasks = ((_measure_point, (*job[:6], *shared, *job[8:])) for job in jobs)
+    try:
+        yield from run_in_order(client, tasks, progress=line, key_prefix="crystalbox-point")
+    finally:
+        line.end()
+
+
 def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = None,
-              progress=None) -> dict:
+              progress=None, client=None) -> dict:
     """Run the study and write ``out_dir``/{study.csv, study.json, *.png, index.html}.
 
-    Returns the JSON document (``points``: the table's rows).
+    Returns the JSON document (``points``: the table's rows). With ``client`` (Dask, see
+    :mod:`crystalbox.distributed`) the reference is rendered as distributed passes and the
+    points are tasks; the table is the serial one but for the times, which are each
+    measured on the worker named in ``distributed.point_workers``.
     """
     from ..compare.verdict import verdict
     from .report import write_outputs
@@ -420,7 +470,7 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
     t_start = time.perf_counter()
     load0 = os.getloadavg()[0]
     reference, ref_var, ref_info = converged_reference(rs, settings, plan.reference_spp, seed, out_dir,
-                                              progress=progress)
+                                                       progress=progress, client=client)
     points = []
     measured = {}  # identical settings are rendered once (errors are deterministic)
     local_precision = None
@@ -432,6 +482,8 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
         local_precision = local_model_precision(rs, lanes=plan.precision_lanes, seed=seed)
     base_effects = _effects_meta(effect_set)
     todo = plan_points(plan, settings, effect_set)
+    jobs = []  # the points to measure, in table order
+    copies = []  # (point, the key of the point it repeats)
     for n, (pt, (kind, val)) in enumerate(todo):
         st, the_rs, spp, eff = settings, rs, plan.baseline_spp, base_effects
         if kind == "spp":
@@ -461,25 +513,28 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
         elif kind == "grid_depth":
             spp = val[0]
             st = replace(settings, max_depth=val[1])
-        if progress:
-            progress(f"[{n + 1}/{len(todo)}] {pt.knob}: {pt.value}")
         key = json.dumps([the_rs.digest(), st.to_dict(), spp, eff.get("approximations")],
                          sort_keys=True)
-        if key in measured:
-            _copy_measurement(pt, measured[key])
-            points.append(pt)
-            continue
-        try:
-            _measure(pt, the_rs, st, spp, seed, reference, ref_var, ref_info['relative_noise'],
-                     eff, plan.timing_repeats)
-            measured[key] = pt
-        except UserError as exc:
-            pt.status, pt.note = "unavailable", f"renderer: {exc}"
-            pt.spp, pt.depth, pt.precision = spp, st.max_depth, st.precision
-            pt.spectral = spectral_label(st.spectral)
-            if kind == "precision" and local_precision:
-                pt.note += "; " + _precision_note(local_precision)
         points.append(pt)
+        if key in measured:
+            copies.append((len(points) - 1, key))
+            continue
+        measured[key] = len(points) - 1
+        jobs.append((pt, kind, the_rs, st, spp, seed, reference, ref_var,
+                     ref_info['relative_noise'], eff, plan.timing_repeats, local_precision))
+    # a measured point comes back from a worker as a copy: put it in its place in the table
+    slots = list(measured.values())
+    point_workers = {}
+    for i, (pt, where) in zip(slots, _measure_all(jobs, client, progress)):
+        points[i] = pt
+        point_workers[i] = where
+    for i, key in copies:
+        src = points[measured[key]]
+        if src.status == "measured":
+            _copy_measurement(points[i], src)
+        else:  # the renderer refused the setting: so it does for this point too
+            points[i] = replace(src, knob=points[i].knob, value=points[i].value,
+                                label=points[i].label)
     for i in pareto_front(points):
         points[i].pareto = True
     points.extend(scale_points(points, (W, H)))
@@ -506,6 +561,9 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
         "columns": list(COLUMNS),
         "points": [p.row() for p in points],
     }
+    if client is not None:
+        doc["distributed"] = {"scheduler": client.scheduler.address,
+                              "point_workers": {str(i): w for i, w in point_workers.items()}}
     doc["gates"] = study_gates(doc)
     doc["verdict"] = verdict(doc["gates"])
     write_outputs(doc, out_dir)
