@@ -15,10 +15,12 @@ import json
 import math
 import os
 import platform
+import shlex
 import sys
 import time
 from pathlib import Path
 
+from ..distributed import add_argument as add_dask_argument, optional as dask_client
 from ..errors import UserError
 
 
@@ -73,6 +75,7 @@ def register(subparsers) -> None:
                    help="the visual tests of section 4 (conoscopy, interference colours, conical refraction)")
     p.add_argument("-o", "--output", metavar="DIR", default=None,
                    help="with --visual: directory for the report (default: visual-report)")
+    add_dask_argument(p)
     p.set_defaults(func=run_verify)
     from .server import register_interface
 
@@ -128,7 +131,6 @@ def _suite_hash() -> str:
 
 
 def run_verify(args) -> int:
-    from .. import __version__
     from . import numerical
     from .protocol import ModelFailure, ModelSession, split_command
 
@@ -163,6 +165,18 @@ def run_verify(args) -> int:
     if patterns and not any(select(ch.id) for _, ch in numerical.catalogue()):
         raise UserError(f"no test matches {', '.join(patterns)} (see 'crystalbox verify --list')", field="--only")
     cfg = numerical.Config(cases=cases, seed=args.seed)
+    if args.dask is not None:
+        from .numerical.distributed import run_suite_dask
+
+        t0 = time.perf_counter()
+        with dask_client(args.dask) as client:
+            results, session = run_suite_dask(
+                client, argv, cfg, select=select, timeout=args.timeout,
+                startup_timeout=args.startup_timeout, max_seconds=max_seconds,
+                progress=not args.quiet)
+        session.command = shlex.join(argv)
+        return _report(args, results, session, cases, max_seconds, patterns, t0)
+
     def waiting(seconds):
         print(f"  waiting for the model ({seconds:.0f} s)", file=sys.stderr, flush=True)
 
@@ -183,6 +197,13 @@ def run_verify(args) -> int:
                                                                                         flush=True)))
     finally:
         session.close()
+    return _report(args, results, session, cases, max_seconds, patterns, t0)
+
+
+def _report(args, results, session, cases, max_seconds, patterns, t0) -> int:
+    """The table, the summary line and the JSON of a numerical run (in-process or on Dask)."""
+    from .. import __version__
+
     if session.never_answered:
         # not one valid answer: the command does not speak the protocol, a table of failures would hide that
         raise UserError(f"the model {session.command!r} never answered: {session.failures[0]} (it must "

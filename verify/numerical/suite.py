@@ -60,6 +60,66 @@ def _run_measure(check, ctx_or_args, raw=False):
     return o
 
 
+def chunk_requests(n_set: int, chunk: int, cfg: Config):
+    """The (requests, data) of one chunk of ``CASE_SETS[n_set]``, as :func:`case_set_requests`
+    yields it."""
+    cs = CASE_SETS[n_set]
+    rng = np.random.default_rng([cfg.seed, n_set, chunk])
+    return cs.build(rng, cfg, chunk) if cs.chunks else cs.build(rng, cfg)
+
+
+def n_chunks(n_set: int, cfg: Config) -> int:
+    cs = CASE_SETS[n_set]
+    return cs.chunks(cfg) if cs.chunks else 1
+
+
+def replay(ops, outcomes: dict, universal: dict) -> None:
+    """Apply a chunk's outcomes (:func:`run_chunk`) to the set's and the laws' running ones,
+    in the order the chunk made them, so any split of the work gives the serial figures."""
+    for op, cid, o in ops:
+        if op == "merge":
+            outcomes[cid] = o if outcomes[cid] is None else outcomes[cid].merge(o)
+        elif op == "set":
+            outcomes[cid] = o
+        else:  # "law"
+            universal[cid].merge(o)
+
+
+def run_chunk(session, cs: CaseSet, wanted, reqs, data):
+    """One chunk of a case set through ``session``: (ops to :func:`replay`, requests sent,
+    the failure that ends the set or "")."""
+    ops = []
+    n_req = len(reqs)
+    try:
+        resp = session.solve(reqs)
+        if cs.raw:
+            for ch in wanted:
+                ops.append(("merge", ch.id, _run_measure(ch, (reqs, resp), raw=True)))
+            return ops, n_req, ""
+        b = Batch(reqs, resp)
+        b2 = None
+        if cs.follow_up:
+            reqs2 = cs.follow_up(b, data)
+            n_req += len(reqs2)
+            b2 = Batch(reqs2, session.solve(reqs2))
+        ctx = Context(b, data, b2)
+        checked = [("merge", ch.id, _run_measure(ch, ctx)) for ch in wanted]
+        laws = [("law", ch.id, _run_measure(ch, bb)) for bb in (b, b2) if bb is not None
+                for ch in UNIVERSAL]
+        return ops + checked + laws, n_req, ""
+    except ModelFailure as exc:
+        ops = [("set", ch.id, Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                      message=str(exc))) for ch in wanted]
+        ops.append(("law", "all.answered", Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                                   worst_case=cs.name, message=f"[{cs.name}] {exc}")))
+        return ops, n_req, str(exc)
+    except MalformedResponse as exc:
+        # every request got its one answer line, so the model is still in step: no restart
+        ops = [("set", ch.id, Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                      message=f"malformed answer: {exc}")) for ch in wanted]
+        return ops, n_req, f"malformed answer: {exc}"
+
+
 def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], bool] | None = None,
               progress: Callable[[str], None] | None = None) -> list[Result]:
     """Run the catalogue against a :class:`~crystalbox.verify.protocol.ModelSession`.
@@ -93,43 +153,10 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
         t0 = time.perf_counter()
         n_req = 0
         for reqs, data in case_set_requests(n_set, cfg):
-            n_req += len(reqs)
-            try:
-                resp = session.solve(reqs)
-                if cs.raw:
-                    for ch in wanted:
-                        o = _run_measure(ch, (reqs, resp), raw=True)
-                        outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
-                    continue
-                b = Batch(reqs, resp)
-                b2 = None
-                if cs.follow_up:
-                    reqs2 = cs.follow_up(b, data)
-                    n_req += len(reqs2)
-                    b2 = Batch(reqs2, session.solve(reqs2))
-                ctx = Context(b, data, b2)
-                for ch in wanted:
-                    o = _run_measure(ch, ctx)
-                    outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
-                for bb in (b, b2):
-                    if bb is None:
-                        continue
-                    for ch in UNIVERSAL:
-                        universal[ch.id].merge(_run_measure(ch, bb))
-            except ModelFailure as exc:
-                for ch in wanted:
-                    outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                              message=str(exc))
-                universal["all.answered"].merge(Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                                        worst_case=cs.name, message=f"[{cs.name}] {exc}"))
-                failed = str(exc)
-                break
-            except MalformedResponse as exc:
-                # every request got its one answer line, so the model is still in step: no restart
-                for ch in wanted:
-                    outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                              message=f"malformed answer: {exc}")
-                failed = f"malformed answer: {exc}"
+            ops, n, failed = run_chunk(session, cs, wanted, reqs, data)
+            n_req += n
+            replay(ops, outcomes, universal)
+            if failed:
                 break
         for ch in wanted:
             results[ch.id] = Result(ch, outcomes[ch.id] or Outcome(message="not run"), cs.name)
