@@ -49,6 +49,9 @@ def register(subparsers) -> None:
                         "any work)")
     p.add_argument("--allow-poor", action="store_true",
                    help="exit 0 even when a quality gate fails (the report still says FAIL)")
+    from ..distributed import add_argument as add_dask_argument
+
+    add_dask_argument(p)
     p.set_defaults(func=run_compare)
 
     d = subparsers.add_parser(
@@ -80,10 +83,13 @@ def run_compare(args) -> int:
 
     if args.spp < 1:
         raise UserError("expected spp >= 1", field="--spp")
+    from ..distributed import optional as dask_client
+
     prepare_output(args.output, force=args.force)
-    rec = compare(args.photo, args.scene, args.output, render_path=args.render,
-                  pose_path=args.pose, calibration=args.calibration, spp=args.spp,
-                  seed=args.seed)
+    with dask_client(args.dask) as client:  # the render's passes are its tasks
+        rec = compare(args.photo, args.scene, args.output, render_path=args.render,
+                      pose_path=args.pose, calibration=args.calibration, spp=args.spp,
+                      seed=args.seed, client=client)
     print(rec["verdict"])
     print(rec["summary"])
     print(f"wrote {args.output}/metrics.json and {args.output}/report.html")

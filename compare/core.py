@@ -115,8 +115,9 @@ def photo_to_linear_srgb(photo_path, cal: dict):
 
 
 def render_matched(scene, camera: Camera, *, spp: int = 16, seed: int = 0,
-                   progress: bool = False):
-    """Render the (calibrated) scene through ``camera`` without its distortion (step 3)."""
+                   progress: bool = False, client=None):
+    """Render the (calibrated) scene through ``camera`` without its distortion (step 3);
+    with ``client`` (Dask) its passes are tasks, the image the same bit for bit."""
     from ..renderer.settings import effects_record, settings_from_scene
     from ..renderer.render import render
 
@@ -124,7 +125,7 @@ def render_matched(scene, camera: Camera, *, spp: int = 16, seed: int = 0,
     rs.camera = replace(camera, dist=())
     t0 = time.perf_counter()
     img, meta = render(rs, st, spp=spp, seed=seed, progress=progress,
-                       effects=effects_record(scene))
+                       effects=effects_record(scene), client=client)
     meta["timings_s"]["wall"] = time.perf_counter() - t0
     return img[..., :3].astype(np.float32), meta
 
@@ -189,7 +190,7 @@ def exposure_gains(photo, render, mask):
 
 def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibration=None,
             spp: int = 16, seed: int = 0, progress: bool = True, force: bool = True,
-            title: str = "crystalbox compare") -> dict:
+            title: str = "crystalbox compare", client=None) -> dict:
     """Run the comparison (module doc); writes ``out_dir`` atomically; returns metrics."""
 
     from .. import __version__
@@ -241,7 +242,8 @@ def compare(photo, scene, out_dir, *, render_path=None, pose_path=None, calibrat
         render_rec = {"path": str(render_path), "sha256": sha256_file(render_path), "metadata": rmeta}
     else:
         say(f"compare: rendering the matched scene ({W}x{H}, {spp} spp)")
-        ren, rmeta = render_matched(sc, cam, spp=spp, seed=seed, progress=progress)
+        ren, rmeta = render_matched(sc, cam, spp=spp, seed=seed, progress=progress,
+                                    client=client)
         render_rec = {"path": None, "metadata": rmeta}
     timings["render"] = time.perf_counter() - t0
 

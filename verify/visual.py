@@ -637,10 +637,10 @@ def _sorted_axes(medium):
 
 # ----------------------------------------------------------------------------- suite
 
-def run(cfg: Config | None = None, progress=None) -> list[Result]:
-    cfg = cfg or Config.ci()
-    cache: dict = {}
-    steps = [
+def _steps(cfg: Config, cache: dict):
+    """The visual tests as (label, () -> [Result]) in report order; ``cache`` shares renders
+    between steps run in one process."""
+    return [
         ("calcite rings", lambda: [test_calcite_rings(cfg)]),
         ("isotropic layers", lambda: [test_layers(cfg)]),
         ("melatopes", lambda: [test_melatopes(cfg, cache)]),
@@ -652,6 +652,30 @@ def run(cfg: Config | None = None, progress=None) -> list[Result]:
         ("Michel-Levy colours", lambda: [test_michel_levy(cfg)]),
         ("conical refraction", lambda: test_conical(cfg)),
     ]
+
+
+def step_task(k: int, cfg: Config) -> list[Result]:
+    """Step ``k`` of :func:`_steps` on its own (a Dask task: its own cache, the same results)."""
+    return _steps(cfg, {})[k][1]()
+
+
+def run(cfg: Config | None = None, progress=None, client=None) -> list[Result]:
+    """Every visual test's results, in report order. With ``client`` (Dask) each step is a task
+    on a worker; the results are the same (each step renders from its own seeds)."""
+    cfg = cfg or Config.ci()
+    cache: dict = {}
+    steps = _steps(cfg, cache)
+    if client is not None:
+        from ..distributed import JobProgress, run_in_order
+
+        line = JobProgress(client, "verify --visual", len(steps), "tests",
+                           enabled=progress is not None)
+        try:
+            return [r for res in run_in_order(client, ((step_task, (k, cfg)) for k in range(len(steps))),
+                                              progress=line, key_prefix="crystalbox-visual")
+                    for r in res]
+        finally:
+            line.end()
     out = []
     t0 = time.perf_counter()
     total = sum(STEP_WEIGHTS)

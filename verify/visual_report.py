@@ -222,8 +222,12 @@ def run_visual(args) -> int:
     out_dir = Path(args.output or "visual-report")
     t0 = time.perf_counter()
     quiet = getattr(args, "quiet", False)
-    results = visual.run(cfg, progress=None if quiet else (lambda m: print("  " + m, file=sys.stderr,
-                                                                             flush=True)))
+    from ..distributed import optional as dask_client
+
+    with dask_client(getattr(args, "dask", None)) as client:
+        results = visual.run(cfg, progress=None if quiet else (lambda m: print("  " + m, file=sys.stderr,
+                                                                                 flush=True)),
+                             client=client)
     elapsed = time.perf_counter() - t0
     doc = write_report(results, out_dir, size=size, elapsed=elapsed)
     print(doc["verdict"])

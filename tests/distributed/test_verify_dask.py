@@ -75,3 +75,24 @@ def test_a_model_that_dies_fails_its_batches_not_the_run(client, tmp_path):
                                  or "not run" in f) for f in rec.failures), rec.failures
     assert any("exited with status" in f or "closed its output" in f for f in rec.failures)
     assert len(dist) == len([1 for _, ch in numerical.catalogue() if _select(ch.id)])
+
+
+def test_a_visual_step_on_a_worker_gives_the_results_and_images_of_this_process(client):
+    """verify --visual's unit of work is a step (one or more visual tests); the cheapest one,
+    the Michel-Levy colours, on a worker and here."""
+    import numpy as np
+
+    from crystalbox.distributed import run_in_order
+    from crystalbox.verify import visual
+
+    cfg = visual.Config.quick()
+    k = [label for label, _ in visual._steps(cfg, {})].index("Michel-Levy colours")
+    [remote] = list(run_in_order(client, [(visual.step_task, (k, cfg))]))
+    here = visual.step_task(k, cfg)
+    assert [r.id for r in remote] == [r.id for r in here]
+    for a, b in zip(remote, here):
+        da, db = a.as_dict(), b.as_dict()
+        da.pop("seconds"), db.pop("seconds")
+        assert da == db
+        for name in a.images:
+            np.testing.assert_array_equal(a.images[name], b.images[name])
