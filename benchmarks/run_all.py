@@ -28,6 +28,7 @@ QUICK = {
     "render_paper_scene": ["--resolution", "32x29", "--ref-spp", "1024", "--pass-spp", "64",
                            "--max-spp", "512", "--target", "0.1"],
     "effects": ["--resolution", "24x22", "--spp", "4", "--repeats", "2"],
+    "dask_distributed": ["--resolution", "32x29", "--spp", "8", "--tasks", "50", "--no-study"],
 }
 
 
