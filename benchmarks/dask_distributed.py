@@ -38,20 +38,10 @@ def _noop(i):
 
 
 def _scene(w, h):
-    from crystalbox.renderer.settings import settings_from_scene
-    from crystalbox.scenes.loader import load_scene
+    """calcite_box at w x h with its own settings (the study's scene set-up)."""
+    from crystalbox.study.core import prepare
 
-    class A:
-        resolution = (w, h)
-        spectral = None
-        observer = "cie1931"
-        depth = None
-        no_polarization = False
-        spp = None
-        seed = None
-        force = None
-
-    rs, st, _, seed = settings_from_scene(load_scene("calcite_box"), A)
+    _, rs, st, seed, _ = prepare("calcite_box", (w, h))
     return rs, st, seed
 
 

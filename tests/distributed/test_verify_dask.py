@@ -4,7 +4,6 @@ batches it was answering with the usual message, and the run goes on."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import pytest
 

@@ -15,7 +15,7 @@ from types import SimpleNamespace
 from ..protocol import ModelSession, Timing
 from .framework import Outcome, Result
 from .laws import UNIVERSAL
-from .suite import CASE_SETS, chunk_requests, n_chunks, run_chunk
+from .suite import CASE_SETS, chunk_requests, law_results, n_chunks, run_chunk
 
 #: per worker process: session settings -> ModelSession
 _SESSIONS: dict = {}
@@ -111,12 +111,7 @@ def run_suite_dask(client, argv, cfg, *, select=None, timeout=10.0, startup_time
             if ch.id in per_set[n_set]:
                 results.append(Result(ch, per_set[n_set][ch.id] or Outcome(message="not run"),
                                       cs.name))
-    for ch in UNIVERSAL:
-        if select(ch.id):
-            o = universal[ch.id]
-            if o.cases == 0 and not o.message:
-                o.message = "no answers to check"
-            results.append(Result(ch, o, "all"))
+    results += law_results(universal, select)
     rec.never_answered = bool(rec.failures) and rec.valid == 0
     rec.given_up = None
     return results, rec

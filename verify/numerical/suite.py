@@ -164,6 +164,12 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
             progress(f"{cs.name}: {n_req} requests in {time.perf_counter() - t0:.2f} s"
                      + (f": FAIL, {failed}" if failed else ""))
     out = [results[ch.id] for cs in CASE_SETS for ch in cs.checks if ch.id in results]
+    return out + law_results(universal, select)
+
+
+def law_results(universal: dict, select) -> list[Result]:
+    """The selected laws' results (checked on every answer), after the case sets'."""
+    out = []
     for ch in UNIVERSAL:
         if select(ch.id):
             o = universal[ch.id]
