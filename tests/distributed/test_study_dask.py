@@ -23,6 +23,7 @@ def _study(out, extra):
     return json.loads((out / "study.json").read_text())
 
 
+@pytest.mark.slow
 def test_distributed_study_table_equals_the_serial_one_but_for_times(tmp_path):
     serial = _study(tmp_path / "serial", [])
     dist = _study(tmp_path / "dask", ["--dask", "local:2"])

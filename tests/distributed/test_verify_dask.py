@@ -31,6 +31,7 @@ def client():
         yield c
 
 
+@pytest.mark.slow
 def test_distributed_results_equal_the_serial_ones(client):
     from crystalbox.verify import numerical
     from crystalbox.verify.numerical.distributed import run_suite_dask
