@@ -96,3 +96,40 @@ def test_a_scheduler_that_disappears_leaves_a_checkpoint_of_every_merged_pass(tm
     img, meta = render(rs, st, spp=30, seed=3, pass_spp=1, out=out)
     assert meta["resumed"]
     np.testing.assert_array_equal(img, whole)
+
+
+class _OneWorker:
+    """A client whose one worker is this process (``run`` calls the function here)."""
+
+    def run(self, fn, *args, on_error="raise"):
+        try:
+            return {"tcp://10.0.0.9:4242": fn(*args)}
+        except Exception as exc:
+            if on_error != "return":
+                raise
+            return {"tcp://10.0.0.9:4242": exc}
+
+
+def test_a_worker_without_its_libllvm_is_named_in_the_message(monkeypatch):
+    from crystalbox import __version__, _llvm
+    from crystalbox.distributed import check_workers
+    from crystalbox.errors import UserError
+
+    def missing():
+        raise _llvm.LLVMNotFound("no libLLVM >= 16 found (found: none)")
+
+    monkeypatch.setattr(_llvm, "require", missing)
+    with pytest.raises(UserError) as exc:
+        check_workers(_OneWorker(), __version__)
+    msg = str(exc.value)
+    assert "tcp://10.0.0.9:4242" in msg and "pid" in msg, msg
+    assert "LLVMNotFound: no libLLVM >= 16" in msg, msg
+
+
+def test_a_worker_with_another_crystalbox_version_is_refused():
+    from crystalbox.distributed import check_workers
+    from crystalbox.errors import UserError
+
+    with pytest.raises(UserError) as exc:
+        check_workers(_OneWorker(), "0.0.0-not-this-one")
+    assert "tcp://10.0.0.9:4242" in str(exc.value) and "same version" in str(exc.value)
