@@ -59,6 +59,8 @@ REFUSED = (
     ("force", "--force", bool,
      "the thin-plate model has no effect switches: polarization, birefringence and "
      "interference make the figure, dispersion follows from the materials"),
+    ("dask", "--dask", lambda v: v is not None,
+     "the thin-plate model has no passes to spread over workers (one vectorized evaluation)"),
 )
 
 STOKES_BASIS = ("e1 = image right (made transverse to the ray), e2 = k x e1 with k the direction "

@@ -51,6 +51,8 @@ BAD = [
      "--no-polarization does not apply to a conoscope scene"),
     (["render", "conoscopy_calcite", "-o", "{out}/r.exr", "--force", "dispersion=off"],
      "--force does not apply to a conoscope scene"),
+    (["render", "conoscopy_calcite", "-o", "{out}/r.exr", "--dask", "local:1"],
+     "--dask does not apply to a conoscope scene"),
     (["render", "calcite_box", "-o", "{out}/r.exr", "--resolution", "8x8", "--spp", "1",
       "--dask", "tcp://127.0.0.1:1"], "cannot reach a Dask scheduler at tcp://127.0.0.1:1"),
     (["render", "calcite_box", "-o", "{out}/r.exr", "--dask", "local:0"], "N >= 1"),
