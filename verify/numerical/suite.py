@@ -91,6 +91,80 @@ def _run_measure(check, ctx_or_args, raw=False, unsupported: set | None = None, 
     return o
 
 
+def chunk_requests(n_set: int, chunk: int, cfg: Config):
+    """The (requests, data) of one chunk of ``CASE_SETS[n_set]``, as :func:`case_set_requests`
+    yields it."""
+    cs = CASE_SETS[n_set]
+    rng = np.random.default_rng([cfg.seed, n_set, chunk])
+    return cs.build(rng, cfg, chunk) if cs.chunks else cs.build(rng, cfg)
+
+
+def n_chunks(n_set: int, cfg: Config) -> int:
+    cs = CASE_SETS[n_set]
+    return cs.chunks(cfg) if cs.chunks else 1
+
+
+def replay(ops, outcomes: dict, universal: dict) -> None:
+    """Apply a chunk's outcomes (:func:`run_chunk`) to the set's and the laws' running ones,
+    in the order the chunk made them, so any split of the work gives the serial figures."""
+    for op, cid, o in ops:
+        if op == "merge":
+            outcomes[cid] = o if outcomes[cid] is None else outcomes[cid].merge(o)
+        elif op == "set":
+            outcomes[cid] = o
+        else:  # "law"
+            universal[cid].merge(o)
+
+
+def run_chunk(session, cs: CaseSet, wanted, reqs, data, cfg: Config):
+    """One chunk of a case set through ``session``: (ops to :func:`replay`, requests sent,
+    the failure that ends the set or "", requests answered "unsupported", the chunk's
+    :func:`requests_sha256` hex digest)."""
+    ops = []
+    n_req = len(reqs)
+    digest = requests_sha256(reqs).hexdigest()
+    try:
+        resp = session.solve(reqs)
+        unsup = unsupported_ids(reqs, resp) - set(cs.judged)
+        if cs.raw:
+            for ch in wanted:
+                ops.append(("merge", ch.id, _run_measure(ch, (reqs, resp), raw=True, unsupported=unsup, cfg=cfg)))
+            return ops, n_req, "", len(unsup), digest
+        b = Batch(reqs, resp)
+        b2 = None
+        if cs.follow_up:
+            reqs2 = cs.follow_up(b, data)
+            n_req += len(reqs2)
+            b2 = Batch(reqs2, session.solve(reqs2))
+            unsup = unsup | unsupported_ids(reqs2, b2.responses)
+        ctx = Context(b, data, b2)
+        checked = [("merge", ch.id, _run_measure(ch, ctx, unsupported=unsup, cfg=cfg)) for ch in wanted]
+        laws = []
+        for bb in (b, b2):
+            if bb is None or len(bb) == 0:
+                continue
+            bu = unsupported_ids(bb.requests, bb.responses)
+            laws += [("law", ch.id, _run_measure(ch, bb, unsupported=bu, cfg=cfg)) for ch in UNIVERSAL]
+        return ops + checked + laws, n_req, "", len(unsup), digest
+    except ModelFailure as exc:
+        ops = [("set", ch.id, Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                      message=str(exc))) for ch in wanted]
+        ops.append(("law", "all.answered", Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                                   worst_case=cs.name, message=f"[{cs.name}] {exc}")))
+        return ops, n_req, str(exc), 0, digest
+    except MalformedResponse as exc:
+        # every request got its one answer line, so the model is still in step: no restart
+        ops = [("set", ch.id, Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
+                                      message=f"malformed answer: {exc}")) for ch in wanted]
+        return ops, n_req, f"malformed answer: {exc}", 0, digest
+
+
+def set_sha256(chunk_digests: list[str]) -> str:
+    """A case set's hash (16 hex digits): over its chunks' request hashes, in chunk order, so a
+    run that builds the chunks on several machines gives the serial run's hash."""
+    return hashlib.sha256("".join(chunk_digests).encode()).hexdigest()[:16]
+
+
 def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], bool] | None = None,
               progress: Callable[[str], None] | None = None) -> list[Result]:
     """Run the catalogue against a :class:`~crystalbox.verify.protocol.ModelSession`.
@@ -107,7 +181,6 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
     any_universal = any(select(ch.id) for ch in UNIVERSAL)
     told_refusal = False
     hashes: dict[str, str] = {}
-    all_hash = hashlib.sha256()
     for n_set, cs in enumerate(CASE_SETS):
         wanted = [ch for ch in cs.checks if select(ch.id)]
         if not wanted and not any_universal:
@@ -126,54 +199,16 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
         t0 = time.perf_counter()
         n_req = 0
         n_unsupported = 0
-        set_hash = hashlib.sha256()
+        digests = []
         for reqs, data in case_set_requests(n_set, cfg):
-            n_req += len(reqs)
-            requests_sha256(reqs, set_hash)
-            try:
-                resp = session.solve(reqs)
-                unsup = unsupported_ids(reqs, resp) - set(cs.judged)
-                if cs.raw:
-                    n_unsupported += len(unsup)
-                    for ch in wanted:
-                        o = _run_measure(ch, (reqs, resp), raw=True, unsupported=unsup, cfg=cfg)
-                        outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
-                    continue
-                b = Batch(reqs, resp)
-                b2 = None
-                if cs.follow_up:
-                    reqs2 = cs.follow_up(b, data)
-                    n_req += len(reqs2)
-                    b2 = Batch(reqs2, session.solve(reqs2))
-                    unsup = unsup | unsupported_ids(reqs2, b2.responses)
-                n_unsupported += len(unsup)
-                ctx = Context(b, data, b2)
-                for ch in wanted:
-                    o = _run_measure(ch, ctx, unsupported=unsup, cfg=cfg)
-                    outcomes[ch.id] = o if outcomes[ch.id] is None else outcomes[ch.id].merge(o)
-                for bb in (b, b2):
-                    if bb is None or len(bb) == 0:
-                        continue
-                    bu = unsupported_ids(bb.requests, bb.responses)
-                    for ch in UNIVERSAL:
-                        universal[ch.id].merge(_run_measure(ch, bb, unsupported=bu, cfg=cfg))
-            except ModelFailure as exc:
-                for ch in wanted:
-                    outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                              message=str(exc))
-                universal["all.answered"].merge(Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                                        worst_case=cs.name, message=f"[{cs.name}] {exc}"))
-                failed = str(exc)
+            ops, n, failed, n_unsup, digest = run_chunk(session, cs, wanted, reqs, data, cfg)
+            n_req += n
+            n_unsupported += n_unsup
+            digests.append(digest)
+            replay(ops, outcomes, universal)
+            if failed:
                 break
-            except MalformedResponse as exc:
-                # every request got its one answer line, so the model is still in step: no restart
-                for ch in wanted:
-                    outcomes[ch.id] = Outcome(worst=math.inf, cases=len(reqs), failures=len(reqs),
-                                              message=f"malformed answer: {exc}")
-                failed = f"malformed answer: {exc}"
-                break
-        hashes[cs.name] = set_hash.hexdigest()[:16]
-        all_hash.update(hashes[cs.name].encode())
+        hashes[cs.name] = set_sha256(digests)
         for ch in wanted:
             results[ch.id] = Result(ch, outcomes[ch.id] or Outcome(message="not run"), cs.name, hashes[cs.name])
         if progress:
@@ -181,10 +216,18 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
                      + (f", {n_unsupported} answered unsupported" if n_unsupported else "")
                      + (f": FAIL, {failed}" if failed else ""))
     out = [results[ch.id] for cs in CASE_SETS for ch in cs.checks if ch.id in results]
+    return out + law_results(universal, select, hashes)
+
+
+def law_results(universal: dict, select, hashes: dict[str, str]) -> list[Result]:
+    """The selected laws' results (checked on every answer), after the case sets'; ``hashes``:
+    the hash of each set run, in catalogue order (the laws' hash is over them)."""
+    all_hash = hashlib.sha256("".join(h for h in hashes.values() if h).encode()).hexdigest()[:16]
+    out = []
     for ch in UNIVERSAL:
         if select(ch.id):
             o = universal[ch.id]
             if o.cases == 0 and not o.message and not o.unsupported:
                 o.message = "no answers to check"
-            out.append(Result(ch, o, "all", all_hash.hexdigest()[:16]))
+            out.append(Result(ch, o, "all", all_hash))
     return out
