@@ -154,6 +154,9 @@ def _expectations(check) -> str:
 
 def write_case_sets(out: Path, cases: int, seed: int) -> dict:
     from ..verify import numerical
+    from .records import case_set_hashes
+
+    suite_hash = case_set_hashes(cases, seed)
 
     d = out / "cases"
     d.mkdir(parents=True, exist_ok=True)
@@ -162,7 +165,7 @@ def write_case_sets(out: Path, cases: int, seed: int) -> dict:
         lines = list(case_set_lines(k, cases, seed))
         text = "\n".join(lines) + "\n"
         (d / f"{cs.name}.jsonl").write_text(text)
-        sha = hashlib.sha256(text.encode()).hexdigest()  # = the suite's case_set_sha256 (its first 16 digits)
+        sha = hashlib.sha256(text.encode()).hexdigest()
         note = (" Its second stage (the exit through the parallel face) is built from the model's first "
                 "answers, so only the first stage is in the file." if cs.follow_up else "")
         sets[cs.name] = {
@@ -172,8 +175,10 @@ def write_case_sets(out: Path, cases: int, seed: int) -> dict:
                            f"<code>crystalbox verify</code> sends them (seed {seed}, {cases} random energy "
                            f"cases).{note} Serve them to your model: <code>your_model &lt; cases/{cs.name}.jsonl"
                            "</code>."),
-            "provenance": [f"case set <code>{cs.name}</code> sha256 {sha[:16]} ({len(lines)} requests, seed {seed})"],
-            "sha256": sha}
+            "provenance": [f"case set <code>{cs.name}</code>: case_set_sha256 {suite_hash[cs.name]} (as "
+                           f"<code>crystalbox verify --json</code> records it), file sha256 {sha[:16]} "
+                           f"({len(lines)} requests, seed {seed})"],
+            "sha256": suite_hash[cs.name]}
     return sets
 
 

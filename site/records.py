@@ -175,8 +175,8 @@ def parse_record(path: Path, contributed: dict[str, dict]) -> dict:
         for r in rows:
             t = r["record"]
             got, name = t.get("case_set_sha256"), t.get("case_set")
-            if name == "all" and settings.get("only"):
-                continue  # a run of some sets: its laws saw those sets only
+            if (name == "all" and settings.get("only")) or doc.get("stopped") or doc.get("model_failures"):
+                continue  # a run of some sets, or one cut short: its hashes cover what it sent
             if got is not None and name in hashes and got != hashes[name]:
                 raise UserError(f"case_set_sha256 {got!r} of case set {name!r} is not the suite's for the record's "
                                 f"settings (cases {settings.get('cases')}, seed {settings.get('seed')}): "
@@ -186,9 +186,8 @@ def parse_record(path: Path, contributed: dict[str, dict]) -> dict:
 
 
 def case_set_lines(n_set: int, cases: int, seed: int):
-    """The JSON lines of case set ``n_set``'s requests as the suite sends them (first stage), written as
-    the suite hashes them (:func:`~crystalbox.verify.numerical.suite.requests_sha256`): the sha256 of
-    the lines, each ended by a newline, is the record's ``case_set_sha256``."""
+    """The JSON lines of case set ``n_set``'s requests as the suite sends them (first stage), each as
+    the suite hashes it (:func:`~crystalbox.verify.numerical.suite.requests_sha256`)."""
     from ..verify import numerical
 
     cfg = numerical.Config(cases=cases, seed=seed)
@@ -198,17 +197,13 @@ def case_set_lines(n_set: int, cases: int, seed: int):
 
 
 def case_set_hashes(cases: int, seed: int) -> dict[str, str]:
-    """16 hex digits of each case set's requests, by set name, and under ``all`` the hash of the whole
-    run (the ``all.*`` laws see every set), as ``crystalbox verify`` records them."""
+    """Each case set's hash by set name, and under ``all`` the whole run's (the ``all.*`` laws see
+    every set), as ``crystalbox verify`` records them (:func:`~crystalbox.verify.numerical.suite.set_sha256`)."""
     from ..verify import numerical
-    from ..verify.numerical.suite import requests_sha256
+    from ..verify.numerical.suite import requests_sha256, set_sha256
 
-    out, whole = {}, hashlib.sha256()
-    for k, cs in enumerate(numerical.CASE_SETS):
-        h = hashlib.sha256()
-        for reqs, _data in numerical.case_set_requests(k, numerical.Config(cases=cases, seed=seed)):
-            requests_sha256(reqs, h)
-        out[cs.name] = h.hexdigest()[:16]
-        whole.update(out[cs.name].encode())
-    out["all"] = whole.hexdigest()[:16]
+    cfg = numerical.Config(cases=cases, seed=seed)
+    out = {cs.name: set_sha256([requests_sha256(reqs).hexdigest() for reqs, _d in numerical.case_set_requests(k, cfg)])
+           for k, cs in enumerate(numerical.CASE_SETS)}
+    out["all"] = hashlib.sha256("".join(out.values()).encode()).hexdigest()[:16]
     return out
