@@ -16,7 +16,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import select
 import sys
+from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -143,15 +147,35 @@ def _coherency_json(Cm: np.ndarray) -> list:
     return [[_c(Cm[i, j]) for j in range(3)] for i in range(3)]
 
 
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
+@dataclass
+class Parsed:
+    """A request that passed every check made before the solve (:func:`parse_request`)."""
+
+    rid: object
+    normal: np.ndarray
+    mi: dict                 # incident medium, from :func:`parse_medium`
+    mt: dict                 # transmitted medium
+    s: np.ndarray            # incident wave normal
+    st: list | None          # incident Stokes vector (isotropic incidence), else None
+    e1: np.ndarray | None    # incident e1 (isotropic incidence)
+    mode: int | None         # +1 fast / -1 slow (anisotropic incidence)
+    scale: float             # S0 (isotropic incidence) or the incident power
+
+    def key(self) -> tuple:
+        """What the solve specialises on when it is traced: requests with one key share a kernel."""
+        return (_static_flags(self.mi), _static_flags(self.mt), self.mode)
 
 
-def solve_request(req: dict) -> dict:
-    """Answer one parsed request (raises RequestError for a bad one)."""
-    from ..jit import precision
-    from ..renderer import localmodel as lm
+def _static_flags(m: dict) -> tuple:
+    """(isotropic, uniaxial): the medium's flags as :func:`~crystalbox.renderer.localmodel.medium`
+    derives them from one request's Python numbers."""
+    n = m["n"]
+    iso = m["kind"] == "isotropic"
+    return iso, (not iso) and (n[0] == n[1] or n[1] == n[2]) and n[0] != n[2]
 
+
+def parse_request(req) -> Parsed:
+    """Check one decoded request (raises RequestError naming the first bad field)."""
     if not isinstance(req, dict):
         raise RequestError("invalid_request", "a request must be a JSON object")
     if "wavelength_nm" in req:
@@ -169,17 +193,7 @@ def solve_request(req: dict) -> dict:
     if np.dot(s, normal) >= 0:
         raise RequestError("invalid_request",
                            "'incident.wave_normal' must point towards the interface (wave_normal . normal < 0)")
-
-    P = precision("float64")
-    F = P.Float
-
-    def arrays(m):
-        return lm.medium(P, m["n"], tuple(tuple(float(c) for c in a) for a in m["axes"]),
-                         isotropic=(m["kind"] == "isotropic"))
-
-    A, B = arrays(mi_), arrays(mt_)
-    iso_in = mi_["kind"] == "isotropic"
-    if iso_in:
+    if mi_["kind"] == "isotropic":
         stokes = inc.get("stokes", [1, 0, 0, 0])
         if not isinstance(stokes, list) or len(stokes) != 4:
             raise RequestError("invalid_request", "'incident.stokes' must be [S0, S1, S2, S3]")
@@ -192,114 +206,401 @@ def solve_request(req: dict) -> dict:
         e1 = _vec(e1, "incident.e1")
         if abs(np.dot(e1, s)) > 1e-6:
             raise RequestError("invalid_request", "'incident.e1' must be orthogonal to 'incident.wave_normal'")
-        sol = lm.solve(P, A, B, tuple(normal), tuple(s), e1=tuple(e1))
-        S_in = tuple(F(v) for v in st)
-        scale = st[0]
-        mode = None
+        return Parsed(req.get("id"), normal, mi_, mt_, s, st, e1, None, st[0])
+    power_in = _num(inc.get("power", 1.0), "incident.power", 0.0)
+    m = inc.get("mode")
+    if mi_["kind"] == "uniaxial" and m in ("o", "e"):
+        mode = +1 if m == mi_["fast"] else -1
+    elif m in ("fast", "slow"):
+        mode = +1 if m == "fast" else -1
     else:
-        power_in = _num(inc.get("power", 1.0), "incident.power", 0.0)
-        m = inc.get("mode")
-        if mi_["kind"] == "uniaxial" and m in ("o", "e"):
-            mode = +1 if m == mi_["fast"] else -1
-        elif m in ("fast", "slow"):
-            mode = +1 if m == "fast" else -1
-        else:
-            allowed = "'slow', 'fast', 'o' or 'e'" if mi_["kind"] == "uniaxial" else "'slow' or 'fast'"
-            raise RequestError("invalid_request", f"'incident.mode' must be {allowed}, got {m!r}")
-        sol = lm.solve(P, A, B, tuple(normal), tuple(s), mode=mode)
-        S_in = None
-        scale = power_in
-    if not bool(sol.valid[0]):
-        raise RequestError("invalid_request",
-                           "the incident wave's energy (ray) flows away from the interface: "
-                           "'incident.wave_normal' with this mode is not an incident wave")
+        allowed = "'slow', 'fast', 'o' or 'e'" if mi_["kind"] == "uniaxial" else "'slow' or 'fast'"
+        raise RequestError("invalid_request", f"'incident.mode' must be {allowed}, got {m!r}")
+    return Parsed(req.get("id"), normal, mi_, mt_, s, None, None, mode, power_in)
 
-    waves_out = []
-    for side, med in (("reflected", mi_), ("transmitted", mt_)):
-        wf, ws = sol.wave(side, "fast"), sol.wave(side, "slow")
-        if med["kind"] == "isotropic":
-            if not bool(wf.propagating[0]):
+
+def _lanes(ps: list[Parsed], vectorized: bool):
+    """The solve's inputs for requests of one :meth:`Parsed.key`: Python numbers for one request
+    (the solve sees literals, as when it answers one request at a time), else one lane each."""
+    from ..jit import aligned
+
+    if not vectorized:
+        (p,) = ps
+        return lambda get: get(p)
+    from ..jit import precision
+
+    F = precision("float64").Float
+    return lambda get: F(aligned(np.array([get(p) for p in ps], dtype=float)))
+
+
+def solve_parsed(ps: list[Parsed], vectorized: bool = True) -> list:
+    """Answer requests that share one :meth:`Parsed.key`, in one solve over their lanes (or, with
+    ``vectorized=False``, the one request in ``ps`` with the scalar solve). One entry per request:
+    the response, or the exception it gets.
+
+    A lone request's solve runs on literals, which Dr.Jit evaluates as it traces, in correctly
+    rounded IEEE arithmetic; a batch's runs in a kernel. Without fast-math flags (which let LLVM
+    contract and reassociate) the kernel does the same arithmetic, so a request gets the same
+    answer, bit for bit, either way."""
+    import drjit as dr
+
+    with dr.scoped_set_flag(dr.JitFlag.FastMath, False):
+        return _solve_parsed(ps, vectorized)
+
+
+def _solve_parsed(ps: list[Parsed], vectorized: bool) -> list:
+    from ..jit import precision
+    from ..renderer import localmodel as lm
+
+    P = precision("float64")
+    lane = _lanes(ps, vectorized)
+    p0 = ps[0]
+    (iso_i, uni_i), (iso_t, uni_t), mode = p0.key()
+
+    def arrays(side, iso, uni):
+        n = tuple(lane(lambda p, j=j: getattr(p, side)["n"][j]) for j in range(3))
+        axes = tuple(tuple(lane(lambda p, a=a, c=c: getattr(p, side)["axes"][a][c]) for c in range(3))
+                     for a in range(3))
+        return lm.medium(P, n, axes, isotropic=iso, uniaxial=uni if vectorized else None)
+
+    def vec3(get):
+        return tuple(lane(lambda p, c=c: get(p)[c]) for c in range(3))
+
+    A, B = arrays("mi", iso_i, uni_i), arrays("mt", iso_t, uni_t)
+    normal, s = vec3(lambda p: p.normal), vec3(lambda p: p.s)
+    if iso_i:
+        sol = lm.solve(P, A, B, normal, s, e1=vec3(lambda p: p.e1))
+        S_in = tuple(lane(lambda p, j=j: p.st[j]) for j in range(4))
+        if not vectorized:
+            S_in = tuple(P.Float(v) for v in S_in)
+    else:
+        sol = lm.solve(P, A, B, normal, s, mode=mode)
+        S_in = None
+    lanes = _SolvedLanes(lm, sol, S_in, (iso_i, iso_t), len(ps))
+    out = []
+    for i, p in enumerate(ps):
+        try:
+            out.append(lanes.answer(p, i))
+        except Exception as exc:  # this request's error (or an internal one), as when answered alone
+            out.append(exc)
+    return out
+
+
+class _Vec:
+    """A complex 3-vector of one lane as the degenerate rebasis reads it (``c.re[0]``, ``c.im[0]``)."""
+
+    __slots__ = ("re", "im")
+
+    def __init__(self, re, im):
+        self.re, self.im = re, im
+
+
+class _SolvedLanes:
+    """A solve's results as NumPy arrays (one evaluation of every lane), and each lane's response."""
+
+    def __init__(self, lm, sol, S_in, iso, m):
+        import drjit as dr
+
+        self.lm, self.sol, self.S_in, self.m = lm, sol, S_in, m
+        todo = {}
+
+        def put(key, x):
+            todo[key] = x
+
+        def cplx(key, c):
+            put(key + (".re",), c.re)
+            put(key + (".im",), c.im)
+
+        put(("valid",), sol.valid)
+        put(("tir",), sol.total_internal_reflection)
+        put(("flux_in",), sol.incident_flux)
+        for c in range(3):
+            put(("normal", c), sol.normal[c])
+            put(("sdir", c), sol.s_direction[c])
+        for side, iso_side in zip(("reflected", "transmitted"), iso):
+            wf, ws = sol.wave(side, "fast"), sol.wave(side, "slow")
+            if iso_side:
+                put((side, "p"), lm.power(sol, wf, S_in) + lm.power(sol, ws, S_in))
+                for j, x in enumerate(lm.iso_stokes(sol, side, S_in)):
+                    put((side, "stokes", j), x)
+                for r, row in enumerate(lm.iso_jones(sol, side)):
+                    for k, a in enumerate(row):
+                        cplx((side, "T", r, k), a)
+            for slot, w in (("fast", wf), ("slow", ws)):
+                key = (side, slot)
+                put(key + ("prop",), w.propagating)
+                put(key + ("n",), w.n)
+                put(key + ("q",), w.q.re)
+                if not isinstance(w.sheet, int):
+                    put(key + ("sheet",), w.sheet)
+                if not isinstance(w.resolved, bool):
+                    put(key + ("resolved",), w.resolved)
+                if not iso_side:
+                    put(key + ("power",), lm.power(sol, w, S_in))
+                for c in range(3):
+                    put(key + ("k_hat", c), w.wave_normal[c])
+                    put(key + ("ray", c), w.ray[c])
+                    cplx(key + ("E", c), w.E[c])
+                    cplx(key + ("H", c), w.H[c])
+                    cplx(key + ("k", c), w.k[c])
+                for j, a in enumerate(w.amplitudes):
+                    cplx(key + ("amp", j), a)
+        dr.eval(*[x for x in todo.values() if not isinstance(x, (bool, int, float))])
+        self.a = {}
+        for key, x in todo.items():
+            v = np.asarray(x) if not isinstance(x, (bool, int, float)) else np.array([x])
+            self.a[key] = np.broadcast_to(v, (m,)) if v.shape != (m,) else v
+
+    def f(self, i, *key) -> float:
+        return float(self.a[key][i])
+
+    def c(self, i, *key) -> complex:
+        return complex(self.f(i, *key, ".re"), self.f(i, *key, ".im"))
+
+    def _shim(self, i, side, slot):
+        """One lane of a wave slot, with the fields :func:`degenerate_rebasis` reads."""
+        w = self.sol.wave(side, slot)
+
+        def vec(name, count):
+            return [_Vec(self.a[(side, slot, name, c, ".re")][i:i + 1],
+                         self.a[(side, slot, name, c, ".im")][i:i + 1]) for c in range(count)]
+
+        amp = [_Vec(self.a[(side, slot, "amp", j, ".re")][i:i + 1], self.a[(side, slot, "amp", j, ".im")][i:i + 1])
+               for j in range(len(w.amplitudes))]
+        return SimpleNamespace(side=w.side, E=vec("E", 3), H=vec("H", 3), k=vec("k", 3), amplitudes=amp)
+
+    def answer(self, p: Parsed, i: int) -> dict:
+        lm, a = self.lm, self.a
+        if not bool(a[("valid",)][i]):
+            raise RequestError("invalid_request",
+                               "the incident wave's energy (ray) flows away from the interface: "
+                               "'incident.wave_normal' with this mode is not an incident wave")
+        S_in, scale = p.st, p.scale
+        waves_out = []
+        for side, med in (("reflected", p.mi), ("transmitted", p.mt)):
+            if med["kind"] == "isotropic":
+                if not bool(a[(side, "fast", "prop")][i]):
+                    continue
+                pw = self.f(i, side, "p")
+                stk = [self.f(i, side, "stokes", j) for j in range(4)]
+                if S_in is None:
+                    stk = [x * scale for x in stk]
+                    pw *= scale
+                e1o = [self.f(i, "sdir", c) for c in range(3)]
+                e2o = [self.f(i, side, "slow", "E", c, ".re") for c in range(3)]  # the p direction
+                cols = 2 if S_in is not None else 1
+                Tn = np.array([[self.c(i, side, "T", r, k) for k in range(cols)] for r in range(2)])
+                if S_in is None:
+                    Jin = np.array([[scale]], dtype=complex)
+                else:
+                    S0, S1, S2, S3 = S_in
+                    Jin = 0.5 * np.array([[S0 + S1, S2 - 1j * S3], [S2 + 1j * S3, S0 - S1]])
+                Jout = Tn @ Jin @ Tn.conj().T
+                basis = np.array([e1o, e2o])
+                coh = basis.T @ Jout @ basis
+                waves_out.append({
+                    "kind": side, "mode": "iso",
+                    "wave_normal": [self.f(i, side, "fast", "k_hat", c) for c in range(3)],
+                    "ray": [self.f(i, side, "fast", "ray", c) for c in range(3)],
+                    "n": self.f(i, side, "fast", "n"), "power": pw, "stokes": stk, "e1": e1o,
+                    "coherency": _coherency_json(coh),
+                })
                 continue
-            p = float((lm.power(sol, wf, S_in) + lm.power(sol, ws, S_in))[0])
-            stk = lm.iso_stokes(sol, side, S_in)
-            stk = [float(x[0]) for x in stk]
-            if S_in is None:
-                stk = [x * scale for x in stk]
-                p *= scale
-            e1o = [float(x[0]) for x in sol.s_direction]
-            e2o = [float(c.re[0]) for c in ws.E]  # the p direction, wave_normal x e1
-            T = lm.iso_jones(sol, side)
-            Tn = np.array([[complex(float(a.re[0]), float(a.im[0])) for a in row] for row in T])
-            if S_in is None:
-                Jin = np.array([[scale]], dtype=complex)
-            else:
-                S0, S1, S2, S3 = st
-                Jin = 0.5 * np.array([[S0 + S1, S2 - 1j * S3], [S2 + 1j * S3, S0 - S1]])
-            Jout = Tn @ Jin @ Tn.conj().T
-            basis = np.array([e1o, e2o])
-            coh = basis.T @ Jout @ basis
-            waves_out.append({
-                "kind": side, "mode": "iso",
-                "wave_normal": [float(x[0]) for x in wf.wave_normal],
-                "ray": [float(x[0]) for x in wf.ray],
-                "n": float(wf.n[0]), "power": p, "stokes": stk, "e1": e1o,
-                "coherency": _coherency_json(coh),
-            })
-            continue
-        entries = []
-        for w in (wf, ws):
-            if not bool(w.propagating[0]):
-                continue
-            p = float(lm.power(sol, w, S_in)[0]) * (scale if S_in is None else 1.0)
-            E = np.array([complex(float(c.re[0]), float(c.im[0])) for c in w.E])
-            entries.append({
-                "kind": side, "mode": _mode_label(med, int(np.asarray(w.sheet)[0]) if not isinstance(w.sheet, int) else w.sheet),
-                "wave_normal": [float(x[0]) for x in w.wave_normal],
-                "ray": [float(x[0]) for x in w.ray],
-                "n": float(w.n[0]), "power": p,
-                "coherency": _coherency_json(np.outer(E, E.conj())),
-                "_w": w,
-            })
-        # degenerate: the two q agree and the model cannot tell the two eigen-polarizations apart
-        # (a pair that is merely close, e.g. 3e-6 rad from an optic axis, keeps its own eigenwaves:
-        # any mix of them would miss the wave equation by the splitting, ~1e-12 there)
-        resolved = all(bool(np.asarray(w.resolved)[0]) if not isinstance(w.resolved, bool) else w.resolved
-                       for w in (wf, ws))
-        if (len(entries) == 2 and not resolved
-                and abs(float(wf.q.re[0]) - float(ws.q.re[0])) <= 1e-12 * max(1.0, float(wf.n[0]))):
-            entries = lm.degenerate_rebasis(sol, wf, ws, S_in, entries, scale)
-        for e in entries:
-            e.pop("_w", None)
-        waves_out.extend(entries)
-    return {
-        "id": req.get("id"),
-        "total_internal_reflection": bool(sol.total_internal_reflection[0]),
-        "waves": waves_out,
-    }
+            entries = []
+            for slot in ("fast", "slow"):
+                if not bool(a[(side, slot, "prop")][i]):
+                    continue
+                pw = self.f(i, side, slot, "power") * (scale if S_in is None else 1.0)
+                E = np.array([self.c(i, side, slot, "E", c) for c in range(3)])
+                w = self.sol.wave(side, slot)
+                sheet = int(a[(side, slot, "sheet")][i]) if not isinstance(w.sheet, int) else w.sheet
+                entries.append({
+                    "kind": side, "mode": _mode_label(med, sheet),
+                    "wave_normal": [self.f(i, side, slot, "k_hat", c) for c in range(3)],
+                    "ray": [self.f(i, side, slot, "ray", c) for c in range(3)],
+                    "n": self.f(i, side, slot, "n"), "power": pw,
+                    "coherency": _coherency_json(np.outer(E, E.conj())),
+                })
+            # degenerate: the two q agree and the model cannot tell the two eigen-polarizations apart
+            # (a pair that is merely close, e.g. 3e-6 rad from an optic axis, keeps its own eigenwaves:
+            # any mix of them would miss the wave equation by the splitting, ~1e-12 there)
+            resolved = all(bool(a[(side, slot, "resolved")][i]) if (side, slot, "resolved") in a
+                           else self.sol.wave(side, slot).resolved for slot in ("fast", "slow"))
+            if (len(entries) == 2 and not resolved
+                    and abs(self.f(i, side, "fast", "q") - self.f(i, side, "slow", "q"))
+                    <= 1e-12 * max(1.0, self.f(i, side, "fast", "n"))):
+                sol1 = SimpleNamespace(normal=[a[("normal", c)][i:i + 1] for c in range(3)],
+                                       incident_flux=a[("flux_in",)][i:i + 1])
+                entries = lm.degenerate_rebasis(sol1, self._shim(i, side, "fast"), self._shim(i, side, "slow"),
+                                                S_in, entries, scale)
+            waves_out.extend(entries)
+        return {
+            "id": p.rid,
+            "total_internal_reflection": bool(a[("tir",)][i]),
+            "waves": waves_out,
+        }
+
+
+def solve_request(req: dict) -> dict:
+    """Answer one decoded request with the scalar solve (raises RequestError for a bad one)."""
+    (out,) = solve_parsed([parse_request(req)], vectorized=False)
+    if isinstance(out, RequestError):
+        raise out
+    return out
+
+
+def _error(rid, exc: Exception) -> dict:
+    if isinstance(exc, RequestError):
+        return {"id": rid, "error": {"code": exc.code, "message": exc.message}}
+    # never stop serving: report and go on
+    return {"id": rid, "error": {"code": "unsupported", "message": f"internal error: {type(exc).__name__}: {exc}"}}
+
+
+def _decode(line: str) -> tuple[bool, object]:
+    """(True, the decoded request) or (False, the error response to a line that is not JSON)."""
+    try:
+        return True, json.loads(line)
+    except json.JSONDecodeError as exc:
+        return False, {"id": None, "error": {"code": "invalid_request", "message": f"not valid JSON: {exc.msg} "
+                                                                                   f"(column {exc.colno})"}}
 
 
 def handle_line(line: str) -> dict:
-    try:
-        req = json.loads(line)
-    except json.JSONDecodeError as exc:
-        return {"id": None, "error": {"code": "invalid_request", "message": f"not valid JSON: {exc.msg} "
-                                                                             f"(column {exc.colno})"}}
-    rid = req.get("id") if isinstance(req, dict) else None
+    """The response to one request line, answered on its own (the scalar solve)."""
+    ok, req = _decode(line)
+    if not ok:
+        return req
     try:
         return solve_request(req)
-    except RequestError as exc:
-        return {"id": rid, "error": {"code": exc.code, "message": exc.message}}
-    except Exception as exc:  # never stop serving: report and go on
-        return {"id": rid, "error": {"code": "unsupported", "message": f"internal error: {type(exc).__name__}: {exc}"}}
+    except Exception as exc:
+        return _error(req.get("id") if isinstance(req, dict) else None, exc)
 
 
-def serve(stdin=None, stdout=None) -> int:
+def answer_lines(lines: list[str]) -> list[dict]:
+    """The responses to non-blank request lines, in their order: the requests that pass the checks
+    are grouped by :meth:`Parsed.key` and each group is solved over its lanes at once."""
+    out: list = [None] * len(lines)
+    groups: dict = {}
+    for i, line in enumerate(lines):
+        ok, req = _decode(line)
+        if not ok:
+            out[i] = req
+            continue
+        try:
+            p = parse_request(req)
+        except Exception as exc:
+            out[i] = _error(req.get("id") if isinstance(req, dict) else None, exc)
+            continue
+        groups.setdefault(p.key(), []).append((i, p))
+    for items in groups.values():
+        ps = [p for _, p in items]
+        try:
+            answers = solve_parsed(ps)
+        except Exception:  # the group's solve itself failed: each request on its own says why
+            answers = []
+            for p in ps:
+                try:
+                    answers.extend(solve_parsed([p], vectorized=False))
+                except Exception as exc:
+                    answers.append(exc)
+        for (i, p), ans in zip(items, answers):
+            out[i] = _error(p.rid, ans) if isinstance(ans, Exception) else ans
+    return out
+
+
+#: most request lines answered as one batch (lines read ahead of the answers)
+MAX_BATCH = 20000
+_READ_BYTES = 1 << 20
+
+
+def _batches(stdin, max_batch: int):
+    """Lists of non-blank request lines: every complete line that can be read without waiting, up
+    to ``max_batch``; it waits only while no complete line is there. Lines end at LF, CR or CRLF."""
+    try:
+        fd = stdin.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None
+    if fd is None:  # a file-like object without a descriptor (tests): its lines, max_batch at a time
+        lines = []
+        for line in stdin:
+            if line.strip():
+                lines.append(line)
+            if len(lines) >= max_batch:
+                yield lines
+                lines = []
+        if lines:
+            yield lines
+        return
+    _grow_pipe(fd)
+    tail, eof = b"", False
+    while not eof or tail:
+        chunks, count = [tail], tail.count(b"\n")
+        while not eof and (count == 0 or (count < max_batch and select.select([fd], [], [], 0)[0])):
+            chunk = os.read(fd, _READ_BYTES)
+            if not chunk:
+                eof = True
+            else:
+                chunks.append(chunk)
+                count += chunk.count(b"\n")
+        data = b"".join(chunks)
+        cut = len(data) if eof else data.rfind(b"\n") + 1
+        data, tail = data[:cut], data[cut:]
+        lines = []
+        raws = data.split(b"\n")
+        for j, raw in enumerate(raws):
+            if j == len(raws) - 1 and not raw:
+                break
+            try:  # each line keeps its end, as a text stream reads it (JSON errors give its columns)
+                text = raw.decode("utf-8") + ("\n" if j < len(raws) - 1 else "")
+            except UnicodeDecodeError as exc:
+                lines.append(exc)
+                continue
+            parts = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+            lines.extend(t + "\n" for t in parts[:-1] if t.strip())
+            if parts[-1].strip():
+                lines.append(parts[-1])
+        for i in range(0, len(lines), max_batch):
+            yield lines[i:i + max_batch]
+        if eof:
+            return
+
+
+def _grow_pipe(fd: int) -> None:
+    """Ask for a 1 MiB pipe (Linux; the default 64 KiB holds only ~100 requests)."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), _READ_BYTES)
+    except (ImportError, OSError):
+        pass
+
+
+def serve(stdin=None, stdout=None, *, batch: bool = True, max_batch: int = MAX_BATCH) -> int:
+    """Answer request lines from ``stdin`` on ``stdout`` until the input ends.
+
+    ``batch``: answer every complete line read so far as one vectorized batch (up to ``max_batch``
+    lines); else each line on its own, flushed, before the next is read. The answers are the same."""
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
-    for line in stdin:
-        if not line.strip():
-            continue
-        stdout.write(json.dumps(handle_line(line)) + "\n")
+    if not batch:
+        for line in stdin:
+            if not line.strip():
+                continue
+            stdout.write(json.dumps(handle_line(line)) + "\n")
+            stdout.flush()
+        return 0
+    for lines in _batches(stdin, max(1, int(max_batch))):
+        texts = [x for x in lines if isinstance(x, str)]
+        answers = iter(answer_lines(texts))
+        out = []
+        for x in lines:
+            if isinstance(x, str):
+                out.append(json.dumps(next(answers)))
+            else:
+                out.append(json.dumps({"id": None, "error": {"code": "invalid_request",
+                                                             "message": f"not valid UTF-8: {x.reason} "
+                                                                        f"(byte {x.start + 1})"}}))
+        stdout.write("\n".join(out) + "\n")
         stdout.flush()
     return 0
 
@@ -311,12 +612,17 @@ def register_interface(subparsers) -> None:
             "Serve crystalbox's local model (the plane-wave interface solver the renderer runs) over "
             "the interface protocol, version 1 (docs/interface-protocol.md): one JSON request per line "
             "on standard input, one JSON response per line on standard output, in order, flushed, "
-            "until the input ends. Example:\n  echo '{\"id\":\"a\",\"normal\":[0,0,1],\"media\":"
+            "until the input ends. The lines that have arrived are answered together, as one "
+            "vectorized solve (a client that waits for each answer gets it at once); --no-batch "
+            "answers each line on its own before reading the next: the answers are the same, "
+            "bit for bit. Example:\n  echo '{\"id\":\"a\",\"normal\":[0,0,1],\"media\":"
             "{\"incident\":{\"type\":\"isotropic\",\"n\":1},\"transmitted\":{\"type\":\"isotropic\","
             "\"n\":1.5}},\"incident\":{\"wave_normal\":[0,0,-1],\"stokes\":[1,0,0,0],\"e1\":[1,0,0]}}' "
             "| crystalbox interface"),
         formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("--version-info", action="store_true", help="print the model and protocol versions and exit")
+    p.add_argument("--no-batch", action="store_true",
+                   help="answer one request at a time, each before reading the next (slower; the same answers)")
     p.set_defaults(func=_run_interface)
 
 
@@ -324,7 +630,7 @@ def _run_interface(args) -> int:
     if args.version_info:
         print(json.dumps({"model": "crystalbox", "version": __version__, "protocol": PROTOCOL_VERSION}))
         return 0
-    return serve()
+    return serve(batch=not args.no_batch)
 
 
 if __name__ == "__main__":  # pragma: no cover

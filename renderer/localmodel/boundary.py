@@ -120,15 +120,15 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
 
     # incident wave vector
     if iso_in:
-        n_in = dr.rsqrt(incident.eta[0])
+        n_in = cm.rsqrt(incident.eta[0])
     else:
         lam_f = sheet_eigenvalue(incident, s_in, +1)
         lam_s = sheet_eigenvalue(incident, s_in, -1)
         sig = mode if isinstance(mode, int) else None
         if sig is not None:
-            n_in = dr.rsqrt(lam_f if sig > 0 else lam_s)
+            n_in = cm.rsqrt(lam_f if sig > 0 else lam_s)
         else:
-            n_in = dr.rsqrt(dr.select(mode > 0, lam_f, lam_s))
+            n_in = cm.rsqrt(dr.select(mode > 0, lam_f, lam_s))
     k_in = cm.scale(s_in, n_in)
     kt = cm.madd(k_in, N, -cm.dot(k_in, N))
     kt2 = n_in * n_in * cm.norm2(cm.cross(s_in, N))  # |k_t|² without cancellation

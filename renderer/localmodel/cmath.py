@@ -78,9 +78,17 @@ def norm(a):
     return dr.sqrt(norm2(a))
 
 
+def rsqrt(x):
+    """1/sqrt(x), correctly rounded in float64: Dr.Jit's kernel rsqrt is an approximation, so a
+    kernel would differ in the last bit from the same request's literals folded at trace time
+    (the protocol server answers a batch with one, a lone request with the other); float32:
+    dr.rsqrt."""
+    return 1.0 / dr.sqrt(x) if is_f64(x) else dr.rsqrt(x)
+
+
 def normalize(a):
     n2 = norm2(a)
-    inv = dr.select(n2 > 0, dr.rsqrt(dr.select(n2 > 0, n2, 1)), 0)
+    inv = dr.select(n2 > 0, rsqrt(dr.select(n2 > 0, n2, 1)), 0)
     return scale(a, inv)
 
 
@@ -208,7 +216,7 @@ def cv_norm2(a):
 def cv_normalize(v):
     """v / |v| (Hermitian norm), zero for a zero vector."""
     n2 = cv_norm2(v)
-    inv = dr.select(n2 > 0, dr.rsqrt(dr.select(n2 > 0, n2, 1)), 0)
+    inv = dr.select(n2 > 0, rsqrt(dr.select(n2 > 0, n2, 1)), 0)
     return cv_scale(v, inv)
 
 

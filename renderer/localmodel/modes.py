@@ -150,7 +150,7 @@ def wave_psi(med, k, q: C, E, H, sphere, t1, t2):
     """
     if sphere is False:
         return psi_from_fields(E, H, t1, t2)
-    n = dr.rsqrt(med.eta[1])
+    n = cm.rsqrt(med.eta[1])
     inv_n = 1.0 / n
     p = cm.cv_scale(cm.cv_cross(k, cm.cv(t1)), inv_n)
     a = cm.cv_dot_real(E, t1)

@@ -190,7 +190,7 @@ def outgoing_q(med, kt, N, side, kt2, settings, known=None, line=None):
         if line is not None:
             # q² = n² − |k_t|² = (n − n_in)(n + n_in) + q_in²: no cancellation near the critical angle
             n_in, q_in = line
-            n_m = dr.rsqrt(med.eta[0])
+            n_m = cm.rsqrt(med.eta[0])
             q2 = (n_m - n_in) * (n_m + n_in) + q_in * q_in
             prop_l = q2 > 0
             root = dr.sqrt(dr.abs(q2))
@@ -217,7 +217,7 @@ def outgoing_q(med, kt, N, side, kt2, settings, known=None, line=None):
                 # no cancellation near its cut-off, and q_r = −q_in exactly for an o-wave's partner
                 o = ordinary_sheet(med, sg)
                 n_in, q_in = line
-                n_o = dr.rsqrt(med.eta[1])
+                n_o = cm.rsqrt(med.eta[1])
                 q2 = dr.fma(n_o - n_in, n_o + n_in, q_in * q_in)
                 root = dr.sqrt(dr.abs(q2))
                 if known and sg in known:

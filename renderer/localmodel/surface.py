@@ -51,7 +51,7 @@ def sheet_eigenvalue(med: MediumArrays, s, sigma: int):
 
 def phase_index(med: MediumArrays, s, sigma: int):
     """Phase index n_σ of the wave with unit wave normal ``s`` on sheet σ."""
-    return dr.rsqrt(sheet_eigenvalue(med, s, sigma))
+    return cm.rsqrt(sheet_eigenvalue(med, s, sigma))
 
 
 def sheet_function(med, kt, N, q, sigma, kt2):
