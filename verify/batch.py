@@ -48,6 +48,89 @@ def incident_phase_index(medium: dict, epsilon: np.ndarray, wave_normal: np.ndar
     raise ValueError(f"unknown incident mode {mode!r}")
 
 
+_NAN4, _NAN3 = [np.nan] * 4, [np.nan] * 3
+_NUMBER = (float, int)
+
+
+def _waves_fast(answered):
+    """The waves' columns when every field has its plain JSON type and shape, else None; the same
+    numbers as :func:`_waves_checked`, converted column by column instead of wave by wave."""
+    case, kind, mode, k, ray, n, power, coh, stokes, e1 = ([] for _ in range(10))
+    for i, waves in answered:
+        for w in waves:
+            if type(w) is not dict:
+                return None
+            try:
+                code = KIND_CODES.get(w.get("kind"))
+            except TypeError:  # an unhashable kind
+                return None
+            if code is None:
+                return None
+            case.append(i)
+            kind.append(code)
+            mode.append(str(w.get("mode")))
+            k.append(w.get("wave_normal"))
+            ray.append(w.get("ray"))
+            n.append(w.get("n"))
+            power.append(w.get("power"))
+            coh.append(w.get("coherency"))
+            st = w.get("stokes")
+            stokes.append(st if isinstance(st, list) and len(st) == 4 else _NAN4)
+            ev = w.get("e1")
+            e1.append(ev if isinstance(ev, list) and len(ev) == 3 else _NAN3)
+    m = len(case)
+    if not all(type(x) in _NUMBER for x in n) or not all(type(x) in _NUMBER for x in power):
+        return None
+    try:
+        n, power = np.array(n, dtype=float), np.array(power, dtype=float)
+        k = np.array(k, dtype=float)
+        ray = np.array(ray, dtype=float)
+        a = np.array(coh, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if k.shape != (m, 3) or ray.shape != (m, 3) or a.shape != (m, 3, 3, 2):
+        return None
+    return case, kind, mode, k, ray, n, power, a[..., 0] + 1j * a[..., 1], stokes, e1
+
+
+def _waves_checked(answered, ids):
+    """The waves' columns, wave by wave; MalformedResponse names the first field that is wrong."""
+    case, kind, mode, k, ray, n, power, C, stokes, e1 = ([] for _ in range(10))
+    for i, waves in answered:
+        rid = ids[i]
+        for j, w in enumerate(waves):
+            where = f"waves[{j}]"
+            if not isinstance(w, dict):
+                raise MalformedResponse(f"response {rid!r}: {where} is not an object")
+            if w.get("kind") not in KIND_CODES:
+                raise MalformedResponse(f"response {rid!r}: {where}.kind must be 'reflected' or "
+                                        f"'transmitted', got {w.get('kind')!r}")
+            case.append(i)
+            kind.append(KIND_CODES[w["kind"]])
+            mode.append(str(w.get("mode")))
+            k.append(_vec(w.get("wave_normal"), f"{where}.wave_normal", rid))
+            ray.append(_vec(w.get("ray"), f"{where}.ray", rid))
+            try:
+                n.append(float(w["n"]))
+                power.append(float(w["power"]))
+            except (KeyError, TypeError, ValueError):
+                raise MalformedResponse(f"response {rid!r}: {where} needs numbers 'n' and 'power'") from None
+            coh = w.get("coherency")
+            try:
+                a = np.asarray(coh, dtype=float)
+                if a.shape != (3, 3, 2):
+                    raise ValueError
+            except (TypeError, ValueError):
+                raise MalformedResponse(f"response {rid!r}: {where}.coherency must be 3x3 "
+                                        f"[re, im] pairs") from None
+            C.append(a[..., 0] + 1j * a[..., 1])
+            st = w.get("stokes")
+            stokes.append(st if isinstance(st, list) and len(st) == 4 else _NAN4)
+            ev = w.get("e1")
+            e1.append(ev if isinstance(ev, list) and len(ev) == 3 else _NAN3)
+    return case, kind, mode, k, ray, n, power, C, stokes, e1
+
+
 class Batch:
     """Requests and their parsed responses.
 
@@ -86,11 +169,11 @@ class Batch:
         self.tir = np.zeros(m, bool)
         self.error: list[str | None] = [None] * m
         self.finite = np.ones(m, bool)
-        case, kind, mode, k, ray, n, power, C, stokes, e1 = ([] for _ in range(10))
-        nan4, nan3 = [np.nan] * 4, [np.nan] * 3
+        known_finite = getattr(responses, "finite", None)  # protocol.Responses checked them as they came
+        answered: list[tuple[int, list]] = []
+        no_waves = None  # the first response with neither waves nor an error
         for i, resp in enumerate(responses):
-            rid = self.ids[i]
-            if not is_finite_tree(resp):
+            if not (known_finite[i] if known_finite is not None else is_finite_tree(resp)):
                 self.finite[i] = False
             if "error" in resp:
                 err = resp["error"]
@@ -99,38 +182,16 @@ class Batch:
                 continue
             waves = resp.get("waves")
             if not isinstance(waves, list):
-                raise MalformedResponse(f"response {rid!r} has no 'waves' list (nor an 'error')")
+                no_waves = i
+                break
             self.tir[i] = bool(resp.get("total_internal_reflection", False))
-            for j, w in enumerate(waves):
-                where = f"waves[{j}]"
-                if not isinstance(w, dict):
-                    raise MalformedResponse(f"response {rid!r}: {where} is not an object")
-                if w.get("kind") not in KIND_CODES:
-                    raise MalformedResponse(f"response {rid!r}: {where}.kind must be 'reflected' or "
-                                            f"'transmitted', got {w.get('kind')!r}")
-                case.append(i)
-                kind.append(KIND_CODES[w["kind"]])
-                mode.append(str(w.get("mode")))
-                k.append(_vec(w.get("wave_normal"), f"{where}.wave_normal", rid))
-                ray.append(_vec(w.get("ray"), f"{where}.ray", rid))
-                try:
-                    n.append(float(w["n"]))
-                    power.append(float(w["power"]))
-                except (KeyError, TypeError, ValueError):
-                    raise MalformedResponse(f"response {rid!r}: {where} needs numbers 'n' and 'power'") from None
-                coh = w.get("coherency")
-                try:
-                    a = np.asarray(coh, dtype=float)
-                    if a.shape != (3, 3, 2):
-                        raise ValueError
-                except (TypeError, ValueError):
-                    raise MalformedResponse(f"response {rid!r}: {where}.coherency must be 3x3 "
-                                            f"[re, im] pairs") from None
-                C.append(a[..., 0] + 1j * a[..., 1])
-                st = w.get("stokes")
-                stokes.append(st if isinstance(st, list) and len(st) == 4 else nan4)
-                ev = w.get("e1")
-                e1.append(ev if isinstance(ev, list) and len(ev) == 3 else nan3)
+            answered.append((i, waves))
+        parsed = _waves_fast(answered)
+        if parsed is None:  # something off the common path: wave by wave, naming the first fault
+            parsed = _waves_checked(answered, self.ids)
+        if no_waves is not None:
+            raise MalformedResponse(f"response {self.ids[no_waves]!r} has no 'waves' list (nor an 'error')")
+        case, kind, mode, k, ray, n, power, C, stokes, e1 = parsed
         self.case = np.array(case, dtype=np.int64)
         self.kind = np.array(kind, dtype=np.int8)
         self.mode = np.array(mode, dtype=object)

@@ -24,6 +24,7 @@ import json
 import math
 import os
 import queue
+import re
 import shlex
 import subprocess
 import sys
@@ -80,6 +81,38 @@ def _finite_json(obj):
     return json.dumps(obj, allow_nan=False, separators=(",", ":"))
 
 
+#: the only ways a JSON line can hold a non-finite float: the NaN/Infinity constants, or a number
+#: literal past 1.8e308 (a 3-digit exponent, or 309 digits in a row); a line without these needs no
+#: walk through its parsed tree (:func:`is_finite_tree`)
+_MAYBE_NONFINITE = re.compile(rb"NaN|Infinity|[eE][-+]?[0-9]{3}|[0-9]{309}")
+
+#: pipe size asked for (Linux allows up to /proc/sys/fs/pipe-max-size, 1 MiB by default): the
+#: default 64 KiB holds ~100 requests, too few for a model that answers what it has read as a batch
+PIPE_BYTES = 1 << 20
+
+
+def grow_pipe(fd: int) -> None:
+    """Ask for a :data:`PIPE_BYTES` pipe behind ``fd`` (Linux; elsewhere, or refused: as it is)."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except (ImportError, OSError, ValueError):
+        pass
+
+
+class Responses(list):
+    """A model's responses, in order, with ``finite[i]``: no NaN/Inf anywhere in response ``i``."""
+
+    def __init__(self, items=(), finite=None):
+        super().__init__(items)
+        self.finite = list(finite) if finite is not None else [is_finite_tree(r) for r in self]
+
+    def extend(self, other):
+        super().extend(other)
+        self.finite.extend(other.finite if isinstance(other, Responses) else [is_finite_tree(r) for r in other])
+
+
 @dataclass
 class Timing:
     requests: int = 0
@@ -104,6 +137,8 @@ class ModelProcess:
         except (FileNotFoundError, PermissionError, OSError) as exc:
             self._stderr.close()
             raise ModelFailure("start", f"cannot start {shlex.join(self.argv)!r}: {exc}") from None
+        for f in (self.proc.stdin, self.proc.stdout):
+            grow_pipe(f.fileno())
         self._lines: queue.Queue = queue.Queue()
         self._reader = threading.Thread(target=self._read_loop, daemon=True)
         self._reader.start()
@@ -177,7 +212,7 @@ class ModelProcess:
                     notices += 1
                     on_wait(notices * WAIT_NOTICE_S)
 
-    def solve(self, requests: list[dict], *, deadline: float | None = None, on_wait=None) -> list[dict]:
+    def solve(self, requests: list[dict], *, deadline: float | None = None, on_wait=None) -> Responses:
         """Send ``requests`` (dicts with an ``id``) and return the responses, in order.
 
         ``deadline`` (a ``time.monotonic()`` value) cuts any wait short; ``on_wait(seconds)`` is
@@ -191,8 +226,10 @@ class ModelProcess:
         self._write_error = None
         self._writer = threading.Thread(target=self._write_all, args=(lines,), daemon=True)
         self._writer.start()
-        responses = []
+        responses = Responses()
+        finite = responses.finite
         loads = json.loads
+        maybe_nonfinite = _MAYBE_NONFINITE.search
         for i, req in enumerate(requests):
             wait = self.timeout + (self.startup_timeout if self._answered == 0 else 0.0)
             line = self._next_line(wait, deadline, on_wait, req["id"], i, len(requests))
@@ -215,6 +252,7 @@ class ModelProcess:
                                                f"got id {resp.get('id')!r}", i)
             self.valid_answers += 1
             responses.append(resp)
+            finite.append(maybe_nonfinite(line) is None or is_finite_tree(resp))
         self._writer.join(timeout=self.timeout)
         return responses
 
@@ -319,10 +357,10 @@ class ModelSession:
         if why is not None:
             raise why
 
-    def solve(self, requests: list[dict]) -> list[dict]:
+    def solve(self, requests: list[dict]) -> Responses:
         """Answer ``requests`` (in batches of ``batch_size``); on failure restart next time, within bounds."""
         self._refuse()
-        out: list[dict] = []
+        out = Responses()
         t0 = time.perf_counter()
         try:
             for i in range(0, len(requests), self.batch_size):

@@ -41,10 +41,10 @@ def _vec(obj, field: str, unit: bool = True) -> np.ndarray:
             isinstance(x, (int, float)) and not isinstance(x, bool) for x in obj):
         raise RequestError("invalid_request", f"'{field}' must be an array of three numbers")
     v = np.array(obj, dtype=float)
-    if not np.all(np.isfinite(v)):
+    if not all(map(math.isfinite, v.tolist())):
         raise RequestError("invalid_request", f"'{field}' has a non-finite component")
     if unit:
-        n = np.linalg.norm(v)
+        n = math.sqrt(v.dot(v))  # np.linalg.norm's own sum, without its overhead
         if n == 0:
             raise RequestError("invalid_request", f"'{field}' is the zero vector")
         if abs(n - 1) > 1e-6:
@@ -137,14 +137,11 @@ def _mode_label(med: dict, sheet: int) -> str:
     return "fast" if sheet > 0 else "slow"
 
 
-def _c(z: complex) -> list:
-    return [float(z.real), float(z.imag)]
-
-
 def _coherency_json(Cm: np.ndarray) -> list:
     tr = np.trace(Cm).real
     Cm = Cm / tr if tr > 0 else Cm
-    return [[_c(Cm[i, j]) for j in range(3)] for i in range(3)]
+    re, im = Cm.real.tolist(), Cm.imag.tolist()
+    return [[[re[i][j], im[i][j]] for j in range(3)] for i in range(3)]
 
 
 @dataclass
@@ -295,6 +292,18 @@ class _Vec:
         self.re, self.im = re, im
 
 
+class _Lists(dict):
+    """Arrays as Python lists (floats and bools, lane by lane), each converted when first read."""
+
+    def __init__(self, arrays: dict):
+        super().__init__()
+        self.arrays = arrays
+
+    def __missing__(self, key):
+        v = self[key] = self.arrays[key].tolist()
+        return v
+
+
 class _SolvedLanes:
     """A solve's results as NumPy arrays (one evaluation of every lane), and each lane's response."""
 
@@ -350,12 +359,16 @@ class _SolvedLanes:
         for key, x in todo.items():
             v = np.asarray(x) if not isinstance(x, (bool, int, float)) else np.array([x])
             self.a[key] = np.broadcast_to(v, (m,)) if v.shape != (m,) else v
+        self.lists = _Lists(self.a)
 
     def f(self, i, *key) -> float:
-        return float(self.a[key][i])
+        return self.lists[key][i]
 
     def c(self, i, *key) -> complex:
-        return complex(self.f(i, *key, ".re"), self.f(i, *key, ".im"))
+        return complex(self.lists[key + (".re",)][i], self.lists[key + (".im",)][i])
+
+    def v3(self, i, *key) -> list:
+        return [self.lists[key + (c,)][i] for c in range(3)]
 
     def _shim(self, i, side, slot):
         """One lane of a wave slot, with the fields :func:`degenerate_rebasis` reads."""
@@ -370,8 +383,8 @@ class _SolvedLanes:
         return SimpleNamespace(side=w.side, E=vec("E", 3), H=vec("H", 3), k=vec("k", 3), amplitudes=amp)
 
     def answer(self, p: Parsed, i: int) -> dict:
-        lm, a = self.lm, self.a
-        if not bool(a[("valid",)][i]):
+        lm, a = self.lm, self.lists
+        if not a[("valid",)][i]:
             raise RequestError("invalid_request",
                                "the incident wave's energy (ray) flows away from the interface: "
                                "'incident.wave_normal' with this mode is not an incident wave")
@@ -379,14 +392,14 @@ class _SolvedLanes:
         waves_out = []
         for side, med in (("reflected", p.mi), ("transmitted", p.mt)):
             if med["kind"] == "isotropic":
-                if not bool(a[(side, "fast", "prop")][i]):
+                if not a[(side, "fast", "prop")][i]:
                     continue
                 pw = self.f(i, side, "p")
                 stk = [self.f(i, side, "stokes", j) for j in range(4)]
                 if S_in is None:
                     stk = [x * scale for x in stk]
                     pw *= scale
-                e1o = [self.f(i, "sdir", c) for c in range(3)]
+                e1o = self.v3(i, "sdir")
                 e2o = [self.f(i, side, "slow", "E", c, ".re") for c in range(3)]  # the p direction
                 cols = 2 if S_in is not None else 1
                 Tn = np.array([[self.c(i, side, "T", r, k) for k in range(cols)] for r in range(2)])
@@ -400,15 +413,15 @@ class _SolvedLanes:
                 coh = basis.T @ Jout @ basis
                 waves_out.append({
                     "kind": side, "mode": "iso",
-                    "wave_normal": [self.f(i, side, "fast", "k_hat", c) for c in range(3)],
-                    "ray": [self.f(i, side, "fast", "ray", c) for c in range(3)],
+                    "wave_normal": self.v3(i, side, "fast", "k_hat"),
+                    "ray": self.v3(i, side, "fast", "ray"),
                     "n": self.f(i, side, "fast", "n"), "power": pw, "stokes": stk, "e1": e1o,
                     "coherency": _coherency_json(coh),
                 })
                 continue
             entries = []
             for slot in ("fast", "slow"):
-                if not bool(a[(side, slot, "prop")][i]):
+                if not a[(side, slot, "prop")][i]:
                     continue
                 pw = self.f(i, side, slot, "power") * (scale if S_in is None else 1.0)
                 E = np.array([self.c(i, side, slot, "E", c) for c in range(3)])
@@ -416,27 +429,27 @@ class _SolvedLanes:
                 sheet = int(a[(side, slot, "sheet")][i]) if not isinstance(w.sheet, int) else w.sheet
                 entries.append({
                     "kind": side, "mode": _mode_label(med, sheet),
-                    "wave_normal": [self.f(i, side, slot, "k_hat", c) for c in range(3)],
-                    "ray": [self.f(i, side, slot, "ray", c) for c in range(3)],
+                    "wave_normal": self.v3(i, side, slot, "k_hat"),
+                    "ray": self.v3(i, side, slot, "ray"),
                     "n": self.f(i, side, slot, "n"), "power": pw,
                     "coherency": _coherency_json(np.outer(E, E.conj())),
                 })
             # degenerate: the two q agree and the model cannot tell the two eigen-polarizations apart
             # (a pair that is merely close, e.g. 3e-6 rad from an optic axis, keeps its own eigenwaves:
             # any mix of them would miss the wave equation by the splitting, ~1e-12 there)
-            resolved = all(bool(a[(side, slot, "resolved")][i]) if (side, slot, "resolved") in a
+            resolved = all(a[(side, slot, "resolved")][i] if (side, slot, "resolved") in self.a
                            else self.sol.wave(side, slot).resolved for slot in ("fast", "slow"))
             if (len(entries) == 2 and not resolved
                     and abs(self.f(i, side, "fast", "q") - self.f(i, side, "slow", "q"))
                     <= 1e-12 * max(1.0, self.f(i, side, "fast", "n"))):
-                sol1 = SimpleNamespace(normal=[a[("normal", c)][i:i + 1] for c in range(3)],
-                                       incident_flux=a[("flux_in",)][i:i + 1])
+                sol1 = SimpleNamespace(normal=[self.a[("normal", c)][i:i + 1] for c in range(3)],
+                                       incident_flux=self.a[("flux_in",)][i:i + 1])
                 entries = lm.degenerate_rebasis(sol1, self._shim(i, side, "fast"), self._shim(i, side, "slow"),
                                                 S_in, entries, scale)
             waves_out.extend(entries)
         return {
             "id": p.rid,
-            "total_internal_reflection": bool(a[("tir",)][i]),
+            "total_internal_reflection": a[("tir",)][i],
             "waves": waves_out,
         }
 
@@ -510,7 +523,7 @@ def answer_lines(lines: list[str]) -> list[dict]:
 
 #: most request lines answered as one batch (lines read ahead of the answers)
 MAX_BATCH = 20000
-_READ_BYTES = 1 << 20
+_READ_BYTES = 1 << 20  # one read: the pipe's size (protocol.PIPE_BYTES)
 
 
 def _batches(stdin, max_batch: int):
@@ -531,7 +544,9 @@ def _batches(stdin, max_batch: int):
         if lines:
             yield lines
         return
-    _grow_pipe(fd)
+    from .protocol import grow_pipe
+
+    grow_pipe(fd)
     tail, eof = b"", False
     while not eof or tail:
         chunks, count = [tail], tail.count(b"\n")
@@ -563,16 +578,6 @@ def _batches(stdin, max_batch: int):
             yield lines[i:i + max_batch]
         if eof:
             return
-
-
-def _grow_pipe(fd: int) -> None:
-    """Ask for a 1 MiB pipe (Linux; the default 64 KiB holds only ~100 requests)."""
-    try:
-        import fcntl
-
-        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), _READ_BYTES)
-    except (ImportError, OSError):
-        pass
 
 
 def serve(stdin=None, stdout=None, *, batch: bool = True, max_batch: int = MAX_BATCH) -> int:
