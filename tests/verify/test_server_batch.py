@@ -41,7 +41,7 @@ BAD_LINES = [
 ]
 
 
-def _mixed_lines(energy_cases=500, every=2, bad_every=29):
+def _mixed_lines(energy_cases=1200, every=2, bad_every=29):
     """Requests of every case set (every ``every``-th), energy cases, and BAD_LINES between them."""
     lines = []
     for n_set in range(len(CASE_SETS)):
@@ -64,7 +64,7 @@ def mixed():
 
 def test_batched_answers_are_the_lone_answers_bit_for_bit(mixed):
     lines, alone = mixed
-    assert len(lines) > 1500
+    assert len(lines) > 2000
     batched = [json.dumps(r) for r in server.answer_lines(lines)]
     assert len(batched) == len(alone)
     differ = [i for i, (a, b) in enumerate(zip(alone, batched)) if a != b]
