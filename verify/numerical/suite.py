@@ -8,6 +8,7 @@ answer of every set is also checked against the laws of :mod:`.laws`.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from typing import Callable
 
@@ -38,6 +39,34 @@ def case_set_requests(n_set: int, cfg: Config):
     for chunk in range(cs.chunks(cfg) if cs.chunks else 1):
         rng = np.random.default_rng([cfg.seed, n_set, chunk])
         yield cs.build(rng, cfg, chunk) if cs.chunks else cs.build(rng, cfg)
+
+
+def _built_ahead(chunks):
+    """The items of ``chunks`` in order, the next one built in a thread while this one is answered
+    (the model's process computes while this one builds: a random set's chunks are independent)."""
+    it = iter(chunks)
+    box: dict = {}
+
+    def build():
+        try:
+            box["item"] = next(it)
+        except StopIteration:
+            box["done"] = True
+        except BaseException as exc:  # raised where the item is taken, as it would have been
+            box["error"] = exc
+
+    worker = threading.Thread(target=build, daemon=True)
+    worker.start()
+    while True:
+        worker.join()
+        if "done" in box:
+            return
+        if "error" in box:
+            raise box["error"]
+        item = box.pop("item")
+        worker = threading.Thread(target=build, daemon=True)
+        worker.start()
+        yield item
 
 
 def catalogue() -> list[tuple[CaseSet | None, Check]]:
@@ -92,7 +121,7 @@ def run_suite(session, cfg: Config | None = None, *, select: Callable[[str], boo
         failed = ""
         t0 = time.perf_counter()
         n_req = 0
-        for reqs, data in case_set_requests(n_set, cfg):
+        for reqs, data in _built_ahead(case_set_requests(n_set, cfg)):
             n_req += len(reqs)
             try:
                 resp = session.solve(reqs)
