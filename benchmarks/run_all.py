@@ -28,6 +28,8 @@ QUICK = {
     "render_paper_scene": ["--resolution", "32x29", "--ref-spp", "1024", "--pass-spp", "64",
                            "--max-spp", "512", "--target", "0.1"],
     "effects": ["--resolution", "24x22", "--spp", "4", "--repeats", "2"],
+    "verify_throughput": ["--mix", "300", "--batched", "2000", "--warm", "300", "--client-cases", "500",
+                          "--verify-cases", "0"],
 }
 
 

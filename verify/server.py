@@ -522,13 +522,17 @@ def answer_lines(lines: list[str]) -> list[dict]:
 
 
 #: most request lines answered as one batch (lines read ahead of the answers)
-MAX_BATCH = 20000
+MAX_BATCH = 8192
 _READ_BYTES = 1 << 20  # one read: the pipe's size (protocol.PIPE_BYTES)
+#: how long to wait for more lines after a large read, before answering what has come
+_STREAM_WAIT_S = 0.02
 
 
 def _batches(stdin, max_batch: int):
-    """Lists of non-blank request lines: every complete line that can be read without waiting, up
-    to ``max_batch``; it waits only while no complete line is there. Lines end at LF, CR or CRLF."""
+    """Lists of non-blank request lines: every complete line that has come, up to ``max_batch``.
+    It waits while no complete line is there, and up to :data:`_STREAM_WAIT_S` for more after a
+    large read (a client streaming its requests), never for a client that waits for its answers.
+    Lines end at LF, CR or CRLF."""
     try:
         fd = stdin.fileno()
     except (AttributeError, OSError, ValueError):
@@ -549,14 +553,17 @@ def _batches(stdin, max_batch: int):
     grow_pipe(fd)
     tail, eof = b"", False
     while not eof or tail:
-        chunks, count = [tail], tail.count(b"\n")
-        while not eof and (count == 0 or (count < max_batch and select.select([fd], [], [], 0)[0])):
+        chunks, count, wait = [tail], tail.count(b"\n"), 0.0
+        while not eof and (count == 0 or (count < max_batch and select.select([fd], [], [], wait)[0])):
             chunk = os.read(fd, _READ_BYTES)
             if not chunk:
                 eof = True
             else:
                 chunks.append(chunk)
                 count += chunk.count(b"\n")
+                # a read of 64 KiB or more: a writer is streaming (the pipe holds 1 MiB), more is on
+                # its way; a trickle of lines is answered at once
+                wait = _STREAM_WAIT_S if len(chunk) >= 1 << 16 else 0.0
         data = b"".join(chunks)
         cut = len(data) if eof else data.rfind(b"\n") + 1
         data, tail = data[:cut], data[cut:]
