@@ -19,6 +19,7 @@ import math
 import os
 import select
 import sys
+import time
 from dataclasses import dataclass
 from types import SimpleNamespace
 
@@ -137,11 +138,12 @@ def _mode_label(med: dict, sheet: int) -> str:
     return "fast" if sheet > 0 else "slow"
 
 
-def _coherency_json(Cm: np.ndarray) -> list:
-    tr = np.trace(Cm).real
-    Cm = Cm / tr if tr > 0 else Cm
-    re, im = Cm.real.tolist(), Cm.imag.tolist()
-    return [[[re[i][j], im[i][j]] for j in range(3)] for i in range(3)]
+def _incident_coherency(p) -> np.ndarray:
+    """The incident wave's coherency on its basis: its Stokes vector's 2x2, or its power."""
+    if p.st is None:
+        return np.array([[p.scale]], dtype=complex)
+    S0, S1, S2, S3 = p.st
+    return 0.5 * np.array([[S0 + S1, S2 - 1j * S3], [S2 + 1j * S3, S0 - S1]])
 
 
 @dataclass
@@ -273,7 +275,7 @@ def _solve_parsed(ps: list[Parsed], vectorized: bool) -> list:
     else:
         sol = lm.solve(P, A, B, normal, s, mode=mode)
         S_in = None
-    lanes = _SolvedLanes(lm, sol, S_in, (iso_i, iso_t), len(ps))
+    lanes = _SolvedLanes(lm, sol, S_in, (iso_i, iso_t), ps)
     out = []
     for i, p in enumerate(ps):
         try:
@@ -307,10 +309,12 @@ class _Lists(dict):
 class _SolvedLanes:
     """A solve's results as NumPy arrays (one evaluation of every lane), and each lane's response."""
 
-    def __init__(self, lm, sol, S_in, iso, m):
+    def __init__(self, lm, sol, S_in, iso, ps):
         import drjit as dr
 
-        self.lm, self.sol, self.S_in, self.m = lm, sol, S_in, m
+        m = len(ps)
+        self.lm, self.sol, self.S_in, self.m, self.ps = lm, sol, S_in, m, ps
+        self._coh: dict = {}
         todo = {}
 
         def put(key, x):
@@ -361,11 +365,43 @@ class _SolvedLanes:
             self.a[key] = np.broadcast_to(v, (m,)) if v.shape != (m,) else v
         self.lists = _Lists(self.a)
 
+    def _complex(self, *key) -> np.ndarray:
+        z = np.empty(self.m, complex)
+        z.real, z.imag = self.a[key + (".re",)], self.a[key + (".im",)]
+        return z
+
+    def coherency(self, i, side, slot) -> list:
+        """Lane ``i``'s coherency of a wave (``slot`` "iso": the isotropic wave of ``side``, from its
+        Jones matrix and the incident coherency), normalised to unit trace where the trace is
+        positive, as ``[re, im]`` pairs; computed for every lane at the first call (NumPy's
+        stacked products do each lane's arithmetic as its own 2-D product would)."""
+        key = (side, slot)
+        if key not in self._coh:
+            if slot == "iso":
+                cols = len(self.sol.wave(side, "fast").amplitudes)
+                T = np.empty((self.m, 2, cols), complex)
+                for r in range(2):
+                    for k in range(cols):
+                        T[:, r, k] = self._complex(side, "T", r, k)
+                Jin = np.array([_incident_coherency(p) for p in self.ps])
+                B = np.empty((self.m, 2, 3))
+                for c in range(3):
+                    B[:, 0, c] = self.a[("sdir", c)]
+                    B[:, 1, c] = self.a[(side, "slow", "E", c, ".re")]
+                C = np.transpose(B, (0, 2, 1)) @ (T @ Jin @ np.conj(T).transpose(0, 2, 1)) @ B
+            else:
+                E = np.stack([self._complex(side, slot, "E", c) for c in range(3)], axis=1)
+                C = E[:, :, None] * np.conj(E)[:, None, :]
+            tr = np.trace(C, axis1=1, axis2=2).real
+            with np.errstate(all="ignore"):
+                C = np.where((tr > 0)[:, None, None], C / tr[:, None, None], C)
+            self._coh[key] = (C.real.tolist(), C.imag.tolist())
+        re, im = self._coh[key]
+        re, im = re[i], im[i]
+        return [[[re[a][b], im[a][b]] for b in range(3)] for a in range(3)]
+
     def f(self, i, *key) -> float:
         return self.lists[key][i]
-
-    def c(self, i, *key) -> complex:
-        return complex(self.lists[key + (".re",)][i], self.lists[key + (".im",)][i])
 
     def v3(self, i, *key) -> list:
         return [self.lists[key + (c,)][i] for c in range(3)]
@@ -400,23 +436,12 @@ class _SolvedLanes:
                     stk = [x * scale for x in stk]
                     pw *= scale
                 e1o = self.v3(i, "sdir")
-                e2o = [self.f(i, side, "slow", "E", c, ".re") for c in range(3)]  # the p direction
-                cols = 2 if S_in is not None else 1
-                Tn = np.array([[self.c(i, side, "T", r, k) for k in range(cols)] for r in range(2)])
-                if S_in is None:
-                    Jin = np.array([[scale]], dtype=complex)
-                else:
-                    S0, S1, S2, S3 = S_in
-                    Jin = 0.5 * np.array([[S0 + S1, S2 - 1j * S3], [S2 + 1j * S3, S0 - S1]])
-                Jout = Tn @ Jin @ Tn.conj().T
-                basis = np.array([e1o, e2o])
-                coh = basis.T @ Jout @ basis
                 waves_out.append({
                     "kind": side, "mode": "iso",
                     "wave_normal": self.v3(i, side, "fast", "k_hat"),
                     "ray": self.v3(i, side, "fast", "ray"),
                     "n": self.f(i, side, "fast", "n"), "power": pw, "stokes": stk, "e1": e1o,
-                    "coherency": _coherency_json(coh),
+                    "coherency": self.coherency(i, side, "iso"),
                 })
                 continue
             entries = []
@@ -424,7 +449,6 @@ class _SolvedLanes:
                 if not a[(side, slot, "prop")][i]:
                     continue
                 pw = self.f(i, side, slot, "power") * (scale if S_in is None else 1.0)
-                E = np.array([self.c(i, side, slot, "E", c) for c in range(3)])
                 w = self.sol.wave(side, slot)
                 sheet = int(a[(side, slot, "sheet")][i]) if not isinstance(w.sheet, int) else w.sheet
                 entries.append({
@@ -432,7 +456,7 @@ class _SolvedLanes:
                     "wave_normal": self.v3(i, side, slot, "k_hat"),
                     "ray": self.v3(i, side, slot, "ray"),
                     "n": self.f(i, side, slot, "n"), "power": pw,
-                    "coherency": _coherency_json(np.outer(E, E.conj())),
+                    "coherency": self.coherency(i, side, slot),
                 })
             # degenerate: the two q agree and the model cannot tell the two eigen-polarizations apart
             # (a pair that is merely close, e.g. 3e-6 rad from an optic axis, keeps its own eigenwaves:
@@ -523,6 +547,12 @@ def answer_lines(lines: list[str]) -> list[dict]:
 
 #: most request lines answered as one batch (lines read ahead of the answers)
 MAX_BATCH = 8192
+#: a batch's lines are answered in parts of about this many seconds each (the part's size follows
+#: the time per line measured so far, at least _MIN_PART lines: each part traces the solve once per
+#: media shape, ~15 in the suite's mix, tens of ms each), so that a loaded machine keeps each
+#: answer's wait below a client's timeout (crystalbox verify: 10 s by default)
+BATCH_SECONDS = 3.0
+_MIN_PART = 2048
 _READ_BYTES = 1 << 20  # one read: the pipe's size (protocol.PIPE_BYTES)
 #: how long to wait for more lines after a large read, before answering what has come
 _STREAM_WAIT_S = 0.02
@@ -591,7 +621,8 @@ def serve(stdin=None, stdout=None, *, batch: bool = True, max_batch: int = MAX_B
     """Answer request lines from ``stdin`` on ``stdout`` until the input ends.
 
     ``batch``: answer every complete line read so far as one vectorized batch (up to ``max_batch``
-    lines); else each line on its own, flushed, before the next is read. The answers are the same."""
+    lines, in parts of about :data:`BATCH_SECONDS`); else each line on its own, flushed, before the
+    next is read. The answers are the same."""
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
     if not batch:
@@ -601,20 +632,34 @@ def serve(stdin=None, stdout=None, *, batch: bool = True, max_batch: int = MAX_B
             stdout.write(json.dumps(handle_line(line)) + "\n")
             stdout.flush()
         return 0
-    for lines in _batches(stdin, max(1, int(max_batch))):
-        texts = [x for x in lines if isinstance(x, str)]
-        answers = iter(answer_lines(texts))
-        out = []
-        for x in lines:
-            if isinstance(x, str):
-                out.append(json.dumps(next(answers)))
-            else:
-                out.append(json.dumps({"id": None, "error": {"code": "invalid_request",
-                                                             "message": f"not valid UTF-8: {x.reason} "
-                                                                        f"(byte {x.start + 1})"}}))
-        stdout.write("\n".join(out) + "\n")
-        stdout.flush()
+    max_batch = max(1, int(max_batch))
+    size = min(max_batch, _MIN_PART)
+    for lines in _batches(stdin, max_batch):
+        i = 0
+        while i < len(lines):
+            part = lines[i:i + size]
+            t0 = time.perf_counter()
+            stdout.write(_answer_block(part))
+            stdout.flush()
+            if len(part) >= _MIN_PART // 4:  # long enough for its time per line to tell
+                per_line = (time.perf_counter() - t0) / len(part)
+                size = int(min(max_batch, max(_MIN_PART, BATCH_SECONDS / per_line)))
+            i += len(part)
     return 0
+
+
+def _answer_block(lines: list) -> str:
+    """The answer lines to ``lines`` (request lines, or the UnicodeDecodeError of a line)."""
+    answers = iter(answer_lines([x for x in lines if isinstance(x, str)]))
+    out = []
+    for x in lines:
+        if isinstance(x, str):
+            out.append(json.dumps(next(answers)))
+        else:
+            out.append(json.dumps({"id": None, "error": {"code": "invalid_request",
+                                                         "message": f"not valid UTF-8: {x.reason} "
+                                                                    f"(byte {x.start + 1})"}}))
+    return "\n".join(out) + "\n"
 
 
 def register_interface(subparsers) -> None:
