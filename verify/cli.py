@@ -22,7 +22,7 @@ from pathlib import Path
 from ..errors import UserError
 
 
-#: default bounds of a whole run (s): the default suite takes about 2 minutes on a loaded 2-core
+#: default bounds of a whole run (s): the default suite takes about 30 s on a loaded 2-core
 #: machine, so these only stop a run that has gone wrong
 MAX_SECONDS = 1800.0
 MAX_SECONDS_FULL = 6 * 3600.0
@@ -30,7 +30,7 @@ MAX_SECONDS_FULL = 6 * 3600.0
 
 EPILOG = """\
 examples:
-  crystalbox verify                                    # the bundled model, about 2 min
+  crystalbox verify                                    # the bundled model, about 30 s
   crystalbox verify --model './my_model --stdio' --json results.json
   crystalbox verify --visual --quick -o visual-report  # the visual tests, about 2 min
 
