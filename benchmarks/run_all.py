@@ -29,6 +29,8 @@ QUICK = {
                            "--max-spp", "512", "--target", "0.1"],
     "effects": ["--resolution", "24x22", "--spp", "4", "--repeats", "2"],
     "dask_distributed": ["--resolution", "32x29", "--spp", "8", "--tasks", "50", "--no-study"],
+    "verify_throughput": ["--mix", "300", "--batched", "2000", "--warm", "300", "--client-cases", "500",
+                          "--verify-cases", "0"],
 }
 
 

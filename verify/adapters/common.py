@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..server import PROTOCOL_VERSION, RequestError, _coherency_json, _num, _vec, parse_geometry
+from ..server import PROTOCOL_VERSION, RequestError, coherency_json, _num, _vec, parse_geometry
 
 
 class Unsupported(RequestError):
@@ -113,7 +113,7 @@ def iso_wave(kind, k, n, power, J_sp, s) -> dict:
     C = basis.T @ Jn @ basis
     return {"kind": kind, "mode": "iso", "wave_normal": [float(x) for x in k], "ray": [float(x) for x in k],
             "n": float(n), "power": float(power), "stokes": [power * x for x in stokes_of(Jn)],
-            "e1": [float(x) for x in s], "coherency": _coherency_json(C)}
+            "e1": [float(x) for x in s], "coherency": coherency_json(C)}
 
 
 # ---------------------------------------------------------------------------- serving

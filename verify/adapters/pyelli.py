@@ -44,7 +44,7 @@ import sys
 import numpy as np
 
 from .common import Request, Unsupported, change_basis, iso_wave, jones_coherency, s_direction, serve
-from ..server import _coherency_json
+from ..server import coherency_json
 
 #: the flux form f(u, v) = v^H G u on (E_x, E_y, H_x, H_y): f(u, u) = Re(E_x H_y* - E_y H_x*)
 G_FLUX = 0.5 * np.array([[0, 0, 0, 1], [0, 0, -1, 0], [0, -1, 0, 0], [1, 0, 0, 0]], dtype=complex)
@@ -166,7 +166,7 @@ def solve(r: Request) -> dict:
         Ew = F.T @ E
         entries.append({"kind": "transmitted", "wave_normal": [float(x) for x in F.T @ (K / n)],
                         "ray": [float(x) for x in F.T @ (S / np.linalg.norm(S))], "n": n, "power": power,
-                        "coherency": _coherency_json(np.outer(Ew, Ew.conj())), "_E": Ew})
+                        "coherency": coherency_json(np.outer(Ew, Ew.conj())), "_E": Ew})
     _label(entries, r)
     waves.extend(entries)
     return {"total_internal_reflection": not entries, "waves": waves}
