@@ -65,9 +65,13 @@ import numpy as np
 from ..errors import UserError
 from . import sensors
 from . import spectral as sp
+from .sampling import SAMPLERS, stratified_points
 from .world import RenderScene, build_mitsuba
 
 DELTA = (1.0, 1.0, -1.0, 1.0)
+
+#: the most paths alive in one bounce of a pass when splitting (memory bound, as a pass's 2^20)
+LIVE_BUDGET = 1 << 20
 
 
 @dataclass
@@ -79,9 +83,35 @@ class TraceSettings:
     dispersion: bool | None = None  # None: from the scene
     absorption: bool = True       # False: absorbing media traced as lossless (approximation)
     variant: str = "llvm_ad_spectral_polarized"
+    # variance reduction (docs/renderer.md, "Variance reduction")
+    all_wavelengths: bool = False  # fixed set: every wavelength on a path until it disperses
+    spectral_split: int = 1       # children per path at its first dispersive interface
+    split_depth: int = 0          # interface events at which every outgoing wave is followed
+    split_threshold: float = 0.0  # split children of probability below this: Russian roulette
+    sampler: str = "independent"  # pixel position and wavelength: independent | stratified
+
+    def __post_init__(self):
+        if self.sampler not in SAMPLERS:
+            raise UserError(f"expected one of {', '.join(SAMPLERS)}, got {self.sampler!r}",
+                            field="render.sampler")
+        if not (isinstance(self.spectral_split, int) and self.spectral_split >= 1):
+            raise UserError(f"expected a whole number >= 1, got {self.spectral_split!r}",
+                            field="render.spectral_split")
+        if not (isinstance(self.split_depth, int) and self.split_depth >= 0):
+            raise UserError(f"expected a whole number >= 0, got {self.split_depth!r}",
+                            field="render.split_depth")
+        if not (0.0 <= self.split_threshold < 1.0):
+            raise UserError(f"expected a number in [0, 1), got {self.split_threshold!r}",
+                            field="render.split_threshold")
+
+    def variance_reduction(self) -> dict:
+        return {"all_wavelengths": self.all_wavelengths, "spectral_split": self.spectral_split,
+                "split_depth": self.split_depth, "split_threshold": self.split_threshold,
+                "sampler": self.sampler}
 
     def to_dict(self) -> dict:
         return {"max_depth": self.max_depth, "precision": self.precision,
+                **self.variance_reduction(),
                 "absorption": self.absorption,
                 "polarization": self.polarization, "dispersion": self.dispersion,
                 "variant": self.variant,
@@ -195,6 +225,30 @@ class Tracer:
             raise UserError("an absorbing ambient medium is not supported (the walls emit into "
                             "a lossless box)", field="box.medium")
         self.stats = {"lost_paths": 0, "truncated_paths": 0}
+        # variance reduction: the fixed set carried whole until a path disperses (absorbing
+        # media are traced on the 4 lanes, whose throughputs carry the absorption)
+        ss = settings.spectral
+        self.full_set = bool(settings.all_wavelengths and ss.mode == "fixed" and not self._absorption)
+        if self.full_set:
+            lo, step, table = sp.response_table(ss)
+            grid = lo + step * np.arange(table.shape[1])
+            lam = ss.fixed_wavelengths()
+            c = ss.fixed_weights()
+            ybar = sp.cie1931_table(grid)[1]
+            rows = [np.interp(lam, grid, table[ch]) * c for ch in range(3)] + [np.interp(lam, grid, ybar) * c]
+            self._fixed_groups = []
+            for g in range(0, len(lam), sp.LANES):
+                wl_g = [float(x) for x in lam[g:g + sp.LANES]]
+                w_g = [[float(x) for x in r[g:g + sp.LANES]] for r in rows]
+                pad = sp.LANES - len(wl_g)
+                self._fixed_groups.append((wl_g + [wl_g[-1]] * pad, [w + [0.0] * pad for w in w_g]))
+        # where a path picks its wavelength(s): an interface with a dispersive medium (every
+        # crystal interface when dispersion is forced on, none when it is off)
+        forced = settings.dispersion is True
+        self._disp_medium = [bool(self.dispersive and (forced or med.material.dispersive))
+                             for med in self.media]
+        #: live paths at any bounce: a split that would exceed it samples instead
+        self.live_budget = LIVE_BUDGET
 
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
@@ -243,35 +297,45 @@ class Tracer:
         init = (int(seed) * 0x9E3779B1 + int(pass_index) * 0x85EBCA77 + 0x2545F491) & 0xFFFFFFFFFFFF
         rng = mi.PCG32(n, init, idx)
         pix = idx // spp
-        px = mi.Float(pix % W) + rng.next_float32()
-        py = mi.Float(pix // W) + rng.next_float32()
+        stratified = self.settings.sampler == "stratified"
+        if stratified:
+            pts = stratified_points(seed, pass_index, W * H, spp)
+            px = mi.Float(pix % W) + mi.Float(pts[0])
+            py = mi.Float(pix // W) + mi.Float(pts[1])
+        else:
+            px = mi.Float(pix % W) + rng.next_float32()
+            py = mi.Float(pix // W) + rng.next_float32()
         u_lens = mi.Point2f(rng.next_float32(), rng.next_float32())
         o, d, valid, e1 = sensors.generate(mi, cam, px, py, u_lens)
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
-        # wavelengths: the golden-ratio sequence of the pixel's sample index, rotated per lane
-        if sample_offset is None:
-            sample_offset = pass_index * spp
-        # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
-        # would lose the fraction at large sample indices), rotated by a uniform draw from
-        # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
-        # independent across seeds (a PCG32 with the pixel as its sequence, meant as one
-        # rotation per pixel, correlates renders at different seeds)
-        s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
-        weyl = s_index * 0x9E3779B9  # wraps mod 2^32
-        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()
-        u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
+        if stratified:
+            u_wl = mi.Float(pts[2])
+        else:
+            # wavelengths: the golden-ratio sequence of the pixel's sample index, rotated per lane
+            if sample_offset is None:
+                sample_offset = pass_index * spp
+            # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
+            # would lose the fraction at large sample indices), rotated by a uniform draw from
+            # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
+            # independent across seeds (a PCG32 with the pixel as its sequence, meant as one
+            # rotation per pixel, correlates renders at different seeds)
+            s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
+            weyl = s_index * 0x9E3779B9  # wraps mod 2^32
+            u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()
+            u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
         wl, wlw = self.spectral.sample(u_wl)
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
-        # one slot per path: a path adds its light once (when it reaches an emitter), so a
-        # plain scatter into its own slot needs no atomics; pixels are summed at the end
-        # (the spp paths of a pixel are consecutive lanes)
-        film = [dr.zeros(mi.Float, n) for _ in CHANNELS]
+        # per pixel and channel, summed in float64 in lane order (np.bincount): deterministic
+        # however many paths (split children) of one pixel add light in the same bounce
+        film = np.zeros((len(CHANNELS), W * H))
         # camera rays carry a minimal state; the rest is created for the paths that hit a
         # crystal (the Mueller matrix starts as the identity on the camera's basis)
         st = {"o": o, "d": d, "e1": e1, "lane": idx, "rng": rng, "wl": wl, "wlw": wlw}
-        dr.eval(o, d, e1, wl, wlw, rng.state, rng.inc, valid)
+        if self.full_set:
+            st["u_wl"] = u_wl + dr.zeros(mi.Float, n)
+        dr.eval(o, d, e1, wl, wlw, rng.state, rng.inc, valid, st.get("u_wl"))
         t0 = time.perf_counter()
         depth = 0
         active = valid
@@ -291,8 +355,7 @@ class Tracer:
             if "alpha" in st:  # Beer-Lambert along the segment just traced (0 in the ambient)
                 t_seg = dr.select(ok, pi.t, 0.0)
                 st["tp"] = st["tp"] * dr.exp(-st["alpha"] * t_seg)
-            Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
-            self._splat(film, st, Le, em_mask)
+            self._splat(film, st, si, em_mask, spp)
             if "med" in st:
                 self.stats["lost_paths"] += int(dr.count(ok & (crystal == 0) & ~in_air)[0])
             if depth >= self.settings.max_depth:
@@ -325,17 +388,15 @@ class Tracer:
                 if self._absorption:
                     st["alpha"] = dr.zeros(mi.UnpolarizedSpectrum, m)
             st["active"] = dr.full(mi.Bool, True, dr.width(live))
-            self._interfaces(st)
-            for k in ("_p", "_n", "_crystal", "_other"):
+            st = self._interfaces(st, depth)
+            for k in ("_p", "_n", "_crystal", "_other", "_branch"):
                 st.pop(k, None)
             self._eval(st)
             active = st["active"]
             depth += 1
-        film = [dr.block_sum(f, spp) for f in film]
-        dr.eval(film)
         dr.sync_thread()
         self.last_trace_s = time.perf_counter() - t0
-        out = np.stack([np.asarray(f, np.float64).reshape(H, W) for f in film], axis=-1)
+        out = np.ascontiguousarray(film.reshape(len(CHANNELS), H, W).transpose(1, 2, 0))
         colour = sp.to_output_colour(self.settings.spectral, out[..., :3])
         out[..., :3] = colour
         return out
@@ -363,42 +424,112 @@ class Tracer:
         import drjit as dr
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
-                st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wlw"], st["hero"])
+                st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wl"], st["wlw"],
+                st["hero"], st["lane"], st.get("u_wl"))
         if "alpha" in st:
             dr.eval(st["alpha"])
 
-    def _splat(self, film, st, Le, mask):
+    def _splat(self, film, st, si, mask, spp):
+        """Add the light of the lanes ``mask`` (they reached an emitting wall from the ambient
+        medium) to their pixels in ``film`` ((7, W*H) float64)."""
         import drjit as dr
 
         mi = self.mi
+        ids = dr.compress(mask)
+        if dr.width(ids) == 0:
+            return
         lam, wlw = st["wl"], st["wlw"]
         tp = st.get("tp")
+        hero = st.get("hero")
+
+        def emitted(wl):
+            si.wavelengths = wl
+            return mi.unpolarized_spectrum(si.emitter(self.scene, mask).eval(si, mask))
+
         col = [mi.Float(0.0)] * 3
         yb = mi.Float(0.0)
-        for k in range(sp.LANES):
-            f = Le[k] * wlw[k] * (1.0 / sp.LANES)
-            if tp is not None:
-                f = f * tp[k]
-            r = self.spectral.response(lam[k])
-            col = [col[c] + r[c] * f for c in range(3)]
-            yb = yb + self.spectral.ybar(lam[k]) * f
+        if not self.full_set or hero is not None:
+            Le = emitted(lam)
+            for k in range(sp.LANES):
+                f = Le[k] * wlw[k] * (1.0 / sp.LANES)
+                if tp is not None:
+                    f = f * tp[k]
+                r = self.spectral.response(lam[k])
+                col = [col[c] + r[c] * f for c in range(3)]
+                yb = yb + self.spectral.ybar(lam[k]) * f
+        if self.full_set:
+            # every wavelength of the fixed set, deterministically: the trapezoid rule itself
+            fc = [mi.Float(0.0)] * 3
+            fy = mi.Float(0.0)
+            for g, (wl_g, w_g) in enumerate(self._fixed_groups):
+                Le = emitted(mi.UnpolarizedSpectrum(*[float(x) for x in wl_g]))
+                for k in range(sp.LANES):
+                    if w_g[3][k] == 0.0:
+                        continue
+                    fc = [fc[c] + Le[k] * w_g[c][k] for c in range(3)]
+                    fy = fy + Le[k] * w_g[3][k]
+            if hero is None:
+                col, yb = fc, fy
+            else:
+                col = [dr.select(hero, col[c], fc[c]) for c in range(3)]
+                yb = dr.select(hero, yb, fy)
         if "M" in st:
             M = st["M"]
             vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
         else:  # straight from the camera: unpolarized
             vals = col + [yb, None, None, None]
+        m = dr.width(st["lane"])
+        pix = np.asarray(dr.gather(mi.UInt32, st["lane"], ids)) // np.uint32(spp)
         for ch, v in enumerate(vals):
             if v is not None:
-                dr.scatter(film[ch], v, st["lane"], mask)
+                v = dr.gather(mi.Float, v + dr.zeros(mi.Float, m), ids)
+                film[ch] += np.bincount(pix, weights=np.asarray(v, np.float64),
+                                        minlength=film.shape[1])
+
+    def _replicate(self, st, counts):
+        """The state with lane ``i`` repeated ``counts[i]`` times (children of one parent are
+        consecutive), and each lane's child index. Child 0 keeps its parent's random stream;
+        the others get streams seeded from it and their index."""
+        import drjit as dr
+
+        mi = self.mi
+        counts = np.asarray(counts, np.int64)
+        rep = np.repeat(np.arange(counts.size, dtype=np.uint32), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        child = (np.arange(rep.size) - first).astype(np.uint32)
+        out = self._compact(st, mi.UInt32(rep))
+        c = mi.UInt32(child)
+        r = out["rng"]
+        c64 = mi.UInt64(c)
+        fresh = mi.PCG32(dr.width(c), r.state ^ (c64 * 0x9E3779B97F4A7C15),
+                         (r.inc >> 1) + c64 * 0xD1B54A32D192ED03)
+        keep = c == 0
+        r.state = dr.select(keep, r.state, fresh.state)
+        r.inc = dr.select(keep, r.inc, fresh.inc)
+        dr.eval(r.state, r.inc, c)
+        return out, c
 
     # ------------------------------------------------------------------ interfaces
-    def _interfaces(self, st):
+    def _interfaces(self, st, depth: int = 0):
         """Handle every (compacted) lane: each hit a crystal face (grouped by the media
-        pair) or a polarizer sheet."""
+        pair) or a polarizer sheet. Returns the state, which splitting may have enlarged."""
         import drjit as dr
 
         mi = self.mi
         K = self.n_crystals
+        st = self._wavelength_events(st)
+        if depth < self.settings.split_depth:
+            # the ray tree: every lane on a crystal face becomes one child per outgoing wave
+            # (the candidates of its media pair; children past that number end at once)
+            on_c = np.asarray(st["_crystal"] <= K) & np.asarray(st["active"])
+            cands = 4 if self.contact_pairs else 3
+            counts = np.where(on_c, cands, 1)
+            if counts.sum() <= self.live_budget:
+                st, st["_branch"] = self._replicate(st, counts)
+                if not on_c.all():  # lanes not split (polarizer sheets) keep branch 0 free
+                    st["_branch"] = dr.select(dr.gather(mi.Bool, mi.Bool(on_c), mi.UInt32(
+                        np.repeat(np.arange(on_c.size, dtype=np.uint32), counts))),
+                        st["_branch"], mi.UInt32(0xFFFFFFFF))
         n_geo, code = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
         for j in range(len(self.rs.polarizers)):
             ids = dr.compress(code == K + 1 + j)
@@ -417,18 +548,79 @@ class Tracer:
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
         if K > 0:
-            self.stats["lost_paths"] += int(dr.count(mismatch)[0])
+            self.stats["lost_paths"] += int(dr.count(mismatch & st["active"])[0])
         st["active"] = st["active"] & ~mismatch
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
         p = st["_p"]
         pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
         pairs += self.contact_pairs  # crystal -> crystal (empty without contacts)
         for (a, b) in pairs:
-            mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b)
+            mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b) & st["active"]
             ids = dr.compress(mask)
             if dr.width(ids) == 0:
                 continue
             self._event(st, ids, a, b, N, p)
+        return st
+
+    def _wavelength_events(self, st):
+        """Lanes still on all their wavelengths that meet a dispersive interface (with
+        absorbing media: any crystal interface) pick the one they follow from here.
+
+        On the 4 lanes, ``spectral_split`` = S children take lanes 0 .. S-1 (S <= 4), each at
+        weight 4 / S (S = 1: the hero wavelength alone at weight 4). On the whole fixed set
+        (``all_wavelengths``) the S children take the stratified points ``(u + c) / S`` of
+        the path's wavelength coordinate ``u``, each at weight 1 / S: S = K gives every
+        wavelength once. Each child is a uniform pick, so the estimate is unbiased for any S.
+        """
+        import drjit as dr
+
+        mi = self.mi
+        K = self.n_crystals
+        if not any(self._disp_medium) and not (self.full_set and self._absorption):
+            return st
+        code = st["_crystal"]
+        on_crystal = code <= K
+        crystal = dr.select(on_crystal, code, 0)
+        entering = dr.dot(st["d"], st["_n"]) < 0
+        other = st["_other"] if "_other" in st else mi.UInt32(0)
+        table = mi.Bool(np.asarray(self._disp_medium, bool))
+        disp = dr.gather(mi.Bool, table, dr.select(entering, other, crystal)) | \
+            dr.gather(mi.Bool, table, dr.select(entering, crystal, other))
+        need = on_crystal & st["active"] & ~st["hero"] & disp
+        need_np = np.asarray(need)
+        if not need_np.any():
+            return st
+        S = self.settings.spectral_split
+        if not self.full_set:
+            S = min(S, sp.LANES)
+        counts = np.where(need_np, S, 1)
+        if S > 1 and counts.sum() <= self.live_budget:
+            st, child = self._replicate(st, counts)
+            need = dr.gather(mi.Bool, mi.Bool(need_np), mi.UInt32(
+                np.repeat(np.arange(need_np.size, dtype=np.uint32), counts)))
+        else:
+            S = 1
+            child = mi.UInt32(0)
+        wl, wlw = st["wl"], st["wlw"]
+        if self.full_set:
+            Kw = self.settings.spectral.count
+            uc = (st["u_wl"] + mi.Float(child)) * (1.0 / S)
+            k = dr.minimum(mi.UInt32(uc * Kw), Kw - 1)
+            lam = dr.gather(mi.Float, self.spectral._fixed_wl, k)
+            w0 = dr.gather(mi.Float, self.spectral._fixed_w, k) * (sp.LANES / S)
+        else:
+            lam, w0 = wl[0], wlw[0]
+            for c in range(1, S):
+                lam = dr.select(child == c, wl[c], lam)
+                w0 = dr.select(child == c, wlw[c], w0)
+            w0 = w0 * (sp.LANES / S)
+        z = mi.Float(0.0)
+        st["wl"] = mi.UnpolarizedSpectrum(*[dr.select(need, lam, wl[i]) for i in range(sp.LANES)])
+        st["wlw"] = mi.UnpolarizedSpectrum(dr.select(need, w0, wlw[0]),
+                                           *[dr.select(need, z, wlw[i]) for i in range(1, sp.LANES)])
+        st["hero"] = st["hero"] | need
+        dr.eval(st["wl"], st["wlw"], st["hero"])
+        return st
 
     def _mode_absorption(self, m, wave, slot, wl):
         """Absorption coefficient (1/mm, per wavelength lane) of a wave in medium ``m``.
@@ -586,16 +778,35 @@ class Tracer:
         total = powers[0]
         for q in powers[1:]:
             total = total + q
-        u = rng.next_float32() * total
-        chosen = mi.UInt32(len(cands) - 1)
-        acc = mi.Float(0.0)
-        found = mi.Bool(False)
-        for j, q in enumerate(powers):
-            acc = acc + q
-            take = ~found & (u < acc)
-            chosen = dr.select(take, j, chosen)
-            found |= take
+        u = rng.next_float32()
         alive = total > 1e-12
+        if "_branch" in st:
+            # a child of the ray tree follows its own wave at weight 1 (X_j itself); one whose
+            # wave carries less than ``split_threshold`` of the power goes on with
+            # probability p_j / threshold at weight threshold / p_j (Russian roulette)
+            chosen = dr.gather(mi.UInt32, st["_branch"], ids)
+            Pc = mi.Float(0.0)
+            for j, q in enumerate(powers):
+                Pc = dr.select(chosen == j, q, Pc)
+            alive &= (chosen < len(cands)) & (Pc > 0)
+            thr = self.settings.split_threshold
+            if thr > 0:
+                q_rr = dr.minimum(Pc / (thr * dr.select(alive, total, 1.0)), 1.0)
+                alive &= u < q_rr
+                w_branch = dr.select(alive, 1.0 / dr.select(alive, q_rr, 1.0), 0.0)
+            else:
+                w_branch = mi.Float(1.0)
+        else:
+            u = u * total
+            chosen = mi.UInt32(len(cands) - 1)
+            acc = mi.Float(0.0)
+            found = mi.Bool(False)
+            for j, q in enumerate(powers):
+                acc = acc + q
+                take = ~found & (u < acc)
+                chosen = dr.select(take, j, chosen)
+                found |= take
+            w_branch = None
         # weight 1/p_j = total / P_j folded into X_j
         newM = [[mi.Float(0.0) for _ in range(4)] for _ in range(4)]
         new_dir = mi.Vector3f(d)
@@ -608,7 +819,10 @@ class Tracer:
         pol = self.settings.polarization
         for j, (side, slot) in enumerate(cands):
             sel = chosen == j
-            inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
+            if w_branch is None:
+                inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
+            else:
+                inv = w_branch
             MX = _mueller_product(M, X[j], pol)
             for r in range(4):
                 for c in range(4):
@@ -650,15 +864,5 @@ class Tracer:
         dr.scatter(st["active"], alive, ids)
         if new_alpha is not None:
             _scatter(st["alpha"], new_alpha, ids)
-        forced = self.settings.dispersion is True  # dispersion forced on: hero kernel everywhere
-        if self.dispersive and (forced or self.media[a].material.dispersive
-                                or self.media[b].material.dispersive):
-            # a dispersive interface: only the hero wavelength (lane 0) follows this path
-            hero = dr.gather(mi.Bool, st["hero"], ids)
-            wlw = _gather(mi.UnpolarizedSpectrum, st["wlw"], ids)
-            w0 = dr.select(hero, wlw[0], wlw[0] * sp.LANES)
-            z = lambda k: dr.select(hero, wlw[k], 0.0)  # noqa: E731
-            _scatter(st["wlw"], mi.UnpolarizedSpectrum(w0, z(1), z(2), z(3)), ids)
-            dr.scatter(st["hero"], True, ids)
         dr.scatter(st["rng"].state, rng.state, ids)
         dr.scatter(st["rng"].inc, rng.inc, ids)
