@@ -7,8 +7,8 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..paths import check_writable_dir
-from .settings import (effects_record, parse_resolution, positive_float, positive_int,
-                       settings_from_scene)
+from .settings import (effects_record, nonnegative_int, parse_resolution, positive_float,
+                       positive_int, settings_from_scene, unit_fraction)
 
 #: with a target (--target-error, --time-budget) and no --spp, the spp limit is this many times
 #: the scene's spp unless --max-spp says otherwise: far enough for a target to be what stops the
@@ -66,6 +66,29 @@ def register(subparsers) -> None:
     p.add_argument("--precision", choices=("float32", "float64"), default="float32",
                    help="precision of the local model at every interface (the kernels stay "
                         "float32; float64 costs about 2x per interface; default: %(default)s)")
+    from .tracer import TraceSettings as D
+
+    vr = p.add_argument_group(
+        "variance reduction", "each unbiased; default: the scene's [render] fields, else the "
+        "defaults shown (docs/renderer.md, Variance reduction)")
+    vr.add_argument("--all-wavelengths", action=argparse.BooleanOptionalAction, default=None,
+                    dest="all_wavelengths",
+                    help="fixed set: carry every wavelength on a path until it first disperses "
+                         f"(default: {'on' if D.all_wavelengths else 'off'})")
+    vr.add_argument("--spectral-split", type=positive_int, dest="spectral_split", metavar="S",
+                    help="children per path at its first dispersive interface, each on its own "
+                         "wavelength, as many as fit 2^20 live paths (1: one wavelength per path; "
+                         f"default: {D.spectral_split})")
+    vr.add_argument("--split-depth", type=nonnegative_int, dest="split_depth", metavar="K",
+                    help="follow every outgoing wave at the first K interface events (the ray "
+                         f"tree; 0: choose one by its power; default: {D.split_depth})")
+    vr.add_argument("--split-threshold", type=unit_fraction, dest="split_threshold",
+                    metavar="P",
+                    help="a split child whose wave carries less than this fraction of the power "
+                         f"goes on by Russian roulette (default: {D.split_threshold:g})")
+    vr.add_argument("--sampler", choices=("independent", "stratified"),
+                    help="pixel positions and wavelengths: independent (PCG32) or stratified "
+                         f"(Owen-scrambled Sobol' within each pass; default: {D.sampler})")
     p.add_argument("--pass-spp", type=positive_int,
                    help="samples per pixel per pass (memory bound; default: as many as fit "
                         "2^20 paths, e.g. 5 at 480x435)")

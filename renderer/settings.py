@@ -34,6 +34,28 @@ def positive_int(text: str) -> int:
     return n
 
 
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0, for argparse (``type=``): a bad value is an ArgumentTypeError."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {n}")
+    return n
+
+
+def unit_fraction(text: str) -> float:
+    """A number in [0, 1), for argparse (``type=``): a bad value is an ArgumentTypeError."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
+    if not (0.0 <= x < 1.0):
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}")
+    return x
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0, for argparse (``type=``): a bad value is an ArgumentTypeError."""
     try:
@@ -51,7 +73,7 @@ def settings_from_scene(scene, args=None):
     ``args`` holds the overrides under the names of ``crystalbox render``'s options (an
     :class:`argparse.Namespace` or any object with those attributes; a missing one means "the
     scene's"): spectral, observer, depth, force, no_polarization, precision, resolution, spp,
-    seed."""
+    seed, and the variance-reduction settings (:data:`VARIANCE_REDUCTION`)."""
     from . import spectral as sp
     from .tracer import TraceSettings
     from .world import from_scene
@@ -83,7 +105,8 @@ def settings_from_scene(scene, args=None):
                             "cannot be switched off", field="--force")
     settings = TraceSettings(max_depth=depth, spectral=ss, polarization=polarization,
                              dispersion=dispersion, absorption=absorption,
-                             precision=getattr(args, "precision", None) or "float32")
+                             precision=getattr(args, "precision", None) or "float32",
+                             **variance_reduction(scene, args))
     res = getattr(args, "resolution", None)
     if res:
         rs.camera = rs.camera.resized(*res)
@@ -91,6 +114,26 @@ def settings_from_scene(scene, args=None):
     seed = getattr(args, "seed", None)
     seed = r.seed if seed is None else seed
     return rs, settings, spp, seed
+
+
+#: the variance-reduction fields of a scene's [render] table (the TraceSettings field names)
+VARIANCE_REDUCTION = ("all_wavelengths", "spectral_split", "split_depth", "split_threshold",
+                      "sampler")
+
+
+def variance_reduction(scene, args=None) -> dict:
+    """The variance-reduction settings: the scene's ``[render]`` fields, overridden by the
+    options of the same names in ``args`` (None: the scene's); absent from both, the
+    TraceSettings defaults."""
+    doc = (getattr(scene, "document", None) or {}).get("render", {})
+    out = {k: doc[k] for k in VARIANCE_REDUCTION if k in doc}
+    for k in VARIANCE_REDUCTION:
+        v = getattr(args, k, None)
+        if v is not None:
+            out[k] = v
+    if "split_threshold" in out:
+        out["split_threshold"] = float(out["split_threshold"])
+    return out
 
 
 def effect_set(scene, args=None):

@@ -84,11 +84,11 @@ class TraceSettings:
     absorption: bool = True       # False: absorbing media traced as lossless (approximation)
     variant: str = "llvm_ad_spectral_polarized"
     # variance reduction (docs/renderer.md, "Variance reduction")
-    all_wavelengths: bool = False  # fixed set: every wavelength on a path until it disperses
-    spectral_split: int = 1       # children per path at its first dispersive interface
-    split_depth: int = 0          # interface events at which every outgoing wave is followed
-    split_threshold: float = 0.0  # split children of probability below this: Russian roulette
-    sampler: str = "independent"  # pixel position and wavelength: independent | stratified
+    all_wavelengths: bool = True  # fixed set: every wavelength on a path until it disperses
+    spectral_split: int = 21      # children per path at its first dispersive interface
+    split_depth: int = 1          # interface events at which every outgoing wave is followed
+    split_threshold: float = 0.25  # split children of probability below this: Russian roulette
+    sampler: str = "stratified"   # pixel position and wavelength: independent | stratified
 
     def __post_init__(self):
         if self.sampler not in SAMPLERS:
@@ -355,7 +355,7 @@ class Tracer:
             if "alpha" in st:  # Beer-Lambert along the segment just traced (0 in the ambient)
                 t_seg = dr.select(ok, pi.t, 0.0)
                 st["tp"] = st["tp"] * dr.exp(-st["alpha"] * t_seg)
-            self._splat(film, st, si, em_mask, spp)
+            self._splat(film, st, pi, ray, em_mask, spp)
             if "med" in st:
                 self.stats["lost_paths"] += int(dr.count(ok & (crystal == 0) & ~in_air)[0])
             if depth >= self.settings.max_depth:
@@ -429,26 +429,32 @@ class Tracer:
         if "alpha" in st:
             dr.eval(st["alpha"])
 
-    def _splat(self, film, st, si, mask, spp):
+    def _splat(self, film, st, pi, ray, mask, spp):
         """Add the light of the lanes ``mask`` (they reached an emitting wall from the ambient
-        medium) to their pixels in ``film`` ((7, W*H) float64)."""
+        medium) to their pixels in ``film`` ((7, W*H) float64). The work runs on those lanes
+        alone (compacted), and each formula only where a lane needs it."""
         import drjit as dr
 
         mi = self.mi
         ids = dr.compress(mask)
         if dr.width(ids) == 0:
             return
-        lam, wlw = st["wl"], st["wlw"]
-        tp = st.get("tp")
-        hero = st.get("hero")
+        g = lambda T, x: _gather(T, x, ids)  # noqa: E731
+        lam, wlw = g(mi.UnpolarizedSpectrum, st["wl"]), g(mi.UnpolarizedSpectrum, st["wlw"])
+        si = dr.gather(mi.PreliminaryIntersection3f, pi, ids).compute_surface_interaction(
+            mi.Ray3f(g(mi.Point3f, ray.o), g(mi.Vector3f, ray.d), 0.0, lam), mi.RayFlags.All)
+        tp = g(mi.UnpolarizedSpectrum, st["tp"]) if "tp" in st else None
+        hero = dr.gather(mi.Bool, st["hero"], ids) if "hero" in st else None
+        some_hero = hero is not None and bool(dr.any(hero))
+        all_hero = hero is not None and bool(dr.all(hero))
 
         def emitted(wl):
             si.wavelengths = wl
-            return mi.unpolarized_spectrum(si.emitter(self.scene, mask).eval(si, mask))
+            return mi.unpolarized_spectrum(si.emitter(self.scene).eval(si))
 
         col = [mi.Float(0.0)] * 3
         yb = mi.Float(0.0)
-        if not self.full_set or hero is not None:
+        if not self.full_set or some_hero:
             Le = emitted(lam)
             for k in range(sp.LANES):
                 f = Le[k] * wlw[k] * (1.0 / sp.LANES)
@@ -457,34 +463,33 @@ class Tracer:
                 r = self.spectral.response(lam[k])
                 col = [col[c] + r[c] * f for c in range(3)]
                 yb = yb + self.spectral.ybar(lam[k]) * f
-        if self.full_set:
+        if self.full_set and not all_hero:
             # every wavelength of the fixed set, deterministically: the trapezoid rule itself
             fc = [mi.Float(0.0)] * 3
             fy = mi.Float(0.0)
-            for g, (wl_g, w_g) in enumerate(self._fixed_groups):
-                Le = emitted(mi.UnpolarizedSpectrum(*[float(x) for x in wl_g]))
+            for wl_g, w_g in self._fixed_groups:
+                Le = emitted(mi.UnpolarizedSpectrum(*wl_g))
                 for k in range(sp.LANES):
                     if w_g[3][k] == 0.0:
                         continue
                     fc = [fc[c] + Le[k] * w_g[c][k] for c in range(3)]
                     fy = fy + Le[k] * w_g[3][k]
-            if hero is None:
+            if not some_hero:
                 col, yb = fc, fy
             else:
                 col = [dr.select(hero, col[c], fc[c]) for c in range(3)]
                 yb = dr.select(hero, yb, fy)
         if "M" in st:
-            M = st["M"]
-            vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
+            M0 = [dr.gather(mi.Float, st["M"][i][0], ids) for i in range(4)]
+            vals = [col[c] * M0[0] for c in range(3)] + [yb * M0[i] for i in range(4)]
         else:  # straight from the camera: unpolarized
             vals = col + [yb, None, None, None]
-        m = dr.width(st["lane"])
-        pix = np.asarray(dr.gather(mi.UInt32, st["lane"], ids)) // np.uint32(spp)
-        for ch, v in enumerate(vals):
-            if v is not None:
-                v = dr.gather(mi.Float, v + dr.zeros(mi.Float, m), ids)
-                film[ch] += np.bincount(pix, weights=np.asarray(v, np.float64),
-                                        minlength=film.shape[1])
+        pix = dr.gather(mi.UInt32, st["lane"], ids) // spp
+        got = {ch: v for ch, v in enumerate(vals) if v is not None}
+        dr.eval(pix, *got.values())  # one kernel: the emitter lookups are shared
+        pix = np.asarray(pix)
+        for ch, v in got.items():
+            film[ch] += np.bincount(pix, weights=np.asarray(v, np.float64), minlength=film.shape[1])
 
     def _replicate(self, st, counts):
         """The state with lane ``i`` repeated ``counts[i]`` times (children of one parent are
@@ -517,7 +522,6 @@ class Tracer:
 
         mi = self.mi
         K = self.n_crystals
-        st = self._wavelength_events(st)
         if depth < self.settings.split_depth:
             # the ray tree: every lane on a crystal face becomes one child per outgoing wave
             # (the candidates of its media pair; children past that number end at once)
@@ -530,6 +534,8 @@ class Tracer:
                     st["_branch"] = dr.select(dr.gather(mi.Bool, mi.Bool(on_c), mi.UInt32(
                         np.repeat(np.arange(on_c.size, dtype=np.uint32), counts))),
                         st["_branch"], mi.UInt32(0xFFFFFFFF))
+        # then the wavelengths, with the children that fit the rest of the budget
+        st = self._wavelength_events(st)
         n_geo, code = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
         for j in range(len(self.rs.polarizers)):
             ids = dr.compress(code == K + 1 + j)
@@ -593,8 +599,11 @@ class Tracer:
         S = self.settings.spectral_split
         if not self.full_set:
             S = min(S, sp.LANES)
+        # within the live-path budget: as many children as fit (any S is unbiased)
+        n_need = int(need_np.sum())
+        S = max(1, min(S, (self.live_budget - need_np.size + n_need) // n_need))
         counts = np.where(need_np, S, 1)
-        if S > 1 and counts.sum() <= self.live_budget:
+        if S > 1:
             st, child = self._replicate(st, counts)
             need = dr.gather(mi.Bool, mi.Bool(need_np), mi.UInt32(
                 np.repeat(np.arange(need_np.size, dtype=np.uint32), counts)))

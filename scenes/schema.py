@@ -329,6 +329,21 @@ RENDER = _obj({
     "spp": _int("samples per pixel; default 64", 1),
     "seed": _int("random seed; default 0", 0),
     "spectral": SPECTRAL,
+    "all_wavelengths": {"type": "boolean",
+                        "description": "fixed set: every path carries all its wavelengths "
+                                       "until it first disperses; default true"},
+    "spectral_split": _int("children per path at its first dispersive interface, each on "
+                           "its own wavelength (the fixed set's count: each once), as many as fit "
+                           "the live-path budget; default 21",
+                           1),
+    "split_depth": _int("interface events at which every outgoing wave is followed (the "
+                        "ray tree); default 1", 0),
+    "split_threshold": _num("split children whose wave carries less than this fraction of "
+                            "the power go on by Russian roulette; default 0.25", minimum=0,
+                            exclusive_max=1),
+    "sampler": _str("pixel positions and wavelengths: independent (PCG32) or stratified "
+                    "(Owen-scrambled Sobol'); default stratified",
+                    ["independent", "stratified"]),
 }, desc="render settings")
 
 EFFECT_NAMES = ("dispersion", "polarization", "birefringence", "conical_refraction",

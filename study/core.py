@@ -9,6 +9,8 @@ varies, one at a time around the scene's own settings (the *baseline*) and on sm
 * ``depth``: the trace depth (crystal interface events per path, 1 ... 15),
 * ``precision``: the local model's float32 / float64,
 * ``effect``: each effect of the scene switched off (an approximation),
+* ``variance``: the tracer's variance reduction off, each technique alone, all combined
+  (:func:`crystalbox.study.variants.variance_knobs`; unbiased, so only noise and time move),
 
 and measures for every point the wall time of the trace (after a warm-up render that pays
 for the kernel compilation, reported apart) and its error against a *converged
@@ -70,6 +72,7 @@ class Plan:
     grid_spectral: tuple = (3, 11, 21, "continuous")
     grid_depths: tuple = (3, 8, 15)
     effects_off: bool = True
+    variance_reduction: bool = True  # the knob of study.variants.variance_knobs
     precision_lanes: int = 1 << 18
     timing_repeats: int = 3       # best of this many runs (the machine may be shared)
 
@@ -94,7 +97,7 @@ class Plan:
 class Point:
     """One row of the study's table."""
 
-    knob: str                 # spp | spectral | depth | precision | effect | grid | baseline | paper
+    knob: str                 # spp | spectral | depth | precision | effect | variance | grid | baseline | paper
     value: str                # the knob's value, as text
     label: str                # what the plots print next to the point
     spp: int | None = None
@@ -389,6 +392,11 @@ def plan_points(plan: Plan, settings, effect_set):
         for e in effect_set:
             todo.append((Point("effect", f"{e.name} off", f"no {e.name}", effects_off=(e.name,)),
                          ("effect", e)))
+    if plan.variance_reduction:
+        from .variants import variance_knobs
+
+        for lab, over in variance_knobs(settings):
+            todo.append((Point("variance", lab, f"vr {lab}"), ("variance", over)))
     for s in plan.grid_spp:
         for k in plan.grid_spectral:
             lab = "cont." if k == "continuous" else f"{k} wl"
@@ -455,6 +463,8 @@ def run_study(scene, out_dir, *, plan: Plan | None = None, seed: int | None = No
                 points.append(pt)
                 continue
             eff = _effects_meta(effect_set, (e.name,))
+        elif kind == "variance":
+            st = replace(settings, **val)
         elif kind == "grid_spectral":
             spp = val[0]
             st = replace(settings, spectral=spectral_settings(settings.spectral, val[1]))

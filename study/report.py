@@ -15,6 +15,7 @@ from pathlib import Path
 KNOB_STYLE = {  # marker, colour
     "baseline": ("*", "black"), "spp": ("o", "tab:blue"), "spectral": ("s", "tab:orange"),
     "depth": ("^", "tab:green"), "precision": ("D", "tab:purple"), "effect": ("X", "tab:red"),
+    "variance": ("P", "tab:brown"),
     "grid spp x spectral": (".", "tab:olive"), "grid spp x depth": (".", "tab:cyan"),
 }
 ERRORS = (("rel_rmse", "relative RMSE"), ("delta_e_2000", "mean CIEDE2000"),

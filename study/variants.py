@@ -49,3 +49,25 @@ def zero_absorption(material):
     rows = tuple((0.0, 0.0) for _ in material.indices)
     return replace(material, name=material.name + " (absorption table of zeros)",
                    absorption=Absorption((360.0, 830.0), rows))
+
+
+#: the variance-reduction knob of ``crystalbox study``: the tracer's estimator with none of
+#: its variance reduction, each technique alone on top of that, and all of them (the
+#: TraceSettings defaults). Every entry is unbiased, so the table shows what each buys in
+#: noise per second.
+VARIANCE_OFF = {"all_wavelengths": False, "spectral_split": 1, "split_depth": 0,
+                "split_threshold": 0.0, "sampler": "independent"}
+
+
+def variance_knobs(defaults):
+    """(label, TraceSettings overrides) of the knob; ``defaults`` the TraceSettings whose
+    variance-reduction fields are the combination."""
+    combined = defaults.variance_reduction()
+    out = [("none", dict(VARIANCE_OFF))]
+    alone = {"all_wavelengths": True, "spectral_split": combined["spectral_split"],
+             "split_depth": combined["split_depth"], "sampler": "stratified"}
+    for k, v in alone.items():
+        if v != VARIANCE_OFF[k]:
+            out.append((f"{k} {v}" if not isinstance(v, bool) else k, dict(VARIANCE_OFF, **{k: v})))
+    out.append(("combined", dict(combined)))
+    return out
