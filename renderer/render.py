@@ -277,8 +277,8 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
         "target_error": target_error, "time_budget_s": time_budget_s,
         "estimated_relative_rmse": err if math.isfinite(err) else None,
         "timings_s": {"setup": setup_s, "trace_this_run": trace_s, "elapsed_total": elapsed},
-        "resumed": resumed, "paths_lost": counts()["lost_paths"],
-        "paths_truncated_at_max_depth": counts()["truncated_paths"],
+        "resumed": resumed, "paths_lost": counts()["lost_paths"] / tracer.path_unit,
+        "paths_truncated_at_max_depth": counts()["truncated_paths"] / tracer.path_unit,
     }
     if set_aside is not None:
         meta["checkpoint_set_aside"] = str(set_aside)

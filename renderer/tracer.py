@@ -73,6 +73,10 @@ DELTA = (1.0, 1.0, -1.0, 1.0)
 #: the most paths alive in one bounce of a pass when splitting (memory bound, as a pass's 2^20)
 LIVE_BUDGET = 1 << 20
 
+#: a camera path's share in the path counts (lost, truncated): lcm(1..21), so the shares of
+#: its children (1/S of a spectral split up to 21, 1/3 or 1/4 of a ray-tree split) are whole
+PATH_UNIT = 232792560
+
 
 @dataclass
 class TraceSettings:
@@ -224,7 +228,9 @@ class Tracer:
         if 0 in self._absorption:
             raise UserError("an absorbing ambient medium is not supported (the walls emit into "
                             "a lossless box)", field="box.medium")
+        #: in units of PATH_UNIT per camera path (render.py divides)
         self.stats = {"lost_paths": 0, "truncated_paths": 0}
+        self.path_unit = PATH_UNIT
         # variance reduction: the fixed set carried whole until a path disperses (absorbing
         # media are traced on the 4 lanes, whose throughputs carry the absorption)
         ss = settings.spectral
@@ -249,6 +255,7 @@ class Tracer:
                              for med in self.media]
         #: live paths at any bounce: a split that would exceed it samples instead
         self.live_budget = LIVE_BUDGET
+        self._splits = settings.spectral_split > 1 or settings.split_depth > 0
 
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
@@ -357,9 +364,9 @@ class Tracer:
                 st["tp"] = st["tp"] * dr.exp(-st["alpha"] * t_seg)
             self._splat(film, st, pi, ray, em_mask, spp)
             if "med" in st:
-                self.stats["lost_paths"] += int(dr.count(ok & (crystal == 0) & ~in_air)[0])
+                self.stats["lost_paths"] += self._paths_in(st, ok & (crystal == 0) & ~in_air)
             if depth >= self.settings.max_depth:
-                self.stats["truncated_paths"] += int(dr.count(hit)[0])
+                self.stats["truncated_paths"] += self._paths_in(st, hit)
                 break
             live = dr.compress(hit)
             if dr.width(live) == 0:
@@ -425,7 +432,7 @@ class Tracer:
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
                 st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wl"], st["wlw"],
-                st["hero"], st["lane"], st.get("u_wl"))
+                st["hero"], st["lane"], st.get("u_wl"), st.get("share"))
         if "alpha" in st:
             dr.eval(st["alpha"])
 
@@ -491,6 +498,19 @@ class Tracer:
         for ch, v in got.items():
             film[ch] += np.bincount(pix, weights=np.asarray(v, np.float64), minlength=film.shape[1])
 
+    def _paths_in(self, st, mask) -> int:
+        """The camera paths' share in the lanes ``mask``, in units of :data:`PATH_UNIT` per
+        camera path (a split child carries its parent's share over its number of siblings),
+        so the counts stay those of camera paths, and exact integers whatever the order."""
+        import drjit as dr
+
+        if "share" not in st:
+            return int(dr.count(mask)[0]) * PATH_UNIT
+        ids = dr.compress(mask)
+        if dr.width(ids) == 0:
+            return 0
+        return int(np.asarray(dr.gather(self.mi.UInt32, st["share"], ids)).astype(np.int64).sum())
+
     def _replicate(self, st, counts):
         """The state with lane ``i`` repeated ``counts[i]`` times (children of one parent are
         consecutive), and each lane's child index. Child 0 keeps its parent's random stream;
@@ -503,6 +523,10 @@ class Tracer:
         first = np.repeat(np.cumsum(counts) - counts, counts)
         child = (np.arange(rep.size) - first).astype(np.uint32)
         out = self._compact(st, mi.UInt32(rep))
+        # on the host: an integer division in a kernel may trap on its padding lanes
+        share = np.asarray(out["share"]) if "share" in out else np.full(rep.size, PATH_UNIT,
+                                                                          np.uint32)
+        out["share"] = mi.UInt32((share // counts[rep]).astype(np.uint32))
         c = mi.UInt32(child)
         r = out["rng"]
         c64 = mi.UInt64(c)
@@ -554,7 +578,7 @@ class Tracer:
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
         if K > 0:
-            self.stats["lost_paths"] += int(dr.count(mismatch & st["active"])[0])
+            self.stats["lost_paths"] += self._paths_in(st, mismatch & st["active"])
         st["active"] = st["active"] & ~mismatch
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
         p = st["_p"]

@@ -22,7 +22,13 @@ def _blocks_t(D, b=6):
     for i in range(0, H - b + 1, b):
         for j in range(0, W - b + 1, b):
             d = D[i:i + b, j:j + b].ravel()
-            t.append(d.mean() / (d.std(ddof=1) / np.sqrt(d.size)))
+            s = d.std(ddof=1)
+            if s == 0 and d.mean() == 0:
+                # the same light exactly (no crystal seen there: the whole fixed set carries
+                # no wavelength noise on a uniform emitter)
+                t.append(0.0)
+                continue
+            t.append(d.mean() / (s / np.sqrt(d.size)))
     return np.asarray(t)
 
 
