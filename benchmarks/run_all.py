@@ -25,8 +25,8 @@ QUICK = {
     "local_model": ["--lanes-log2", "14", "--repeats", "2", "--pyelli-cases", "5",
                     "--pyelli-batch-log2", "10"],
     "render_vs_mitsuba": ["--resolution", "96x87", "--spp", "8", "--repeats", "2"],
-    "render_paper_scene": ["--resolution", "32x29", "--ref-spp", "1024", "--pass-spp", "64",
-                           "--max-spp", "512", "--target", "0.1"],
+    "render_paper_scene": ["--resolution", "32x29", "--spp", "8", "--pass-spp", "4",
+                           "--target", "0.1", "--old-max-s", "5"],
     "effects": ["--resolution", "24x22", "--spp", "4", "--repeats", "2"],
 }
 

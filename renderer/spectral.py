@@ -4,7 +4,8 @@ A path carries ``LANES = 4`` wavelength lanes (Mitsuba's ``UnpolarizedSpectrum``
 Where nothing in the scene disperses, all four lanes share one path; where a
 medium disperses, only lane 0 (the *hero* wavelength) is traced and the other
 lanes are switched off (a specular chain has zero probability at any other
-wavelength), and lane 0 is weighted by ``LANES``.
+wavelength), and lane 0 is weighted by ``LANES``. (With the tracer's ``all_wavelengths``
+a path on the fixed set carries all of it until it disperses: crystalbox.renderer.tracer.)
 
 Two ways to pick wavelengths:
 

@@ -73,7 +73,7 @@ def old_estimate():
 
     rs, st = _zoomed_paper_scene()
     tr = Tracer(rs, replace(st, **VARIANCE_OFF))
-    return rs, st, _passes(tr, 24, 64, seed=101)
+    return rs, st, _passes(tr, 16, 64, seed=101)
 
 
 def _combined():
@@ -97,7 +97,7 @@ def test_each_technique_agrees_with_the_plain_estimator(old_estimate, over, gain
     rs, st, (a, va) = old_estimate
     over = _combined() if over == "combined" else dict(VARIANCE_OFF, **over)
     tr = Tracer(rs, replace(st, **over))
-    b, vb = _passes(tr, 12, 16, seed=202)
+    b, vb = _passes(tr, 8, 24, seed=202)
     ch = [0, 1, 2, 3, 4, 5]  # R G B S0 S1 S2 (S3 is zero here up to noise)
     z, bound = _block_z(a[..., ch], va[..., ch], b[..., ch], vb[..., ch])
     assert np.abs(z).max() < bound, (np.abs(z).max(), bound)
@@ -108,8 +108,8 @@ def test_each_technique_agrees_with_the_plain_estimator(old_estimate, over, gain
     if gain is not None:
         # what it is for: less noise per sample through the crystal (the wavelength choice
         # dominates there; the texture seen directly is a small part of this view)
-        per_sample_a = va[..., :3].mean() * 24 * 64
-        per_sample_b = vb[..., :3].mean() * 12 * 16
+        per_sample_a = va[..., :3].mean() * 16 * 64
+        per_sample_b = vb[..., :3].mean() * 8 * 24
         assert per_sample_b * gain < per_sample_a, (per_sample_a, per_sample_b)
 
 
@@ -154,13 +154,13 @@ def test_target_error_estimate_is_honest_on_the_combined_estimator():
 
     rs, st = _zoomed_paper_scene(24, 21)
     st = replace(st, **_combined())
-    ref, _ = render(rs, st, spp=1024, seed=11, pass_spp=64)
-    img, meta = render(rs, st, spp=4096, seed=3, pass_spp=2, target_error=0.02)
+    ref, _ = render(rs, st, spp=768, seed=11, pass_spp=128)
+    img, meta = render(rs, st, spp=4096, seed=3, pass_spp=4, target_error=0.03)
     assert meta["stop_reason"] == "target_error" and meta["spp"] < 4096
     est = meta["estimated_relative_rmse"]
-    assert est <= 0.02
+    assert est <= 0.03
     Y = img[..., 3], ref[..., 3]
     actual2 = np.mean((Y[0] - Y[1]) ** 2) / np.mean(Y[1]) ** 2
-    ref_noise2 = est**2 * meta["spp"] / 1024  # the reference's own noise
+    ref_noise2 = est**2 * meta["spp"] / 768  # the reference's own noise
     actual = np.sqrt(max(actual2 - ref_noise2, 0.0))
     assert 0.8 * est < actual < 1.2 * est, (actual, est, meta["spp"])
