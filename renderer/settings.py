@@ -23,45 +23,42 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return w, h
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1, for argparse (``type=``): a bad value is an ArgumentTypeError."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {n}")
-    return n
+def int_at_least(lo: int):
+    """A parser of integers >= ``lo``, for argparse (``type=``): a bad value is an
+    ArgumentTypeError."""
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {lo}, got {text!r}") from None
+        if n < lo:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {lo}, got {n}")
+        return n
+    return parse
 
 
-def nonnegative_int(text: str) -> int:
-    """An integer >= 0, for argparse (``type=``): a bad value is an ArgumentTypeError."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {n}")
-    return n
+positive_int = int_at_least(1)
+nonnegative_int = int_at_least(0)
 
 
 def unit_fraction(text: str) -> float:
     """A number in [0, 1), for argparse (``type=``): a bad value is an ArgumentTypeError."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}") from None
+    x = _number(text, "a number in [0, 1)")
     if not (0.0 <= x < 1.0):
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}")
     return x
 
 
+def _number(text: str, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0, for argparse (``type=``): a bad value is an ArgumentTypeError."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    x = _number(text, "a number > 0")
     if not (x > 0 and x != float("inf")):
         raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return x

@@ -29,20 +29,11 @@ from crystalbox.study.variants import VARIANCE_OFF
 
 def _zoomed_paper_scene(W=32, H=28):
     """calcite_box with a narrow camera on the rhomb (most pixels see through it)."""
+    from renderer_scenes import small_bundled
+
     from crystalbox.camera import Camera
-    from crystalbox.renderer.settings import settings_from_scene
-    from crystalbox.scenes.loader import load_scene
 
-    class A:
-        resolution = None
-        spectral = None
-        observer = "cie1931"
-        depth = None
-        no_polarization = False
-        spp = None
-        seed = None
-
-    rs, st, _, _ = settings_from_scene(load_scene("calcite_box"), A)
+    rs, st, _, _ = small_bundled("calcite_box", W, H)
     rs.camera = Camera.looking_at(W, H, 24.0, position=(0.0, -72.0, 100.0),
                                   target=(0.0, 0.0, 11.0))
     return rs, st
