@@ -78,11 +78,13 @@ class Halves:
         self.sum = [np.zeros((H, W, 7)), np.zeros((H, W, 7))]
         self.passes = [0, 0]
         self.trace_s = 0.0
+        self.cpu_s = 0.0  # CPU seconds of this process (all its threads): less load-dependent
 
     def add(self, h):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         self.sum[h] += self.tr.render_pass(self.passes[h], self.k, seed=1 + h)
         self.trace_s += time.perf_counter() - t
+        self.cpu_s += time.process_time() - c
         self.passes[h] += 1
 
     @property
@@ -115,16 +117,21 @@ def efficiency_table(rs, st, spp, pass_spp, target):
             h.add(1)
         e = h.noise()
         rows.append({"estimator": label, "settings": over, "spp": h.spp, "trace_s": h.trace_s,
-                     "warm_up_s": warm, "noise": e, "efficiency": 1.0 / (e * e * h.trace_s),
+                     "cpu_s": h.cpu_s, "warm_up_s": warm, "noise": e,
+                     "efficiency": 1.0 / (e * e * h.trace_s),
+                     "efficiency_cpu": 1.0 / (e * e * h.cpu_s),
                      "projected_s": h.trace_s * (e / target) ** 2})
-        print(f"  {label:22s} {h.spp:4d} spp  {h.trace_s:7.2f} s  noise {e:.4f}  efficiency "
-              f"{rows[-1]['efficiency']:9.3g}  to {target:.0%}: {rows[-1]['projected_s']:7.1f} s "
-              f"(projected)", flush=True)
-    base = rows[0]["efficiency"]
-    for r in rows:
-        r["efficiency_ratio"] = r["efficiency"] / base
-    print("  efficiency / plain: " + ", ".join(f"{r['estimator']} {r['efficiency_ratio']:.1f}x"
-                                                for r in rows))
+        print(f"  {label:22s} {h.spp:4d} spp  {h.trace_s:7.2f} s (CPU {h.cpu_s:7.2f} s)  noise "
+              f"{e:.4f}  efficiency {rows[-1]['efficiency']:9.3g} (per CPU s "
+              f"{rows[-1]['efficiency_cpu']:9.3g})  to {target:.0%}: "
+              f"{rows[-1]['projected_s']:7.1f} s (projected)", flush=True)
+    for key in ("efficiency", "efficiency_cpu"):
+        base = rows[0][key]
+        for r in rows:
+            r[key + "_ratio"] = r[key] / base
+    print("  efficiency / plain (wall; CPU): " + ", ".join(
+        f"{r['estimator']} {r['efficiency_ratio']:.1f}x; {r['efficiency_cpu_ratio']:.1f}x"
+        for r in rows))
     return rows
 
 
@@ -144,12 +151,14 @@ def time_to_target(rs, st, over, pass_spp, target, max_s=None, label=""):
         if e <= target or (max_s is not None and h.trace_s >= max_s):
             break
     reached = e <= target
-    out = {"estimator": label, "spp": h.spp, "trace_s": h.trace_s, "setup_and_warm_up_s": setup,
+    out = {"estimator": label, "spp": h.spp, "trace_s": h.trace_s, "cpu_s": h.cpu_s,
+           "setup_and_warm_up_s": setup,
            "noise": e, "reached": reached,
            "time_to_target_s": h.trace_s if reached else h.trace_s * (e / target) ** 2}
     word = "reached" if reached else f"stopped at {max_s:g} s, projected"
     print(f"  {label:10s} {target:.0%} {word}: {out['time_to_target_s']:.1f} s of tracing "
-          f"({h.spp} spp, noise {e:.4f}; setup + warm-up {setup:.1f} s more)", flush=True)
+          f"({h.spp} spp, CPU {h.cpu_s:.1f} s, noise {e:.4f}; setup + warm-up {setup:.1f} s "
+          "more)", flush=True)
     return out
 
 
