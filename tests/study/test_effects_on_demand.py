@@ -105,12 +105,19 @@ def test_scalar_powers_match_stokes_in_a_furnace():
     full, mf = _render(rs, st, seed=31, spp=256)
     reduced, mr = _render(rs, replace(st, polarization=False), seed=32, spp=256)
     assert_same_image(full, reduced, "Stokes vs scalar in a furnace")
-    # and both are the closed form: radiance 1 everywhere (luminance of a unit spectrum)
+    # and both are the closed form: radiance 1 everywhere, whose luminance on the fixed set
+    # is the trapezoid rule of ybar over its wavelengths (1.0021 for 21 over 380-780 nm; the
+    # whole-set estimator's noise is small enough to tell it from 1)
+    from crystalbox.renderer.spectral import cie1931_table
+
+    wl = st.spectral.fixed_wavelengths()
+    y_closed = float(np.trapezoid(cie1931_table(wl)[1], wl)) if st.spectral.mode == "fixed" \
+        else 1.0
     for img, meta in ((full, mf), (reduced, mr)):
         lost = (meta["paths_truncated_at_max_depth"] + meta["paths_lost"]) / (32 * 32 * 256)
         y = img[..., 3].mean()
         se = img[..., 3].std(ddof=1) / np.sqrt(32 * 32)
-        assert abs(y - 1.0) < 5 * se + lost, (y, se, lost)
+        assert abs(y - y_closed) < 5 * se + lost, (y, y_closed, se, lost)
 
 
 @pytest.mark.slow

@@ -1,6 +1,6 @@
 """The study's numbers are honest.
 
-* Noise falls as 1/sqrt(spp): the slope of log(relative RMSE) against log(spp), against an
+* Noise of independent samples falls as 1/sqrt(spp): the slope of log(relative RMSE) against log(spp), against an
   independent reference of the same estimator (so no bias), is -0.5 within 0.05 (a Monte
   Carlo estimator's variance is s^2 / spp; the tolerance covers the scatter of seven
   points at 4-256 spp on a ~900-pixel image and the reference's own noise at 1/32 of the
@@ -53,6 +53,9 @@ def test_noise_falls_as_inverse_sqrt_spp(calcite):
     from crystalbox.study.metrics import relative_rmse
 
     rs, st, (ref, _, _) = calcite
+    # independent samples: stratified ones (the default) fall faster within a pass, which is
+    # their purpose; the reference is unbiased either way
+    st = replace(st, sampler="independent")
     spps = np.array([4, 8, 16, 32, 64, 128, 256])
     err = []
     for i, s in enumerate(spps):
