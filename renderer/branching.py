@@ -146,8 +146,8 @@ class Branching:
         return out, c
 
     def _wavelength_events(self, st):
-        """Lanes still on all their wavelengths that meet a dispersive interface (with
-        absorbing media: any crystal interface) pick the one they follow from here.
+        """Lanes still on all their wavelengths that meet a dispersive interface pick the one
+        they follow from here.
 
         On the 4 lanes, ``spectral_split`` = S children take lanes 0 .. S-1 (S <= 4), each at
         weight 4 / S (S = 1: the hero wavelength alone at weight 4). On the whole fixed set
@@ -159,7 +159,7 @@ class Branching:
 
         mi = self.mi
         K = self.n_crystals
-        if not any(self._disp_medium) and not (self.full_set and self._absorption):
+        if not any(self._disp_medium):
             return st
         code = st["_crystal"]
         on_crystal = code <= K
