@@ -59,6 +59,13 @@ REFUSED = (
     ("force", "--force", bool,
      "the thin-plate model has no effect switches: polarization, birefringence and "
      "interference make the figure, dispersion follows from the materials"),
+    ("all_wavelengths", "--all-wavelengths", lambda v: v is not None,
+     _DETERMINISTIC + ": every pixel evaluates the whole wavelength set"),
+    ("spectral_split", "--spectral-split", lambda v: v is not None, _DETERMINISTIC + ", no paths to split"),
+    ("split_depth", "--split-depth", lambda v: v is not None, _DETERMINISTIC + ", no paths to split"),
+    ("split_threshold", "--split-threshold", lambda v: v is not None,
+     _DETERMINISTIC + ", no paths to split"),
+    ("sampler", "--sampler", lambda v: v is not None, _DETERMINISTIC + ", no samples to place"),
     ("dask", "--dask", lambda v: v is not None,
      "the thin-plate model has no passes to spread over workers (one vectorized evaluation)"),
 )

@@ -26,6 +26,7 @@ import numpy as np
 from .. import __version__
 from ..errors import UserError
 from . import output
+from .branching import PATH_UNIT
 from .tracer import CHANNELS, TraceSettings, Tracer
 
 #: lanes (paths) per pass: bounds memory (about 1.5 kB per lane while a bounce runs)
@@ -306,8 +307,8 @@ def render(rs, settings: TraceSettings, *, spp: int, seed: int = 0, out: str | P
         "target_error": target_error, "time_budget_s": time_budget_s,
         "estimated_relative_rmse": err if math.isfinite(err) else None,
         "timings_s": {"setup": source.setup_s, "trace_this_run": trace_s, "elapsed_total": elapsed},
-        "resumed": resumed, "paths_lost": counts()["lost_paths"],
-        "paths_truncated_at_max_depth": counts()["truncated_paths"],
+        "resumed": resumed, "paths_lost": counts()["lost_paths"] / PATH_UNIT,
+        "paths_truncated_at_max_depth": counts()["truncated_paths"] / PATH_UNIT,
     }
     if set_aside is not None:
         meta["checkpoint_set_aside"] = str(set_aside)

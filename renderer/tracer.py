@@ -53,6 +53,15 @@ Backward tracing with a forward local model (derivation in docs/renderer.md):
 * **Dispersion.** Indices come from the Sellmeier formulas at the path's hero
   wavelength (lane 0); where anything disperses, lanes 1-3 are switched off
   and lane 0 is weighted by 4.
+* **Variance reduction** (TraceSettings, docs/renderer.md "Variance reduction"; each
+  unbiased): on the fixed set a path carries every wavelength until it first disperses
+  (the emission summed by the trapezoid weights); there it splits into ``spectral_split``
+  children on stratified wavelengths; at the first ``split_depth`` events every outgoing
+  wave is followed (children at weight ``X_j``, Russian roulette below ``split_threshold``);
+  pixel positions and wavelength coordinates may come from Owen-scrambled Sobol' points
+  (:mod:`crystalbox.renderer.sampling`). Children are new lanes; at most
+  :data:`LIVE_BUDGET` are alive per bounce. Light is summed per pixel in float64 in lane
+  order, so a pass is deterministic however many lanes share a pixel.
 """
 from __future__ import annotations
 
@@ -65,6 +74,8 @@ import numpy as np
 from ..errors import UserError
 from . import sensors
 from . import spectral as sp
+from .branching import LIVE_BUDGET, PATH_UNIT, Branching, _gather, _scatter
+from .sampling import SAMPLERS, stratified_points
 from .world import RenderScene, build_mitsuba
 
 DELTA = (1.0, 1.0, -1.0, 1.0)
@@ -79,9 +90,35 @@ class TraceSettings:
     dispersion: bool | None = None  # None: from the scene
     absorption: bool = True       # False: absorbing media traced as lossless (approximation)
     variant: str = "llvm_ad_spectral_polarized"
+    # variance reduction (docs/renderer.md, "Variance reduction")
+    all_wavelengths: bool = True  # fixed set: every wavelength on a path until it disperses
+    spectral_split: int = 21      # children per path at its first dispersive interface
+    split_depth: int = 1          # interface events at which every outgoing wave is followed
+    split_threshold: float = 0.25  # split children of probability below this: Russian roulette
+    sampler: str = "stratified"   # pixel position and wavelength: independent | stratified
+
+    def __post_init__(self):
+        if self.sampler not in SAMPLERS:
+            raise UserError(f"expected one of {', '.join(SAMPLERS)}, got {self.sampler!r}",
+                            field="render.sampler")
+        if not (isinstance(self.spectral_split, int) and self.spectral_split >= 1):
+            raise UserError(f"expected a whole number >= 1, got {self.spectral_split!r}",
+                            field="render.spectral_split")
+        if not (isinstance(self.split_depth, int) and self.split_depth >= 0):
+            raise UserError(f"expected a whole number >= 0, got {self.split_depth!r}",
+                            field="render.split_depth")
+        if not (0.0 <= self.split_threshold < 1.0):
+            raise UserError(f"expected a number in [0, 1), got {self.split_threshold!r}",
+                            field="render.split_threshold")
+
+    def variance_reduction(self) -> dict:
+        return {"all_wavelengths": self.all_wavelengths, "spectral_split": self.spectral_split,
+                "split_depth": self.split_depth, "split_threshold": self.split_threshold,
+                "sampler": self.sampler}
 
     def to_dict(self) -> dict:
         return {"max_depth": self.max_depth, "precision": self.precision,
+                **self.variance_reduction(),
                 "absorption": self.absorption,
                 "polarization": self.polarization, "dispersion": self.dispersion,
                 "variant": self.variant,
@@ -120,27 +157,7 @@ def _mueller_product(M, X, pol: bool):
     return out
 
 
-def _gather(T, x, ids):
-    """Gather lanes ``ids`` of a flat or nested (vector, spectrum) Dr.Jit array."""
-    import drjit as dr
-
-    if dr.depth_v(x) == 1:
-        return dr.gather(T, x, ids)
-    return T(*[_gather(type(x[i]), x[i], ids) for i in range(len(x))])
-
-
-def _scatter(target, value, ids):
-    """Scatter ``value`` into lanes ``ids`` of ``target`` (flat or nested), in place."""
-    import drjit as dr
-
-    if dr.depth_v(target) == 1:
-        dr.scatter(target, value, ids)
-        return
-    for i in range(len(target)):
-        _scatter(target[i], value[i], ids)
-
-
-class Tracer:
+class Tracer(Branching):
     """Renders a :class:`RenderScene` in passes; :meth:`render_pass` returns per-pixel sums."""
 
     def __init__(self, rs: RenderScene, settings: TraceSettings):
@@ -194,7 +211,34 @@ class Tracer:
         if 0 in self._absorption:
             raise UserError("an absorbing ambient medium is not supported (the walls emit into "
                             "a lossless box)", field="box.medium")
+        #: in units of PATH_UNIT per camera path (render.py divides)
         self.stats = {"lost_paths": 0, "truncated_paths": 0}
+        self.path_unit = PATH_UNIT
+        # variance reduction: the fixed set carried whole until a path disperses (absorbing
+        # media are traced on the 4 lanes, whose throughputs carry the absorption)
+        ss = settings.spectral
+        self.full_set = bool(settings.all_wavelengths and ss.mode == "fixed" and not self._absorption)
+        if self.full_set:
+            lo, step, table = sp.response_table(ss)
+            grid = lo + step * np.arange(table.shape[1])
+            lam = ss.fixed_wavelengths()
+            c = ss.fixed_weights()
+            ybar = sp.cie1931_table(grid)[1]
+            rows = [np.interp(lam, grid, table[ch]) * c for ch in range(3)] + [np.interp(lam, grid, ybar) * c]
+            self._fixed_groups = []
+            for g in range(0, len(lam), sp.LANES):
+                wl_g = [float(x) for x in lam[g:g + sp.LANES]]
+                w_g = [[float(x) for x in r[g:g + sp.LANES]] for r in rows]
+                pad = sp.LANES - len(wl_g)
+                self._fixed_groups.append((wl_g + [wl_g[-1]] * pad, [w + [0.0] * pad for w in w_g]))
+        # where a path picks its wavelength(s): an interface with a dispersive medium (every
+        # crystal interface when dispersion is forced on, none when it is off)
+        forced = settings.dispersion is True
+        self._disp_medium = [bool(self.dispersive and (forced or med.material.dispersive))
+                             for med in self.media]
+        #: live paths at any bounce: a split that would exceed it samples instead
+        self.live_budget = LIVE_BUDGET
+        self._splits = settings.spectral_split > 1 or settings.split_depth > 0
 
     # ------------------------------------------------------------------ media on lanes
     def _medium_arrays(self, m: int, lam):
@@ -243,35 +287,45 @@ class Tracer:
         init = (int(seed) * 0x9E3779B1 + int(pass_index) * 0x85EBCA77 + 0x2545F491) & 0xFFFFFFFFFFFF
         rng = mi.PCG32(n, init, idx)
         pix = idx // spp
-        px = mi.Float(pix % W) + rng.next_float32()
-        py = mi.Float(pix // W) + rng.next_float32()
+        stratified = self.settings.sampler == "stratified"
+        if stratified:
+            pts = stratified_points(seed, pass_index, W * H, spp)
+            px = mi.Float(pix % W) + mi.Float(pts[0])
+            py = mi.Float(pix // W) + mi.Float(pts[1])
+        else:
+            px = mi.Float(pix % W) + rng.next_float32()
+            py = mi.Float(pix // W) + rng.next_float32()
         u_lens = mi.Point2f(rng.next_float32(), rng.next_float32())
         o, d, valid, e1 = sensors.generate(mi, cam, px, py, u_lens)
         # every state array must have one entry per lane (scatters below write into them)
         o, d, e1 = o + dr.zeros(mi.Point3f, n), d + dr.zeros(mi.Vector3f, n), e1 + dr.zeros(mi.Vector3f, n)
         valid = valid & dr.full(mi.Bool, True, n)
-        # wavelengths: the golden-ratio sequence of the pixel's sample index, rotated per lane
-        if sample_offset is None:
-            sample_offset = pass_index * spp
-        # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
-        # would lose the fraction at large sample indices), rotated by a uniform draw from
-        # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
-        # independent across seeds (a PCG32 with the pixel as its sequence, meant as one
-        # rotation per pixel, correlates renders at different seeds)
-        s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
-        weyl = s_index * 0x9E3779B9  # wraps mod 2^32
-        u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()
-        u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
+        if stratified:
+            u_wl = mi.Float(pts[2])
+        else:
+            # wavelengths: the golden-ratio sequence of the pixel's sample index, rotated per lane
+            if sample_offset is None:
+                sample_offset = pass_index * spp
+            # golden-ratio Weyl sequence in exact 32-bit integer arithmetic (a float product
+            # would lose the fraction at large sample indices), rotated by a uniform draw from
+            # the lane's own stream (seeded by seed, pass and lane): every u is uniform and
+            # independent across seeds (a PCG32 with the pixel as its sequence, meant as one
+            # rotation per pixel, correlates renders at different seeds)
+            s_index = mi.UInt32(idx % spp) + mi.UInt32(sample_offset & 0xFFFFFFFF)
+            weyl = s_index * 0x9E3779B9  # wraps mod 2^32
+            u_wl = mi.Float(weyl >> 8) * (1.0 / (1 << 24)) + rng.next_float32()
+            u_wl = dr.select(u_wl >= 1.0, u_wl - 1.0, u_wl)
         wl, wlw = self.spectral.sample(u_wl)
         wlw = wlw + dr.zeros(mi.UnpolarizedSpectrum, n)
-        # one slot per path: a path adds its light once (when it reaches an emitter), so a
-        # plain scatter into its own slot needs no atomics; pixels are summed at the end
-        # (the spp paths of a pixel are consecutive lanes)
-        film = [dr.zeros(mi.Float, n) for _ in CHANNELS]
+        # per pixel and channel, summed in float64 in lane order (np.bincount): deterministic
+        # however many paths (split children) of one pixel add light in the same bounce
+        film = np.zeros((len(CHANNELS), W * H))
         # camera rays carry a minimal state; the rest is created for the paths that hit a
         # crystal (the Mueller matrix starts as the identity on the camera's basis)
         st = {"o": o, "d": d, "e1": e1, "lane": idx, "rng": rng, "wl": wl, "wlw": wlw}
-        dr.eval(o, d, e1, wl, wlw, rng.state, rng.inc, valid)
+        if self.full_set:
+            st["u_wl"] = u_wl + dr.zeros(mi.Float, n)
+        dr.eval(o, d, e1, wl, wlw, rng.state, rng.inc, valid, st.get("u_wl"))
         t0 = time.perf_counter()
         depth = 0
         active = valid
@@ -291,12 +345,11 @@ class Tracer:
             if "alpha" in st:  # Beer-Lambert along the segment just traced (0 in the ambient)
                 t_seg = dr.select(ok, pi.t, 0.0)
                 st["tp"] = st["tp"] * dr.exp(-st["alpha"] * t_seg)
-            Le = mi.unpolarized_spectrum(si.emitter(self.scene, em_mask).eval(si, em_mask))
-            self._splat(film, st, Le, em_mask)
+            self._splat(film, st, pi, ray, em_mask, spp)
             if "med" in st:
-                self.stats["lost_paths"] += int(dr.count(ok & (crystal == 0) & ~in_air)[0])
+                self.stats["lost_paths"] += self._paths_in(st, ok & (crystal == 0) & ~in_air)
             if depth >= self.settings.max_depth:
-                self.stats["truncated_paths"] += int(dr.count(hit)[0])
+                self.stats["truncated_paths"] += self._paths_in(st, hit)
                 break
             live = dr.compress(hit)
             if dr.width(live) == 0:
@@ -325,17 +378,15 @@ class Tracer:
                 if self._absorption:
                     st["alpha"] = dr.zeros(mi.UnpolarizedSpectrum, m)
             st["active"] = dr.full(mi.Bool, True, dr.width(live))
-            self._interfaces(st)
-            for k in ("_p", "_n", "_crystal", "_other"):
+            st = self._interfaces(st, depth)
+            for k in ("_p", "_n", "_crystal", "_other", "_branch"):
                 st.pop(k, None)
             self._eval(st)
             active = st["active"]
             depth += 1
-        film = [dr.block_sum(f, spp) for f in film]
-        dr.eval(film)
         dr.sync_thread()
         self.last_trace_s = time.perf_counter() - t0
-        out = np.stack([np.asarray(f, np.float64).reshape(H, W) for f in film], axis=-1)
+        out = np.ascontiguousarray(film.reshape(len(CHANNELS), H, W).transpose(1, 2, 0))
         colour = sp.to_output_colour(self.settings.spectral, out[..., :3])
         out[..., :3] = colour
         return out
@@ -363,42 +414,33 @@ class Tracer:
         import drjit as dr
 
         dr.eval(st["o"], st["d"], st["e1"], st["wn"], st["M"], st["med"], st["mode"],
-                st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wlw"], st["hero"])
+                st["active"], st["rng"].state, st["rng"].inc, st["tp"], st["wl"], st["wlw"],
+                st["hero"], st["lane"], st.get("u_wl"), st.get("share"))
         if "alpha" in st:
             dr.eval(st["alpha"])
 
-    def _splat(self, film, st, Le, mask):
-        import drjit as dr
-
-        mi = self.mi
-        lam, wlw = st["wl"], st["wlw"]
-        tp = st.get("tp")
-        col = [mi.Float(0.0)] * 3
-        yb = mi.Float(0.0)
-        for k in range(sp.LANES):
-            f = Le[k] * wlw[k] * (1.0 / sp.LANES)
-            if tp is not None:
-                f = f * tp[k]
-            r = self.spectral.response(lam[k])
-            col = [col[c] + r[c] * f for c in range(3)]
-            yb = yb + self.spectral.ybar(lam[k]) * f
-        if "M" in st:
-            M = st["M"]
-            vals = [col[c] * M[0][0] for c in range(3)] + [yb * M[i][0] for i in range(4)]
-        else:  # straight from the camera: unpolarized
-            vals = col + [yb, None, None, None]
-        for ch, v in enumerate(vals):
-            if v is not None:
-                dr.scatter(film[ch], v, st["lane"], mask)
-
     # ------------------------------------------------------------------ interfaces
-    def _interfaces(self, st):
+    def _interfaces(self, st, depth: int = 0):
         """Handle every (compacted) lane: each hit a crystal face (grouped by the media
-        pair) or a polarizer sheet."""
+        pair) or a polarizer sheet. Returns the state, which splitting may have enlarged."""
         import drjit as dr
 
         mi = self.mi
         K = self.n_crystals
+        if depth < self.settings.split_depth:
+            # the ray tree: every lane on a crystal face becomes one child per outgoing wave
+            # (the candidates of its media pair; children past that number end at once)
+            on_c = np.asarray(st["_crystal"] <= K) & np.asarray(st["active"])
+            cands = 4 if self.contact_pairs else 3
+            counts = np.where(on_c, cands, 1)
+            if counts.sum() <= self.live_budget:
+                st, st["_branch"] = self._replicate(st, counts)
+                if not on_c.all():  # lanes not split (polarizer sheets) keep branch 0 free
+                    st["_branch"] = dr.select(dr.gather(mi.Bool, mi.Bool(on_c), mi.UInt32(
+                        np.repeat(np.arange(on_c.size, dtype=np.uint32), counts))),
+                        st["_branch"], mi.UInt32(0xFFFFFFFF))
+        # then the wavelengths, with the children that fit the rest of the budget
+        st = self._wavelength_events(st)
         n_geo, code = st["_n"], st["_crystal"]  # outward normal (counter-clockwise faces)
         for j in range(len(self.rs.polarizers)):
             ids = dr.compress(code == K + 1 + j)
@@ -417,18 +459,19 @@ class Tracer:
         # a lane whose medium bookkeeping disagrees with the geometry (numerical leak)
         # cannot continue in an anisotropic medium without its mode: drop it, and count it
         if K > 0:
-            self.stats["lost_paths"] += int(dr.count(mismatch)[0])
+            self.stats["lost_paths"] += self._paths_in(st, mismatch & st["active"])
         st["active"] = st["active"] & ~mismatch
         N = dr.select(entering, n_geo, -n_geo)  # into the incident medium
         p = st["_p"]
         pairs = [(0, c) for c in range(1, K + 1)] + [(c, 0) for c in range(1, K + 1)]
         pairs += self.contact_pairs  # crystal -> crystal (empty without contacts)
         for (a, b) in pairs:
-            mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b)
+            mask = on_crystal & ~mismatch & (inc_med == a) & (out_med == b) & st["active"]
             ids = dr.compress(mask)
             if dr.width(ids) == 0:
                 continue
             self._event(st, ids, a, b, N, p)
+        return st
 
     def _mode_absorption(self, m, wave, slot, wl):
         """Absorption coefficient (1/mm, per wavelength lane) of a wave in medium ``m``.
@@ -586,16 +629,35 @@ class Tracer:
         total = powers[0]
         for q in powers[1:]:
             total = total + q
-        u = rng.next_float32() * total
-        chosen = mi.UInt32(len(cands) - 1)
-        acc = mi.Float(0.0)
-        found = mi.Bool(False)
-        for j, q in enumerate(powers):
-            acc = acc + q
-            take = ~found & (u < acc)
-            chosen = dr.select(take, j, chosen)
-            found |= take
+        u = rng.next_float32()
         alive = total > 1e-12
+        if "_branch" in st:
+            # a child of the ray tree follows its own wave at weight 1 (X_j itself); one whose
+            # wave carries less than ``split_threshold`` of the power goes on with
+            # probability p_j / threshold at weight threshold / p_j (Russian roulette)
+            chosen = dr.gather(mi.UInt32, st["_branch"], ids)
+            Pc = mi.Float(0.0)
+            for j, q in enumerate(powers):
+                Pc = dr.select(chosen == j, q, Pc)
+            alive &= (chosen < len(cands)) & (Pc > 0)
+            thr = self.settings.split_threshold
+            if thr > 0:
+                q_rr = dr.minimum(Pc / (thr * dr.select(alive, total, 1.0)), 1.0)
+                alive &= u < q_rr
+                w_branch = dr.select(alive, 1.0 / dr.select(alive, q_rr, 1.0), 0.0)
+            else:
+                w_branch = mi.Float(1.0)
+        else:
+            u = u * total
+            chosen = mi.UInt32(len(cands) - 1)
+            acc = mi.Float(0.0)
+            found = mi.Bool(False)
+            for j, q in enumerate(powers):
+                acc = acc + q
+                take = ~found & (u < acc)
+                chosen = dr.select(take, j, chosen)
+                found |= take
+            w_branch = None
         # weight 1/p_j = total / P_j folded into X_j
         newM = [[mi.Float(0.0) for _ in range(4)] for _ in range(4)]
         new_dir = mi.Vector3f(d)
@@ -608,7 +670,10 @@ class Tracer:
         pol = self.settings.polarization
         for j, (side, slot) in enumerate(cands):
             sel = chosen == j
-            inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
+            if w_branch is None:
+                inv = dr.select(powers[j] > 0, total / dr.select(powers[j] > 0, powers[j], 1.0), 0.0)
+            else:
+                inv = w_branch
             MX = _mueller_product(M, X[j], pol)
             for r in range(4):
                 for c in range(4):
@@ -650,15 +715,5 @@ class Tracer:
         dr.scatter(st["active"], alive, ids)
         if new_alpha is not None:
             _scatter(st["alpha"], new_alpha, ids)
-        forced = self.settings.dispersion is True  # dispersion forced on: hero kernel everywhere
-        if self.dispersive and (forced or self.media[a].material.dispersive
-                                or self.media[b].material.dispersive):
-            # a dispersive interface: only the hero wavelength (lane 0) follows this path
-            hero = dr.gather(mi.Bool, st["hero"], ids)
-            wlw = _gather(mi.UnpolarizedSpectrum, st["wlw"], ids)
-            w0 = dr.select(hero, wlw[0], wlw[0] * sp.LANES)
-            z = lambda k: dr.select(hero, wlw[k], 0.0)  # noqa: E731
-            _scatter(st["wlw"], mi.UnpolarizedSpectrum(w0, z(1), z(2), z(3)), ids)
-            dr.scatter(st["hero"], True, ids)
         dr.scatter(st["rng"].state, rng.state, ids)
         dr.scatter(st["rng"].inc, rng.inc, ids)
