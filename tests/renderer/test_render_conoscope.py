@@ -224,7 +224,9 @@ def test_parser_defaults_pass_and_each_refusal_names_its_option():
     extra = {"--spp": ["3"], "--max-spp": ["3"], "--pass-spp": ["3"], "--target-error": ["0.1"],
              "--time-budget": ["5"], "--seed": ["1"], "--no-resume": [], "--depth": ["3"],
              "--spectral": ["continuous"], "--observer": ["camera:Nikon 5100 (NPL)"],
-             "--no-polarization": [], "--force": ["dispersion=off"]}
+             "--no-polarization": [], "--force": ["dispersion=off"], "--all-wavelengths": [],
+             "--spectral-split": ["4"], "--split-depth": ["2"], "--split-threshold": ["0.5"],
+             "--sampler": ["independent"], "--dask": ["local:1"]}
     assert set(extra) == {opt for _, opt, _, _ in REFUSED}
     for opt, vals in extra.items():
         with pytest.raises(UserError, match=opt.replace("-", r"\-")):
