@@ -297,8 +297,47 @@ def _wall_solid_hits(scene: PhotoScene, origin, d, best_t, normal):
     return best_t, normal, hit, cut
 
 
+def subpixel_offsets(height: int, width: int, supersample: int,
+                     jitter: int | tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel sample positions ``(ox, oy)``, each ``(H, W, s²)``, relative to the pixel
+    centre (the pixel spans ±0.5).
+
+    ``jitter`` None: the centres of the ``s x s`` strata, the same in every pixel.  A
+    seed (what ``numpy.random.default_rng`` takes): a multi-jittered pattern (Chiu, Shirley & Wang 1994) drawn afresh in every
+    pixel from ``numpy.random.default_rng(jitter)``: one sample in each ``s x s`` stratum
+    *and* one in each of the ``s²`` columns and rows of width ``1/s²``.  A real sensor
+    integrates the pixel's area exactly; a regular grid instead quantises the share of a
+    pixel an edge covers to steps of ``1/s`` with an error that depends on the edge's
+    phase against the pixel, the same in every pixel along an edge that runs nearly
+    along the pixel rows or columns, so it does not average out along the edge (±0.2 px
+    at ``s = 2``).  Jittered samples make the coverage unbiased and their errors
+    independent from pixel to pixel; the ``1/s²`` columns and rows bound the error on
+    such nearly axis-aligned edges to one sub-column (``1/s²`` of a pixel).  An exact
+    area coverage is not at hand here: the surfaces are found by casting rays through
+    a distorting lens into walls of a thickness, a table and a room, not as polygons
+    in the image."""
+    s = supersample
+    i, j = np.meshgrid(np.arange(s), np.arange(s))      # column (x) and row (y) strata
+    i, j = i.ravel(), j.ravel()
+    if jitter is None:
+        ox = np.broadcast_to((i + 0.5) / s - 0.5, (height, width, s * s))
+        oy = np.broadcast_to((j + 0.5) / s - 0.5, (height, width, s * s))
+        return ox, oy
+    rng = np.random.default_rng(jitter)
+    # in each stratum column i the samples take the s sub-columns i*s + k in a random
+    # order over the rows j (and the same for the rows), so all s² sub-columns are used
+    sub_x = np.argsort(rng.random((height, width, s, s), dtype=np.float32), axis=-1)
+    sub_y = np.argsort(rng.random((height, width, s, s), dtype=np.float32), axis=-1)
+    rx = rng.random((height, width, s * s), dtype=np.float32)
+    ry = rng.random((height, width, s * s), dtype=np.float32)
+    ox = (i + (sub_x[..., i, j] + rx) / s) / s - 0.5
+    oy = (j + (sub_y[..., j, i] + ry) / s) / s - 0.5
+    return ox, oy
+
+
 def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: bool,
-              lamp: np.ndarray, beam_deg: float, world: PhotoSettings | None = None):
+              lamp: np.ndarray, beam_deg: float, world: PhotoSettings | None = None,
+              jitter: int | tuple | None = None):
     """Material id and irradiance for every sub-pixel sample.
 
     Returns ``(material (H, W, s²) int32, irradiance (H, W, s²) float, uv (H, W, s², 2))``;
@@ -307,14 +346,14 @@ def cast_rays(scene: PhotoScene, camera: Camera, supersample: int, *, textured: 
     ambient light; for the lamp's bulb its radiance, in units of the lamp's irradiance
     at the texture centre). ``world``: the settings of the world around the box
     (``surroundings``, ``room_light``, ``room_wall_mm``, ``lamp_radius_mm``,
-    ``lamp_radiance``); None: the box alone, in the dark.
+    ``lamp_radiance``); None: the box alone, in the dark. ``jitter``: where in the pixel
+    the samples lie (:func:`subpixel_offsets`: None the strata's centres, else the seed
+    of a multi-jittered pattern).
     """
     H, W, s = camera.height, camera.width, supersample
-    off = (np.arange(s) + 0.5) / s - 0.5
-    ox, oy = np.meshgrid(off, off)
-    u = np.arange(W)[None, :, None] + ox.ravel()[None, None, :]
-    v = np.arange(H)[:, None, None] + oy.ravel()[None, None, :]
-    u, v = np.broadcast_arrays(u, v)
+    ox, oy = subpixel_offsets(H, W, s, jitter)
+    u = np.arange(W)[None, :, None] + ox
+    v = np.arange(H)[:, None, None] + oy
     origin, d = camera.pixel_rays(u, v)
     X0, Y0, Z0 = scene.box_min
     X, Y, Z = np.asarray(scene.box_mm) + np.asarray(scene.box_min)
@@ -503,6 +542,10 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
     elif not isinstance(scene, PhotoScene):
         scene = photo_scene_from(scene, width=st.width, height=st.height)
     rng = np.random.default_rng(seed)
+    # the sub-pixel pattern: a stream of its own, so that the camera and the noise drawn
+    # from ``rng`` stay those of the seed; one pattern for every shot of the set, as one
+    # sensor's pixels integrate the same area in each
+    jitter = (int(seed), 1)
     nominal = scene.camera or default_camera(st.width, st.height, scene.texture_center_world,
                                              scene.layout.width_mm)
     if st.focal_scale != 1.0:
@@ -548,7 +591,7 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
             out[shot] = None
             continue
         mat, irr, _ = cast_rays(scene, true_cam, st.supersample, textured=(shot == "bare"),
-                                lamp=lamp, beam_deg=st.lamp_beam_deg, world=st)
+                                lamp=lamp, beam_deg=st.lamp_beam_deg, world=st, jitter=jitter)
         signal = (resp[mat] * (irr / e_centre)[..., None]).mean(axis=2)
         mosaic = _optics_and_sensor(signal, st, true_cam, gain_dn, rng, st.noise)
         out[shot] = {"mosaic": mosaic, "signal": signal.astype(np.float32),
@@ -576,7 +619,7 @@ def simulate_shots(scene: PhotoScene | str | Path | None = None, *, seed: int = 
             signal = spectra.integrate(rad, sens)
             if world_shown(st):
                 signal = crystal_shot_with_world(signal, scene, true_cam, st, resp, lamp,
-                                                 e_centre)
+                                                 e_centre, jitter=jitter)
             mosaic = _optics_and_sensor(signal, st, true_cam, gain_dn, rng, st.noise)
             out["crystal"] = {"mosaic": mosaic, "signal": signal.astype(np.float32)}
             crystal_note = "rendered"

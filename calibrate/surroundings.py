@@ -111,14 +111,17 @@ def world_light(scene: PhotoScene, P, irr, mat, wmat, lamp, e_centre, world):
     return mat, np.where(mat == MAT_LAMP, world.lamp_radiance * e_centre, irr)
 
 
-def crystal_shot_with_world(signal, scene, camera, st, resp, lamp, e_centre) -> np.ndarray:
+def crystal_shot_with_world(signal, scene, camera, st, resp, lamp, e_centre, *,
+                            jitter=None) -> np.ndarray:
     """The crystal shot's signal with the world beyond the box, which the crystal tracer
     does not render, put in where the camera sees it (weighted by the share of each pixel's
-    samples that reach it; a crystal rising above the walls would be cut there)."""
+    samples that reach it; a crystal rising above the walls would be cut there).
+    ``jitter``: the sub-pixel pattern of the other shots (``cast_rays``)."""
     from .simulate import MAT_LAMP, MAT_ROOM, MAT_TABLE, cast_rays
 
     mat, irr, _ = cast_rays(scene, camera, st.supersample, textured=True, lamp=lamp,
-                            beam_deg=st.lamp_beam_deg, world=st)
+                            beam_deg=st.lamp_beam_deg, world=st,
+                            jitter=jitter)
     world = np.isin(mat, (MAT_TABLE, MAT_ROOM, MAT_LAMP))
     share = world.mean(axis=2)[..., None]
     seen = (resp[mat] * (irr / e_centre * world)[..., None]).mean(axis=2)

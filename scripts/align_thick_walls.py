@@ -1,9 +1,17 @@
-"""How well align solves a thick-walled box seen from above, per seed: rotation (deg), centre
-(relative to the camera distance) and focal errors against the simulator's true camera, the
-RMS reprojection error, or the refusal. The cameras and scene are the ones of
-tests/align/test_thick_walls.py (3 mm walls, 70 deg elevation, 600 x 400).
+"""How well align solves a simulated box, per seed: rotation (deg), centre (relative to the
+camera distance) and focal errors against the simulator's true camera, the reprojection
+error, or the refusal.
 
-    .venv/bin/python scripts/align_thick_walls.py [--supersample N] [--seeds 0,1,2,3]
+``--case thick`` (the default): a thick-walled box seen from above, the cameras and scene of
+tests/align/test_thick_walls.py (3 mm walls, 70 deg elevation, 600 x 400), through
+``align_photo`` (RMS of all residuals).  ``--case walls``: the ideal box of
+tests/align/test_align_acceptance.py (thin walls, random views of the whole box, 1200 x
+800); ``--case texture``: the simulator's own camera, the texture alone (1200 x 800); both
+through ``detect_and_solve`` (medians of the point and of all residuals, as that test and
+docs/align.md's "Accuracy, measured" quote them).
+
+    .venv/bin/python scripts/align_thick_walls.py [--case thick|walls|texture]
+        [--supersample N] [--seeds 0,1,2,3]
 """
 from __future__ import annotations
 
@@ -19,39 +27,64 @@ sys.path.insert(0, str(ROOT / "tests" / "align"))
 
 def main() -> int:
     import crystalbox  # noqa: F401  (libLLVM before drjit)
-    from align_synth import errors
+    from align_synth import errors, wide_sim_camera
     from test_thick_walls import H, W, _camera_from_above
 
     from crystalbox.align.api import align_photo
+    from crystalbox.align.core import detect_and_solve
     from crystalbox.align.model import AlignModel
+    from crystalbox.align.output import reprojection_stats
+    from crystalbox.calibrate.photo import read_linear
     from crystalbox.calibrate.photo_scene import PhotoScene
     from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     from crystalbox.camera import Camera
     from crystalbox.errors import UserError
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--supersample", type=int, default=2)
+    ap.add_argument("--case", choices=("thick", "walls", "texture"), default="thick")
+    ap.add_argument("--supersample", type=int, default=None,
+                    help="sub-pixel samples per axis (default 2 for thick, 3 otherwise: "
+                         "what the tests use)")
     ap.add_argument("--seeds", default="0,1,2,3")
     ap.add_argument("--thickness-mm", type=float, default=3.0)
     a = ap.parse_args()
-    print("seed  rotation_deg  centre_%  focal_%  rms_px")
+    thick = a.case == "thick"
+    ss = a.supersample or (2 if thick else PhotoSettings().supersample)
+    print(f"case {a.case}, supersample {ss}")
+    print("seed  rotation_deg  centre_%  focal_%  " + ("rms_px" if thick else
+                                                       "median_points_px  median_all_px"))
     for seed in (int(s) for s in a.seeds.split(",")):
-        ps = replace(PhotoScene.default(W, H), wall_thickness_mm=a.thickness_mm)
-        st = PhotoSettings(width=W, height=H, supersample=a.supersample, defocus_px=1.0)
-        shots = simulate_shots(ps, seed=seed, settings=st,
-                               camera=_camera_from_above(ps.box_mm, seed), shots=("bare",))
+        if thick:
+            ps = replace(PhotoScene.default(W, H), wall_thickness_mm=a.thickness_mm)
+            cam = _camera_from_above(ps.box_mm, seed)
+            st = PhotoSettings(width=W, height=H, supersample=ss, defocus_px=1.0)
+        else:
+            ps = PhotoScene.default(1200, 800)
+            cam, defocus = (wide_sim_camera(seed, 1200, 800, ps.box_mm)
+                            if a.case == "walls" else (None, 1.2))
+            st = PhotoSettings(width=1200, height=800, supersample=ss, defocus_px=defocus)
+        shots = simulate_shots(ps, seed=seed, settings=st, camera=cam, shots=("bare",))
         with tempfile.TemporaryDirectory() as d:
             write_shots(shots, Path(d) / "shot")
+            dng = Path(d) / "shot" / "bare.dng"
             try:
-                rec = align_photo(Path(d) / "shot" / "bare.dng", AlignModel.from_photo_scene(ps),
-                                  Path(d) / "pose.json")
+                if thick:
+                    rec = align_photo(dng, AlignModel.from_photo_scene(ps),
+                                      Path(d) / "pose.json")
+                    solved = Camera.from_dict(rec["camera"])
+                    tail = f"{rec['reprojection_px']['all']['rms']:6.3f}"
+                else:
+                    r = detect_and_solve(read_linear(dng, decode="full").rgb,
+                                         AlignModel.from_photo_scene(ps))
+                    solved, rs = r.camera, reprojection_stats(r)
+                    tail = f"{rs['points']['median']:16.3f}  {rs['all']['median']:13.3f}"
             except UserError as exc:
                 print(f"{seed:4d}  refused: {exc.detail[:120]}")
                 continue
         t = shots["camera"]
-        e = errors(Camera.from_dict(rec["camera"]), t.R, t.centre, t.fx, ps.texture_center_world)
+        e = errors(solved, t.R, t.centre, t.fx, ps.texture_center_world)
         print(f"{seed:4d}  {e['rot_deg']:12.4f}  {100 * e['pos_rel']:8.3f}  "
-              f"{100 * e['f_rel']:7.3f}  {rec['reprojection_px']['all']['rms']:6.3f}")
+              f"{100 * e['f_rel']:7.3f}  {tail}", flush=True)
     return 0
 
 
