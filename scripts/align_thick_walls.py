@@ -3,7 +3,8 @@ camera distance) and focal errors against the simulator's true camera, the repro
 error, or the refusal.
 
 ``--case thick`` (the default): a thick-walled box seen from above, the cameras and scene of
-tests/align/test_thick_walls.py (3 mm walls, 70 deg elevation, 600 x 400), through
+tests/align/test_thick_walls.py (3 mm walls, 70 deg elevation, 600 x 400 unless
+``--size``), through
 ``align_photo`` (RMS of all residuals).  ``--case walls``: the ideal box of
 tests/align/test_align_acceptance.py (thin walls, random views of the whole box, 1200 x
 800); ``--case texture``: the simulator's own camera, the texture alone (1200 x 800); both
@@ -11,7 +12,7 @@ through ``detect_and_solve`` (medians of the point and of all residuals, as that
 docs/align.md's "Accuracy, measured" quote them).
 
     .venv/bin/python scripts/align_thick_walls.py [--case thick|walls|texture]
-        [--supersample N] [--seeds 0,1,2,3]
+        [--supersample N] [--seeds 0,1,2,3] [--size WxH]
 """
 from __future__ import annotations
 
@@ -47,22 +48,27 @@ def main() -> int:
                          "what the tests use)")
     ap.add_argument("--seeds", default="0,1,2,3")
     ap.add_argument("--thickness-mm", type=float, default=3.0)
+    ap.add_argument("--size", default=None,
+                    help="WIDTHxHEIGHT of the photo (default 600x400 for thick, 1200x800 "
+                         "otherwise)")
     a = ap.parse_args()
     thick = a.case == "thick"
     ss = a.supersample or (2 if thick else PhotoSettings().supersample)
-    print(f"case {a.case}, supersample {ss}")
+    Wp, Hp = ((int(x) for x in a.size.lower().split("x")) if a.size else
+              ((W, H) if thick else (1200, 800)))
+    print(f"case {a.case}, {Wp}x{Hp}, supersample {ss}")
     print("seed  rotation_deg  centre_%  focal_%  " + ("rms_px" if thick else
                                                        "median_points_px  median_all_px"))
     for seed in (int(s) for s in a.seeds.split(",")):
         if thick:
-            ps = replace(PhotoScene.default(W, H), wall_thickness_mm=a.thickness_mm)
-            cam = _camera_from_above(ps.box_mm, seed)
-            st = PhotoSettings(width=W, height=H, supersample=ss, defocus_px=1.0)
+            ps = replace(PhotoScene.default(Wp, Hp), wall_thickness_mm=a.thickness_mm)
+            cam = _camera_from_above(ps.box_mm, seed, W=Wp, H=Hp)
+            st = PhotoSettings(width=Wp, height=Hp, supersample=ss, defocus_px=1.0)
         else:
-            ps = PhotoScene.default(1200, 800)
-            cam, defocus = (wide_sim_camera(seed, 1200, 800, ps.box_mm)
+            ps = PhotoScene.default(Wp, Hp)
+            cam, defocus = (wide_sim_camera(seed, Wp, Hp, ps.box_mm)
                             if a.case == "walls" else (None, 1.2))
-            st = PhotoSettings(width=1200, height=800, supersample=ss, defocus_px=defocus)
+            st = PhotoSettings(width=Wp, height=Hp, supersample=ss, defocus_px=defocus)
         shots = simulate_shots(ps, seed=seed, settings=st, camera=cam, shots=("bare",))
         with tempfile.TemporaryDirectory() as d:
             write_shots(shots, Path(d) / "shot")

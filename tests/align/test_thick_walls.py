@@ -18,8 +18,10 @@ from crystalbox.errors import UserError
 W, H = 600, 400
 
 
-def _camera_from_above(box_mm, seed, elevation_deg=70.0):
-    """A camera in front of the box, ``elevation_deg`` above the floor, framing it all."""
+def _camera_from_above(box_mm, seed, elevation_deg=70.0, W=W, H=H):
+    """A camera in front of the box, ``elevation_deg`` above the floor, framing it all
+    (the same view at any size: the focal length and the principal point's offsets scale
+    with the width)."""
     rng = np.random.default_rng(seed)
     X, Y, _ = box_mm
     c = np.array([X / 2, Y / 2, 40.0])
@@ -27,15 +29,16 @@ def _camera_from_above(box_mm, seed, elevation_deg=70.0):
     eye = c + 900.0 * np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
     R = look_at(eye, c + rng.normal(0, 5, 3), up=(0, 0, 1))
     f = 1.5 * W
-    K = intrinsic_matrix(f, f, (W - 1) / 2 + rng.normal(0, 4), (H - 1) / 2 + rng.normal(0, 4))
+    K = intrinsic_matrix(f, f, (W - 1) / 2 + rng.normal(0, 4) * W / 600,
+                         (H - 1) / 2 + rng.normal(0, 4) * W / 600)
     return Camera(W, H, K, (-0.06, 0.02, 0, 0, 0), R, -R @ eye)
 
 
-def _shoot(tmp_path, thickness, seed):
+def _shoot(tmp_path, thickness, seed, W=W, H=H):
     from crystalbox.calibrate.photo_scene import PhotoScene
     from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     ps = replace(PhotoScene.default(W, H), wall_thickness_mm=thickness)
-    cam = _camera_from_above(ps.box_mm, seed)
+    cam = _camera_from_above(ps.box_mm, seed, W=W, H=H)
     st = PhotoSettings(width=W, height=H, supersample=2, defocus_px=1.0)
     shots = simulate_shots(ps, seed=seed, settings=st, camera=cam, shots=("bare",))
     write_shots(shots, tmp_path / "shot")
@@ -124,17 +127,40 @@ def test_thick_walls_not_in_the_model_are_refused(tmp_path, seed):
     assert isinstance(ps, PhotoScene)
 
 
-# the goals (0.05 deg, 0.1 %, 0.2 %); seed 1 measures 0.0499 deg, 0.107 %, 0.13 % at this
-# small size (600 x 400, strips 3-4 px wide, 2 x 2 sub-pixel samples) and is held to what
-# it reaches
-@pytest.mark.parametrize("seed,rot,pos,foc", [(0, 0.05, 0.001, 0.002), (1, 0.05, 0.0011, 0.002)])
-def test_thick_walls_in_the_model_meet_the_goals(tmp_path, seed, rot, pos, foc):
+# the goals (0.05 deg, 0.1 %, 0.2 %, RMS 0.3 px) at 1200 x 800, where the strips are 7-8 px
+# wide.  Seed 2 looks square at the back wall: its strip and the texture's border run along
+# the pixel rows (a regular sub-pixel grid put them 0.1 px off there).  Measured, seeds 0-5:
+# rotation 0.011-0.017 deg, centre 0.007-0.068 %, focal 0.002-0.057 %.  At 600 x 400 the
+# sensor's noise alone gives 1-sigma of about the goals (align's own estimate: 0.03-0.05
+# deg, 0.08-0.09 %, 0.07-0.08 %; docs/align.md), so the goals are not held there.
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 2])
+def test_thick_walls_in_the_model_meet_the_goals(tmp_path, seed):
+    ps, truth, dng = _shoot(tmp_path, 3.0, seed, W=1200, H=800)
+    rec = align_photo(dng, AlignModel.from_photo_scene(ps), tmp_path / "pose.json")
+    cam = Camera.from_dict(rec["camera"])
+    e = errors(cam, truth.R, truth.centre, truth.fx, ps.texture_center_world)
+    assert e["rot_deg"] <= 0.05, e
+    assert e["pos_rel"] <= 0.001, e
+    assert e["f_rel"] <= 0.002, e
+    assert rec["reprojection_px"]["all"]["rms"] <= 0.3
+    names = [ed["name"] for ed in rec["edges"]]
+    assert any(n.startswith("wall.y1.outer_top") for n in names), names
+    assert any(n.startswith("wall.x0.outer_top") for n in names), names
+
+
+def test_thick_walls_at_a_small_size_within_their_uncertainty(tmp_path, seed=0):
+    """600 x 400: the strips 3-4 px wide, the errors as large as the goals; what align
+    reports as its 1-sigma must then cover them (measured, seeds 0-5: up to 2x for the
+    rotation, 2.4x the centre's, 3x the focal length's: the 150 samples along a wall, each
+    the mean of 7 profiles a pixel apart, share pixels and count as more than they are)."""
     ps, truth, dng = _shoot(tmp_path, 3.0, seed)
     rec = align_photo(dng, AlignModel.from_photo_scene(ps), tmp_path / "pose.json")
     cam = Camera.from_dict(rec["camera"])
     e = errors(cam, truth.R, truth.centre, truth.fx, ps.texture_center_world)
-    assert e["rot_deg"] <= rot, e
-    assert e["pos_rel"] <= pos, e
-    assert e["f_rel"] <= foc, e
+    u = rec["uncertainty_1sigma"]
+    dist = np.linalg.norm(truth.centre - ps.texture_center_world)
+    assert e["rot_deg"] <= 4 * u["rotation_deg"], (e, u)
+    assert e["pos_rel"] <= 4 * np.linalg.norm(u["centre_mm"]) / dist, (e, u)
+    assert e["f_rel"] <= 4 * u["f"] / truth.fx, (e, u)
     assert rec["reprojection_px"]["all"]["rms"] <= 0.3
-    assert any(ed["name"].startswith("wall.y1.outer_top") for ed in rec["edges"])

@@ -156,11 +156,13 @@ def test_an_object_over_part_of_a_cell_hides_it(tmp_path, full_view):
     bare = shots["bare"]["mosaic"].copy()
     black = shots["settings"].black_level
     # a dark object (a pencil) over a third of cell (3, 9)'s side, and a pale one over cell
-    # (6, 2)'s middle
+    # (6, 2)'s middle: a quarter of its side, a third of the samples the hidden test reads
+    # (the test's robust spread holds while less than half of them are covered; a box of
+    # 0.35 of the side, rounded out to whole pixels, covered 59 % of them)
     ys, xs = _cell_pixels_mosaic(scene, cam, 3, 9, 0.6)
     xs = slice(xs.start, xs.start + (xs.stop - xs.start) // 3)
     bare[ys, xs] = black + 60
-    ys, xs = _cell_pixels_mosaic(scene, cam, 6, 2, 0.35)
+    ys, xs = _cell_pixels_mosaic(scene, cam, 6, 2, 0.25)
     bare[ys, xs] = np.maximum(bare[ys, xs], (0.45 * (shots["settings"].white_level - black)
                                              + black)).astype(bare.dtype)
     res = _calibrate(tmp_path, scene, _with_mosaics(shots, bare=bare), "hidden")
