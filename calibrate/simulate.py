@@ -40,8 +40,9 @@ Python API (for :mod:`crystalbox.calibrate` tests and for :mod:`crystalbox.align
 What is simulated (every parameter is a field of :class:`PhotoSettings`, recorded)
 -----------------------------------------------------------------------------------
 Geometry: a box (floor z = 0, walls present as named) seen by an OpenCV camera; per
-pixel, ``supersample``² sub-pixel rays are undistorted and back-projected, intersected
-with the floor and walls; the floor carries a paper sheet with the printed texture (bare
+pixel, ``supersample``² sub-pixel rays (a multi-jittered pattern drawn from the seed, one
+for all the shots of a set: :func:`subpixel_offsets`) are undistorted and back-projected,
+intersected with the floor and walls; the floor carries a paper sheet with the printed texture (bare
 shot) or a blank sheet of the same paper (white shot); walls and the rest of the floor
 are black (reflectance ``black_reflectance``).
 

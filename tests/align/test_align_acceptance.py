@@ -34,7 +34,7 @@ def _shoot(tmp_path, seed, camera=None, defocus=1.2):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("seed", [0, 2, 3])
 def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
     from crystalbox.calibrate.photo_scene import PhotoScene
     cam, defocus = wide_sim_camera(seed, W, H, PhotoScene.default(W, H).box_mm)
@@ -51,11 +51,36 @@ def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
 
 
 @pytest.mark.slow
+def test_simulated_raw_walls_in_view_noise_limited(tmp_path, seed=1):
+    """Seed 1's view (one side wall and the back wall in the frame) is determined by the
+    sensor's noise to about the goals: align's own 1-sigma is 0.035 deg, 0.06 % of the
+    distance, 0.06 % of the focal length, and the same camera with other noise draws
+    measured 0.047-0.115 deg, 0.026-0.29 %, 0.015-0.29 % (jittered and regular sub-pixel
+    samples alike).  The goals cannot be asked of it; the errors must stay within 4 times
+    what align reports as its uncertainty (measured: 1.1x, 3.0x, 3.0x)."""
+    import numpy as np
+
+    from crystalbox.calibrate.photo_scene import PhotoScene
+    cam, defocus = wide_sim_camera(seed, W, H, PhotoScene.default(W, H).box_mm)
+    ps, truth, photo = _shoot(tmp_path, seed, camera=cam, defocus=defocus)
+    r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
+    e = errors(r.camera, truth.R, truth.centre, truth.fx, ps.texture_center_world)
+    u = r.solution.std
+    dist = np.linalg.norm(truth.centre - ps.texture_center_world)
+    assert not r.coplanar
+    assert e["rot_deg"] <= 4 * u["rotation_deg"], (e, u)
+    assert e["pos_rel"] <= 4 * np.linalg.norm(u["centre_mm"]) / dist, (e, u)
+    assert e["f_rel"] <= 4 * u["f"] / truth.fx, (e, u)
+    st = reprojection_stats(r)
+    assert st["points"]["median"] <= 0.3 and st["all"]["median"] <= 0.3, st
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 3])
 def test_simulated_raw_texture_only(tmp_path, seed):
     """The simulator's own camera frames the texture only: all features on the floor, the
     principal point (true offsets of a few pixels) held at the image centre.  Measured
-    (seeds 0-3): rotation 0.027-0.071 deg, position 0.05-0.17 %, focal length 0.05-0.18 %."""
+    (seeds 0-3): rotation 0.023-0.067 deg, position 0.08-0.15 %, focal length 0.07-0.16 %."""
     ps, truth, photo = _shoot(tmp_path, seed)
     r = detect_and_solve(photo.rgb, AlignModel.from_photo_scene(ps))
     e = errors(r.camera, truth.R, truth.centre, truth.fx, ps.texture_center_world)
