@@ -230,6 +230,7 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
     cam = sol.camera
     edges: list = []
     use_edges: list = []
+    pt_corr = 1.0
     if detect:
         # edges: wide reach first, then closer as the camera improves.  The box edges are
         # searched widely at first: the floor-only start can put them pixels away.
@@ -265,6 +266,10 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
                 px = np.concatenate([np.array([lc[names[k]] for k in keep]).reshape(-1, 2),
                                      man_px])
                 use_edges = [e for e in edges if not e.name.startswith("gridline.")]
+                # a line corner's two line fits reach one cell either side: every grid-line
+                # sample serves two corners along its line (the points' covariance counts
+                # them so, see solve.refine)
+                pt_corr = np.concatenate([np.full(len(keep), 2.0), np.ones(len(man_label))])
                 if len(keep) < 8:  # too few line corners: every edge sample instead
                     use_edges = edges
             if len(Xw) + sum(len(e.pixels) for e in use_edges) < 12:
@@ -273,7 +278,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             # the wide first search may catch a wrong edge: the principal point and k2 stay
             # put until the edges have been found again from a better camera
             free, pri = _free_and_priors(cam, opts, f_exif, "corners" if rnd == 0 else "all")
-            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri,
+                           point_correlation=pt_corr)
             cam = sol.camera
     allX = np.concatenate([Xw] + [np.stack([e.a, e.b]) for e in use_edges]) if use_edges else Xw
     coplanar = S.is_coplanar(allX, 1e-3)
@@ -290,7 +296,8 @@ def detect_and_solve(image: np.ndarray, model: AlignModel, *, f_guess: float | N
             centre = {"cx": (Ww - 1) / 2, "cy": (Hh - 1) / 2}
             for c in held:
                 pri[c] = (centre[c], opts.planar_pp_sigma_frac * Ww)
-            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri)
+            sol = S.refine(cam, Xw, px, use_edges, free=free, priors=pri,
+                           point_correlation=pt_corr)
             cam = sol.camera
     det.edges = use_edges
     det.points = {n: p for n, p in zip(nm, px)}

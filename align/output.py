@@ -24,11 +24,14 @@ convention (centre of the top-left pixel at ``(0, 0)``, ``u`` right, ``v`` down)
     ``reprojected``, ``residual_px``, ``source`` (``detected`` or ``manual``), ``inlier``.
 ``edges``
     every edge feature: ``name``, ``world_mm`` (its two ends), ``samples``,
-    ``inliers``, ``weight``, ``median_abs_px``, ``rms_px``.
+    ``inliers``, ``median_abs_px``, ``rms_px``, ``correlation_factor`` (how many of its
+    samples share one sample's worth of noise: ``tau`` of
+    :func:`crystalbox.align.solve.correlation_factors`).
 ``uncertainty_1sigma``
-    Gauss-Newton 1-sigma of each free parameter (``rx..tz`` rad/mm, ``f``, ``cx``, ``cy``
-    px, ``k1``, ``k2``), ``centre_mm`` (x, y, z), ``rotation_deg``, ``residual_sigma_px``:
-    the noise part only (a bias such as a held principal point is not in it).
+    1-sigma of each free parameter (``rx..tz`` rad/mm, ``f``, ``cx``, ``cy`` px, ``k1``,
+    ``k2``), ``centre_mm`` (x, y, z), ``rotation_deg``, ``residual_sigma_px``: the
+    Gauss-Newton covariance with correlated samples counted once per independent
+    footprint; the noise part only (a bias such as a held principal point is not in it).
 ``photo``, ``scene``, ``points_file``
     paths and SHA-256 of the inputs, the photo's EXIF focal tags and where the starting
     focal length came from; the scene geometry the aligner used (``model``).
@@ -110,12 +113,14 @@ def pose_record(result, *, photo, model: AlignModel, scene_path, scene_sha256, p
             "inlier": bool(sol.point_inliers[k]),
         })
     edges = []
-    for e, r, m in zip(result.detection.edges, sol.edge_residuals, sol.edge_inliers):
+    tau = list(sol.edge_correlation) or [None] * len(sol.edge_residuals)
+    for e, r, m, t in zip(result.detection.edges, sol.edge_residuals, sol.edge_inliers, tau):
         rm = np.abs(r[m])
         edges.append({"name": e.name, "world_mm": [e.a.tolist(), e.b.tolist()],
                       "samples": int(len(r)), "inliers": int(m.sum()),
                       "median_abs_px": float(np.median(rm)) if rm.size else None,
-                      "rms_px": float(np.sqrt(np.mean(rm ** 2))) if rm.size else None})
+                      "rms_px": float(np.sqrt(np.mean(rm ** 2))) if rm.size else None,
+                      "correlation_factor": t})
     return {
         "format": "crystalbox-pose/1",
         "crystalbox_version": version,

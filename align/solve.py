@@ -19,6 +19,9 @@
    Weak Gaussian priors keep unobservable parameters put (the principal point when all
    points are coplanar).  Gross outliers are rejected (residual above
    ``max(4 x 1.4826 MAD, 0.5 px)``) and the problem is solved again.
+3. Uncertainty: the Gauss-Newton covariance, with each edge's samples counted once per
+   independent footprint -- the sandwich covariance with every edge's residual
+   autocorrelation along it (:func:`correlation_factors`, :func:`correlated_covariance`).
 """
 from __future__ import annotations
 
@@ -91,6 +94,8 @@ class Solution:
     nlopt_result: int = 0
     #: 1-sigma uncertainties of the free parameters (and centre_mm, rotation_deg)
     std: dict = field(default_factory=dict)
+    #: per edge, the variance factor of its correlated samples (:func:`correlation_factors`)
+    edge_correlation: list = field(default_factory=list)
 
 
 def is_coplanar(X: np.ndarray, rel_tol: float = 1e-6) -> bool:
@@ -186,13 +191,74 @@ def residuals(cam: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObserv
     return rp, re
 
 
+def correlation_factors(edge_residuals, edge_inliers, edges, *, min_samples: int = 20,
+                        max_lag: int = 30) -> np.ndarray:
+    """Per edge, ``tau = 1 + 2 sum_k rho_k``: the variance of a smooth function of its
+    samples' noise over what independent samples would give (the integrated
+    autocorrelation time of the residuals along the edge; Geyer 1992's initial positive
+    sequence estimator, lags summed in pairs while their sum stays positive, at most
+    ``max_lag``).
+
+    Neighbouring samples share pixels -- a wall's profile is the mean of 7 parallel
+    profiles a pixel apart, samples lie 2-3 px apart, interpolation and demosaicking spread
+    each pixel further -- so ~150 samples along an edge carry the information of far fewer.
+    The camera moves an edge's samples by a smooth function of the position along it, so
+    the long-run (zero-frequency) variance is what matters.  Never below 1; an edge with
+    fewer than ``min_samples`` inliers takes the median of the others (1 if none).
+    """
+    tau = np.full(len(edges), np.nan)
+    for k, (r, m, e) in enumerate(zip(edge_residuals, edge_inliers, edges)):
+        n = int(m.sum())
+        if n < min_samples:
+            continue
+        order = np.argsort(e.params[m], kind="stable") if e.params is not None else slice(None)
+        x = np.asarray(r, float)[m][order]
+        x = x - x.mean()
+        c0 = float(x @ x)
+        if c0 <= 0:
+            tau[k] = 1.0
+            continue
+        L = min(max_lag, n // 4)
+        rho = np.array([1.0] + [float(x[:-j] @ x[j:]) / c0 for j in range(1, L + 1)])
+        total = 0.0
+        for j in range(0, L, 2):
+            pair = rho[j] + rho[j + 1]
+            if pair <= 0:
+                break
+            total += pair
+        tau[k] = max(1.0, 2 * total - 1)
+    good = np.isfinite(tau)
+    tau[~good] = float(np.median(tau[good])) if good.any() else 1.0
+    return tau
+
+
+def correlated_covariance(J: np.ndarray, tau: np.ndarray, sigma: float) -> np.ndarray:
+    """Covariance of the least-squares estimate with Jacobian ``J`` (weighted residual
+    rows) when the noise of row ``i`` is shared with its neighbours, variance factor
+    ``tau[i]`` (:func:`correlation_factors`; 1 for independent rows and the priors).
+
+    The fit's weights ignore the correlation, so the estimate's covariance is the sandwich
+    ``sigma^2 A^-1 (J^T diag(tau) J) A^-1`` with ``A = J^T J``: the normal matrix counts
+    every row once, the noise that a family's rows share counts tau times.
+    """
+    A = J.T @ J
+    B = J.T @ (np.asarray(tau, float)[:, None] * J)
+    Ai = np.linalg.inv(A)
+    return sigma ** 2 * Ai @ B @ Ai
+
+
 def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservation] | None = None,
            *, free: tuple[str, ...] = PARAM_NAMES, priors: dict | None = None,
-           reject: bool = True, outer: int = 4, max_eval: int = 2000) -> Solution:
+           reject: bool = True, outer: int = 4, max_eval: int = 2000,
+           point_correlation: float = 1.0) -> Solution:
     """Joint refinement by reprojection error with nlopt LD_LBFGS (see module docstring).
 
     ``priors`` maps a parameter name to ``(mean, sigma)``; sigma in that parameter's units,
-    weighed against the data's robust noise level.
+    weighed against the data's robust noise level.  ``point_correlation`` (a number or one
+    per point): how many points share each of the measurements a point is made of (2 for
+    grid-line intersections whose line fits reach one cell either side: every sample
+    serves two corners along its line); it inflates the points' part of the covariance,
+    not the fit.
     """
     import nlopt
 
@@ -316,13 +382,19 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
             if not changed and it >= 1:
                 break
     rp, re = residuals(cam, X, px, edges)
-    # 1-sigma uncertainties from the Gauss-Newton covariance sigma^2 (J^T J)^-1 of the free
-    # parameters at the solution (the last round's inliers, weights and priors)
+    # 1-sigma uncertainties of the free parameters at the solution (the last round's
+    # inliers, weights and priors): the Gauss-Newton covariance sigma^2 (J^T J)^-1 made
+    # honest for correlated samples (see correlated_covariance)
     std: dict = {}
+    tau = correlation_factors(re, ed_in, edges)
     try:
         _, Jf = full_res_jac(params(cam))
         Jf = Jf[:, free_idx]
-        cov = sigma ** 2 * np.linalg.inv(Jf.T @ Jf)
+        pt_tau = np.broadcast_to(np.asarray(point_correlation, float), (len(X),))[pt_in]
+        rows = np.concatenate([np.repeat(pt_tau, 2)] + [np.full(int(m.sum()), t)
+                                                          for m, t in zip(ed_in, tau)])
+        rows = np.concatenate([rows, np.ones(len(Jf) - len(rows))])  # the priors
+        cov = correlated_covariance(Jf, rows, sigma)
         for k, i in enumerate(free_idx):
             std[PARAM_NAMES[i]] = float(np.sqrt(max(cov[k, k], 0.0)))
         # the camera centre C = -R^T t, propagated through a numerical Jacobian
@@ -342,4 +414,4 @@ def refine(cam0: Camera, X: np.ndarray, px: np.ndarray, edges: list[EdgeObservat
         std = {}
     return Solution(camera=cam, point_residuals=rp, point_inliers=pt_in, edge_residuals=re,
                     edge_inliers=ed_in, free=tuple(free), iterations=n_iter, nlopt_result=result,
-                    std=std)
+                    std=std, edge_correlation=[float(t) for t in tau])

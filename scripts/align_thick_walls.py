@@ -11,8 +11,16 @@ tests/align/test_align_acceptance.py (thin walls, random views of the whole box,
 through ``detect_and_solve`` (medians of the point and of all residuals, as that test and
 docs/align.md's "Accuracy, measured" quote them).
 
+``--draws K`` takes every seed's camera with K noise draws (the simulator's seed
+``seed + 1000 k``, k = 0..K-1), and the calibration of align's reported 1-sigma is
+printed: per draw the signed errors of the rotation vector (rx, ry, rz), the camera centre
+(x, y, z) and the focal length over their reported 1-sigma, and at the end the fractions of
+those |z| within 1 and 2 sigma (|N(0, 1)|: 68.3 % and 95.4 %) and their median (0.674).
+``--independent`` reports the covariance as if every sample were independent (every
+correlation factor 1: the plain Gauss-Newton ``sigma^2 (J^T J)^-1``), for comparison.
+
     .venv/bin/python scripts/align_thick_walls.py [--case thick|walls|texture]
-        [--supersample N] [--seeds 0,1,2,3] [--size WxH]
+        [--supersample N] [--seeds 0,1,2,3] [--size WxH] [--draws K] [--independent]
 """
 from __future__ import annotations
 
@@ -51,7 +59,17 @@ def main() -> int:
     ap.add_argument("--size", default=None,
                     help="WIDTHxHEIGHT of the photo (default 600x400 for thick, 1200x800 "
                          "otherwise)")
+    ap.add_argument("--draws", type=int, default=1,
+                    help="noise draws per seed's camera (simulator seeds seed + 1000 k)")
+    ap.add_argument("--independent", action="store_true",
+                    help="1-sigma as if every sample were independent (for comparison)")
     a = ap.parse_args()
+    import numpy as np
+    if a.independent:
+        import crystalbox.align.solve as S
+        plain = S.correlated_covariance
+        S.correlated_covariance = lambda J, tau, sigma: plain(J, np.ones(len(J)), sigma)
+    zs = []
     thick = a.case == "thick"
     ss = a.supersample or (2 if thick else PhotoSettings().supersample)
     Wp, Hp = ((int(x) for x in a.size.lower().split("x")) if a.size else
@@ -59,7 +77,9 @@ def main() -> int:
     print(f"case {a.case}, {Wp}x{Hp}, supersample {ss}")
     print("seed  rotation_deg  centre_%  focal_%  " + ("rms_px" if thick else
                                                        "median_points_px  median_all_px"))
-    for seed in (int(s) for s in a.seeds.split(",")):
+    runs = [(seed, seed + 1000 * k) for seed in (int(s) for s in a.seeds.split(","))
+            for k in range(a.draws)]
+    for seed, draw in runs:
         if thick:
             ps = replace(PhotoScene.default(Wp, Hp), wall_thickness_mm=a.thickness_mm)
             cam = _camera_from_above(ps.box_mm, seed, W=Wp, H=Hp)
@@ -69,7 +89,7 @@ def main() -> int:
             cam, defocus = (wide_sim_camera(seed, Wp, Hp, ps.box_mm)
                             if a.case == "walls" else (None, 1.2))
             st = PhotoSettings(width=Wp, height=Hp, supersample=ss, defocus_px=defocus)
-        shots = simulate_shots(ps, seed=seed, settings=st, camera=cam, shots=("bare",))
+        shots = simulate_shots(ps, seed=draw, settings=st, camera=cam, shots=("bare",))
         with tempfile.TemporaryDirectory() as d:
             write_shots(shots, Path(d) / "shot")
             dng = Path(d) / "shot" / "bare.dng"
@@ -78,19 +98,37 @@ def main() -> int:
                     rec = align_photo(dng, AlignModel.from_photo_scene(ps),
                                       Path(d) / "pose.json")
                     solved = Camera.from_dict(rec["camera"])
+                    std = rec["uncertainty_1sigma"]
                     tail = f"{rec['reprojection_px']['all']['rms']:6.3f}"
                 else:
                     r = detect_and_solve(read_linear(dng, decode="full").rgb,
                                          AlignModel.from_photo_scene(ps))
                     solved, rs = r.camera, reprojection_stats(r)
+                    std = r.solution.std
                     tail = f"{rs['points']['median']:16.3f}  {rs['all']['median']:13.3f}"
             except UserError as exc:
-                print(f"{seed:4d}  refused: {exc.detail[:120]}")
+                print(f"{draw:4d}  refused: {exc.detail[:120]}")
                 continue
         t = shots["camera"]
         e = errors(solved, t.R, t.centre, t.fx, ps.texture_center_world)
-        print(f"{seed:4d}  {e['rot_deg']:12.4f}  {100 * e['pos_rel']:8.3f}  "
-              f"{100 * e['f_rel']:7.3f}  {tail}", flush=True)
+        line = (f"{draw:4d}  {e['rot_deg']:12.4f}  {100 * e['pos_rel']:8.3f}  "
+                f"{100 * e['f_rel']:7.3f}  {tail}")
+        if a.draws > 1:
+            err = np.concatenate([solved.rvec - t.rvec, solved.centre - t.centre,
+                                  [solved.fx - t.fx]])
+            sig = np.concatenate([[std.get(k, np.nan) for k in ("rx", "ry", "rz")],
+                                  std.get("centre_mm", [np.nan] * 3), [std.get("f", np.nan)]])
+            z = err / sig
+            zs.append(z)
+            line += "  z(r, C, f) " + " ".join(f"{v:+5.2f}" for v in z)
+        print(line, flush=True)
+    if zs:
+        az = np.abs(np.concatenate(zs))
+        az = az[np.isfinite(az)]
+        print(f"calibration over {len(zs)} draws, {len(az)} values |error| / reported 1-sigma: "
+              f"within 1: {100 * np.mean(az <= 1):.0f} % (68.3), within 2: "
+              f"{100 * np.mean(az <= 2):.0f} % (95.4), within 3: {100 * np.mean(az <= 3):.0f} %"
+              f" (99.7), median {np.median(az):.2f} (0.674), max {az.max():.2f}")
     return 0
 
 

@@ -34,13 +34,16 @@ def _camera_from_above(box_mm, seed, elevation_deg=70.0, W=W, H=H):
     return Camera(W, H, K, (-0.06, 0.02, 0, 0, 0), R, -R @ eye)
 
 
-def _shoot(tmp_path, thickness, seed, W=W, H=H):
+def _shoot(tmp_path, thickness, seed, W=W, H=H, draw=None):
+    """The photo of seed ``seed``'s camera; ``draw``: the simulator's seed (its noise and
+    sub-pixel samples; default ``seed``)."""
     from crystalbox.calibrate.photo_scene import PhotoScene
     from crystalbox.calibrate.simulate import PhotoSettings, simulate_shots, write_shots
     ps = replace(PhotoScene.default(W, H), wall_thickness_mm=thickness)
     cam = _camera_from_above(ps.box_mm, seed, W=W, H=H)
     st = PhotoSettings(width=W, height=H, supersample=2, defocus_px=1.0)
-    shots = simulate_shots(ps, seed=seed, settings=st, camera=cam, shots=("bare",))
+    shots = simulate_shots(ps, seed=seed if draw is None else draw, settings=st, camera=cam,
+                           shots=("bare",))
     write_shots(shots, tmp_path / "shot")
     return ps, shots["camera"], tmp_path / "shot" / "bare.dng"
 
@@ -149,18 +152,49 @@ def test_thick_walls_in_the_model_meet_the_goals(tmp_path, seed):
     assert any(n.startswith("wall.x0.outer_top") for n in names), names
 
 
-def test_thick_walls_at_a_small_size_within_their_uncertainty(tmp_path, seed=0):
-    """600 x 400: the strips 3-4 px wide, the errors as large as the goals; what align
-    reports as its 1-sigma must then cover them (measured, seeds 0-5: up to 2x for the
-    rotation, 2.4x the centre's, 3x the focal length's: the 150 samples along a wall, each
-    the mean of 7 profiles a pixel apart, share pixels and count as more than they are)."""
-    ps, truth, dng = _shoot(tmp_path, 3.0, seed)
-    rec = align_photo(dng, AlignModel.from_photo_scene(ps), tmp_path / "pose.json")
-    cam = Camera.from_dict(rec["camera"])
-    e = errors(cam, truth.R, truth.centre, truth.fx, ps.texture_center_world)
-    u = rec["uncertainty_1sigma"]
-    dist = np.linalg.norm(truth.centre - ps.texture_center_world)
-    assert e["rot_deg"] <= 4 * u["rotation_deg"], (e, u)
-    assert e["pos_rel"] <= 4 * np.linalg.norm(u["centre_mm"]) / dist, (e, u)
-    assert e["f_rel"] <= 4 * u["f"] / truth.fx, (e, u)
+def _z_scores(cam: Camera, truth: Camera, std: dict) -> np.ndarray:
+    """Signed errors against the simulator's camera over align's reported 1-sigma: rotation
+    vector (rx, ry, rz), camera centre (x, y, z), focal length."""
+    err = np.concatenate([cam.rvec - truth.rvec, cam.centre - truth.centre, [cam.fx - truth.fx]])
+    sig = np.concatenate([[std[k] for k in ("rx", "ry", "rz")], std["centre_mm"], [std["f"]]])
+    return err / sig
+
+
+#: (camera seed, simulator seed): seed 3's camera, the one whose errors align's plain
+#: Gauss-Newton 1-sigma (every sample counted as independent) understated most (measured:
+#: up to 3.1 and 3.9 sigma on these two draws, 2.7 on seed 0), and seed 0's
+SMALL_RUNS = ((0, 0), (3, 3), (3, 2003))
+
+
+@pytest.fixture(scope="module")
+def small_size_runs(tmp_path_factory):
+    """600 x 400 (strips 3-4 px wide, errors as large as the goals): per run, the z-scores
+    of the solved camera and the pose record."""
+    out = {}
+    for seed, draw in SMALL_RUNS:
+        d = tmp_path_factory.mktemp(f"small{seed}_{draw}")
+        ps, truth, dng = _shoot(d, 3.0, seed, draw=draw)
+        rec = align_photo(dng, AlignModel.from_photo_scene(ps), d / "pose.json")
+        out[seed, draw] = (_z_scores(Camera.from_dict(rec["camera"]), truth,
+                                     rec["uncertainty_1sigma"]), rec)
+    return out
+
+
+@pytest.mark.parametrize("run", SMALL_RUNS)
+def test_thick_walls_at_a_small_size_within_their_uncertainty(small_size_runs, run):
+    """What align reports as its 1-sigma covers its errors: every rotation, centre and focal
+    error within 3 sigma (the 150 samples along a wall, each the mean of 7 profiles a pixel
+    apart, share pixels: each edge's samples count once per independent footprint)."""
+    z, rec = small_size_runs[run]
+    assert np.all(np.abs(z) <= 3.0), z
     assert rec["reprojection_px"]["all"]["rms"] <= 0.3
+    tau = [e["correlation_factor"] for e in rec["edges"] if ".top." in e["name"]]
+    assert tau and min(tau) >= 1.0, tau
+
+
+def test_thick_walls_uncertainty_calibrated(small_size_runs):
+    """|error| / sigma of a calibrated estimate is |N(0, 1)|, median 0.67: neither
+    optimistic (the samples counted as independent gave a median of about 2 on these runs)
+    nor inflated out of use (below 0.2)."""
+    z = np.abs(np.concatenate([v[0] for v in small_size_runs.values()]))
+    assert 0.2 < np.median(z) < 1.5, z
