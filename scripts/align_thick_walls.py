@@ -76,7 +76,8 @@ def main() -> int:
               ((W, H) if thick else (1200, 800)))
     print(f"case {a.case}, {Wp}x{Hp}, supersample {ss}")
     print("seed  rotation_deg  centre_%  focal_%  " + ("rms_px" if thick else
-                                                       "median_points_px  median_all_px"))
+                                                       "median_points_px  median_all_px")
+          + "  1-sigma (rotation_deg centre_% focal_%)")
     runs = [(seed, seed + 1000 * k) for seed in (int(s) for s in a.seeds.split(","))
             for k in range(a.draws)]
     for seed, draw in runs:
@@ -111,8 +112,11 @@ def main() -> int:
                 continue
         t = shots["camera"]
         e = errors(solved, t.R, t.centre, t.fx, ps.texture_center_world)
+        dist = np.linalg.norm(t.centre - ps.texture_center_world)
         line = (f"{draw:4d}  {e['rot_deg']:12.4f}  {100 * e['pos_rel']:8.3f}  "
-                f"{100 * e['f_rel']:7.3f}  {tail}")
+                f"{100 * e['f_rel']:7.3f}  {tail}  1-sigma {std.get('rotation_deg', np.nan):.4f}"
+                f" {100 * np.linalg.norm(std.get('centre_mm', np.nan)) / dist:.3f}"
+                f" {100 * std.get('f', np.nan) / t.fx:.3f}")
         if a.draws > 1:
             err = np.concatenate([solved.rvec - t.rvec, solved.centre - t.centre,
                                   [solved.fx - t.fx]])

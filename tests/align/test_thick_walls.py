@@ -194,7 +194,7 @@ def test_thick_walls_at_a_small_size_within_their_uncertainty(small_size_runs, r
 
 def test_thick_walls_uncertainty_calibrated(small_size_runs):
     """|error| / sigma of a calibrated estimate is |N(0, 1)|, median 0.67: neither
-    optimistic (the samples counted as independent gave a median of about 2 on these runs)
+    optimistic (the samples counted as independent gave a median of 1.8 on these runs)
     nor inflated out of use (below 0.2)."""
     z = np.abs(np.concatenate([v[0] for v in small_size_runs.values()]))
     assert 0.2 < np.median(z) < 1.5, z
