@@ -53,11 +53,13 @@ def test_simulated_raw_with_the_walls_in_view(tmp_path, seed):
 @pytest.mark.slow
 def test_simulated_raw_walls_in_view_noise_limited(tmp_path, seed=1):
     """Seed 1's view (one side wall and the back wall in the frame) is determined by the
-    sensor's noise to about the goals: align's own 1-sigma is 0.035 deg, 0.06 % of the
-    distance, 0.06 % of the focal length, and the same camera with other noise draws
+    sensor's noise to about the goals: align's own 1-sigma is 0.045 deg, 0.08 % of the
+    distance, 0.08 % of the focal length, and the same camera with other noise draws
     measured 0.047-0.115 deg, 0.026-0.29 %, 0.015-0.29 % (jittered and regular sub-pixel
     samples alike).  The goals cannot be asked of it; the errors must stay within 4 times
-    what align reports as its uncertainty (measured: 1.1x, 3.0x, 3.0x)."""
+    what align reports as its uncertainty (measured: 0.9x, 2.3x, 2.3x; the total errors
+    against the 1-sigma's norms, which a calibrated estimate exceeds more often than a
+    single coordinate's)."""
     import numpy as np
 
     from crystalbox.calibrate.photo_scene import PhotoScene

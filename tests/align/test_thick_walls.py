@@ -134,8 +134,8 @@ def test_thick_walls_not_in_the_model_are_refused(tmp_path, seed):
 # wide.  Seed 2 looks square at the back wall: its strip and the texture's border run along
 # the pixel rows (a regular sub-pixel grid put them 0.1 px off there).  Measured, seeds 0-5:
 # rotation 0.011-0.017 deg, centre 0.007-0.068 %, focal 0.002-0.057 %.  At 600 x 400 the
-# sensor's noise alone gives 1-sigma of about the goals (align's own estimate: 0.03-0.05
-# deg, 0.08-0.09 %, 0.07-0.08 %; docs/align.md), so the goals are not held there.
+# sensor's noise alone gives 1-sigma of about the goals (align's own estimate: 0.06-0.10
+# deg, 0.13-0.18 %, 0.11-0.17 %; docs/align.md), so the goals are not held there.
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 2])
 def test_thick_walls_in_the_model_meet_the_goals(tmp_path, seed):
