@@ -43,6 +43,73 @@ def _scatter(target, value, ids):
 class Branching:
     """Methods of the Tracer that create children and add light (see the module doc)."""
 
+    def _emission_table(self):
+        """The light of the whole fixed set per texel of every emitter: the trapezoid sums
+        ``sum_k L(lambda_k) w_c(lambda_k)`` (linear sRGB and ybar), evaluated once by the
+        emitters themselves at each texel's centre in the splat's own order of operations.
+
+        Emitting textures are sampled nearest-neighbour (world.build_mitsuba), so an emitter's
+        radiance is constant on each texel's cell of ``(u, v)`` and a lane's light is the
+        entry of its cell: one lookup of four numbers instead of an emitter evaluation per
+        group of four wavelengths. Returns (table rows (4 Float), per registry id: offset,
+        width, height (UInt32)), or None where an emitter is not a surface of the scene."""
+        import drjit as dr
+
+        mi = self.mi
+        size = max(self.crystal_of_id) + 1
+        offs, wid, hei = (np.zeros(size, np.uint32) for _ in range(3))
+        rows = [[] for _ in range(4)]
+        n_tab = 0
+        for shape in self.scene.shapes():
+            em = shape.emitter()
+            if em is None:
+                continue
+            if not shape.id().startswith("surface_"):
+                return None
+            surf = self.rs.surfaces[int(shape.id().split("_")[1])]
+            H, W = surf.texture.shape[:2] if surf.texture is not None else (1, 1)
+            sid = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))[0])
+            offs[sid], wid[sid], hei[sid] = n_tab, W, H
+            r, c = np.divmod(np.arange(W * H), W)
+            si = dr.zeros(mi.SurfaceInteraction3f, W * H)
+            si.uv = mi.Point2f(mi.Float(((c + 0.5) / W).astype(np.float32)),
+                               mi.Float(((r + 0.5) / H).astype(np.float32)))
+            si.wi = mi.Vector3f(0.0, 0.0, 1.0)  # the emitting side
+            fc = [mi.Float(0.0)] * 3
+            fy = mi.Float(0.0)
+            for wl_g, w_g in self._fixed_groups:
+                si.wavelengths = mi.UnpolarizedSpectrum(*wl_g)
+                Le = mi.unpolarized_spectrum(em.eval(si))
+                for k in range(sp.LANES):
+                    if w_g[3][k] == 0.0:
+                        continue
+                    fc = [fc[ch] + Le[k] * w_g[ch][k] for ch in range(3)]
+                    fy = fy + Le[k] * w_g[3][k]
+            for ch, v in enumerate(fc + [fy]):
+                rows[ch].append(np.asarray(v + dr.zeros(mi.Float, W * H), np.float32))
+            n_tab += W * H
+        if n_tab == 0:
+            return None
+        table = [mi.Float(np.concatenate(r)) for r in rows]
+        return table, mi.UInt32(offs), mi.UInt32(wid), mi.UInt32(hei)
+
+    def _tabulated_light(self, si):
+        """The whole fixed set's (R, G, B, ybar) sums of the emitter lanes ``si`` hit, from
+        :meth:`_emission_table` (zero on an emitter's back, as the area emitter itself, and on
+        shapes without one)."""
+        import drjit as dr
+
+        mi = self.mi
+        table, offs, wid, hei = self._emission
+        sid = dr.reinterpret_array(mi.UInt32, si.shape)
+        W, H = dr.gather(mi.UInt32, wid, sid), dr.gather(mi.UInt32, hei, sid)
+        i = dr.minimum(mi.UInt32(dr.maximum(dr.floor(si.uv.x * mi.Float(W)), 0.0)), W - 1)
+        j = dr.minimum(mi.UInt32(dr.maximum(dr.floor(si.uv.y * mi.Float(H)), 0.0)), H - 1)
+        idx = dr.gather(mi.UInt32, offs, sid) + j * W + i
+        # a shape without an emitter (a black wall) has width 0: no light
+        lit = (W > 0) & (mi.Frame3f.cos_theta(si.wi) > 0.0)
+        return [dr.select(lit, dr.gather(mi.Float, t, idx, lit), 0.0) for t in table]
+
     def _splat(self, film, st, pi, ray, mask, spp):
         """Add the light of the lanes ``mask`` (they reached an emitting wall from the ambient
         medium) to their pixels in ``film`` ((7, W*H) float64). The work runs on those lanes
@@ -77,8 +144,10 @@ class Branching:
                 r = self.spectral.response(lam[k])
                 col = [col[c] + r[c] * f for c in range(3)]
                 yb = yb + self.spectral.ybar(lam[k]) * f
-        if self.full_set and not all_hero:
+        if self.full_set and not all_hero and self._emission is not None:
             # every wavelength of the fixed set, deterministically: the trapezoid rule itself
+            *fc, fy = self._tabulated_light(si)
+        elif self.full_set and not all_hero:
             fc = [mi.Float(0.0)] * 3
             fy = mi.Float(0.0)
             for wl_g, w_g in self._fixed_groups:
@@ -88,6 +157,7 @@ class Branching:
                         continue
                     fc = [fc[c] + Le[k] * w_g[c][k] for c in range(3)]
                     fy = fy + Le[k] * w_g[3][k]
+        if self.full_set and not all_hero:
             if not some_hero:
                 col, yb = fc, fy
             else:

@@ -231,6 +231,8 @@ class Tracer(Branching):
                 w_g = [[float(x) for x in r[g:g + sp.LANES]] for r in rows]
                 pad = sp.LANES - len(wl_g)
                 self._fixed_groups.append((wl_g + [wl_g[-1]] * pad, [w + [0.0] * pad for w in w_g]))
+        # the fixed set's light per texel (branching.Branching._emission_table)
+        self._emission = self._emission_table() if self.full_set else None
         # where a path picks its wavelength(s): an interface with a dispersive medium (every
         # crystal interface when dispersion is forced on, none when it is off)
         forced = settings.dispersion is True
@@ -561,7 +563,15 @@ class Tracer(Branching):
         from . import localmodel as itf
 
         mi, P = self.mi, self.P
-        g = lambda T, x: _gather(T, x, ids)  # noqa: E731
+        n_ids = dr.width(ids)
+        # one pair holding every lane (the common case: every lane of the first event enters
+        # the crystal, most of the next leave it): the lanes are the state itself, so the
+        # gathers and scatters by an identity index are skipped (same values, less traffic)
+        full = n_ids == dr.width(st["active"])
+        if full:
+            g = lambda T, x: x  # noqa: E731
+        else:
+            g = lambda T, x: _gather(T, x, ids)  # noqa: E731
         d = g(mi.Vector3f, st["d"])
         wn = g(mi.Vector3f, st["wn"])
         e1 = g(mi.Vector3f, st["e1"])
@@ -571,8 +581,9 @@ class Tracer(Branching):
         M = [[g(mi.Float, st["M"][i][j]) for j in range(4)] for i in range(4)]
         wl = g(mi.UnpolarizedSpectrum, st["wl"])
         rng = mi.PCG32(st["rng"])
-        rng.state = dr.gather(type(st["rng"].state), st["rng"].state, ids)
-        rng.inc = dr.gather(type(st["rng"].inc), st["rng"].inc, ids)
+        if not full:
+            rng.state = dr.gather(type(st["rng"].state), st["rng"].state, ids)
+            rng.inc = dr.gather(type(st["rng"].inc), st["rng"].inc, ids)
         lam = wl[0]
         A = self._medium_arrays(a, lam)
         B = self._medium_arrays(b, lam)
@@ -701,12 +712,24 @@ class Tracer(Branching):
             # a twin plane: off both coincident faces, which may differ by the tolerance
             eps = dr.maximum(eps, 2.0 * self.contacts.tolerance_mm)
         new_o = pos + N * (side_sign * eps)
+        new_wn, new_e1 = dr.normalize(new_wn), dr.normalize(new_e1)
+        if full:
+            # the new state replaces the old one (every entry one per lane: a literal that no
+            # candidate selected is broadcast)
+            wide = lambda v: v if dr.width(v) == n_ids else v + dr.zeros(type(v), n_ids)  # noqa: E731
+            st["o"], st["d"], st["wn"], st["e1"] = wide(new_o), wide(new_dir), wide(new_wn), wide(new_e1)
+            st["mode"], st["med"], st["active"] = wide(new_mode), wide(new_med), wide(alive)
+            st["M"] = [[wide(newM[r][c]) for c in range(4)] for r in range(4)]
+            if new_alpha is not None:
+                st["alpha"] = wide(new_alpha)
+            st["rng"].state, st["rng"].inc = rng.state, rng.inc
+            return
         # scatter back
         s = lambda arr, v: _scatter(arr, v, ids)  # noqa: E731
         s(st["o"], new_o)
         s(st["d"], new_dir)
-        s(st["wn"], dr.normalize(new_wn))
-        s(st["e1"], dr.normalize(new_e1))
+        s(st["wn"], new_wn)
+        s(st["e1"], new_e1)
         s(st["mode"], new_mode)
         s(st["med"], new_med)
         for r in range(4):
