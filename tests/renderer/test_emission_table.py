@@ -10,9 +10,8 @@ import crystalbox  # noqa: F401
 
 
 def test_tabulated_light_is_the_emitters_light():
-    from renderer_scenes import small_bundled
-
     from crystalbox.renderer.tracer import Tracer
+    from renderer_scenes import small_bundled
 
     rs, st, _, _ = small_bundled("calcite_box", 40, 36)
     tr = Tracer(rs, st)
