@@ -140,6 +140,36 @@ def _real_root(med, kt, N, sigma, side, kt2, settings, vertex, known=None, known
     return q, propagating
 
 
+def _polish_on_known_sheet(med, kt, N, kt2, r, own, sg, known, iterations=2):
+    """Newton steps on the exact quotient G = (F − F(q_in)) / (q − q_in) for a root ``r`` of the
+    incident wave's own sheet (sheet σ where ``own``, −σ elsewhere) that the deflated quartic found:
+    the line crosses that sheet four times, and both reflected waves lie on it. Near grazing F' is
+    small there, so Newton on F leaves the root eps / F' off (1.1e-11 at ray-cos 2.4e-5, which the
+    powers, relative to the small incident flux, turn into 5e-12 in their sum); on G, which has no
+    cancellation as q → q_in (:func:`.surface.sheet_quotient`), it is as precise as the incident
+    wave's own q. A step is taken only where G' is positive (the root's flux leaves the interface)
+    and the step is a correction, not a jump to another root."""
+    line = sheet_line(med, kt, N, kt2)
+    for sheet in (sg, -sg):
+        if sheet not in known:
+            continue
+        q0, mask = known[sheet]
+        on = own if sheet == sg else ~own
+        if mask is not None:
+            on = on & mask
+        for _ in range(iterations):
+            G = sheet_quotient(med, line, kt, N, r, q0, sheet)
+            _, dF = sheet_function(med, kt, N, r, sheet, kt2)
+            dq = r - q0
+            ok = on & (dr.abs(dq) > (1e-8 if cm.is_f64(r) else 1e-4) * (dr.abs(r) + dr.abs(q0) + 1e-3))
+            dG = (dF - G) / dr.select(ok, dq, 1)  # exact: G' = (F' − G) / (q − q_in)
+            ok = ok & (dG > 0)
+            step = G / dr.select(ok, dG, 1)
+            ok = ok & (dr.abs(step) < 1e-3 * dr.abs(dq))
+            r = dr.select(ok, r - step, r)
+    return r
+
+
 def _deflate2(coef, r1, r2):
     """Quartic c4..c0 divided by (q − r1)(q − r2), real r1, r2: quadratic (d2, d1, d0)."""
     c4, c3, c2, c1, _ = coef
@@ -305,6 +335,8 @@ def outgoing_q(med, kt, N, side, kt2, settings, known=None, line=None):
             Fx = dr.select(own, Fs, Fo)
             dFx = dr.select(own, dFs, dFo)
             r = dr.select(dFx != 0, r - Fx / dr.select(dFx != 0, dFx, 1), r)
+        if known:
+            r = _polish_on_known_sheet(med, kt, N, kt2, r, own, sg, known)
         fix = fix & (up1 | up2)
         q_r = dr.select(fix, r, q_r)
         prop = prop | fix

@@ -148,21 +148,26 @@ def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_i
     """
     floor = 1e-300 if P.name == "float64" else 1e-37
     part = dict(zip((+1, -1), pair))
+    sig = mode if isinstance(mode, int) else dr.select(mode > 0, P.Float(1.0), P.Float(-1.0))
+
+    def candidate(w):
+        """(q, E, k, ray, propagating, a propagating resolved wave of the incident sheet)."""
+        on = w.sheet == sig
+        on = on if not isinstance(on, bool) else (w.propagating | True) & on
+        return (w.q.re, cm.cv_re(w.E), cm.cv_re(w.k), w.ray, w.propagating,
+                w.propagating & cm.as_bool(w.resolved, w.propagating) & on)
+
     if isinstance(mode, int):
-        w_r = part[mode]
-        q_r, E_r, k_r = w_r.q.re, cm.cv_re(w_r.E), cm.cv_re(w_r.k)
-        ok = w_r.propagating & cm.as_bool(w_r.resolved, w_r.propagating)
-        ok = ok & (w_r.sheet == mode) if not isinstance(w_r.sheet, int) else ok
-        sig = mode
+        mine, other = candidate(part[mode]), candidate(part[-mode])
     else:
-        f, sl = part[+1], part[-1]
-        pick = mode > 0
-        q_r = dr.select(pick, f.q.re, sl.q.re)
-        E_r = cm.vselect(pick, cm.cv_re(f.E), cm.cv_re(sl.E))
-        k_r = cm.vselect(pick, cm.cv_re(f.k), cm.cv_re(sl.k))
-        ok = dr.select(pick, f.propagating & cm.as_bool(f.resolved, pick) & (f.sheet == 1),
-                       sl.propagating & cm.as_bool(sl.resolved, pick) & (sl.sheet == -1))
-        sig = dr.select(pick, P.Float(1.0), P.Float(-1.0))
+        f, sl = candidate(part[+1]), candidate(part[-1])
+        mine, other = (tuple(_select(mode > 0, a, b) for a, b in zip(x, y)) for x, y in ((f, sl), (sl, f)))
+    # the partner is the reflected wave on the incident sheet nearest q_in: where the line crosses
+    # that sheet four times both reflected waves lie on it, and the deflated quartic may have put the
+    # mirror partner in the other slot (as the other sheet's wave, flipped onto this one)
+    swap = other[5] & (dr.abs(other[0] - q_in) < dr.abs(mine[0] - q_in))
+    (q_r, E_r, k_r, _, _, ok), (_, _, _, o_ray, o_prop, _) = (
+        tuple(_select(swap, a, b) for a, b in zip(x, y)) for x, y in ((other, mine), (mine, other)))
     ok = ok & cm.as_bool(res_in, ok)
     # not on a spherical sheet (ordinary waves): their ψ and fluxes are precise as they stand (wave_psi)
     if incident.uniaxial:
@@ -171,11 +176,6 @@ def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_i
     # the incident wave carry the fields' rounding (~eps / ray-cos), which only the fields' own
     # fluxes balance (measured: (1.3, 1.4, 1.5) slow wave, incident and fast reflected ray-cos
     # 6e-4, the slow partner's 1e-2: 1.1e-12 with the slopes, 4e-16 without)
-    if isinstance(mode, int):
-        o_ray, o_prop = part[-mode].ray, part[-mode].propagating
-    else:
-        o_ray = cm.vselect(pick, part[-1].ray, part[+1].ray)
-        o_prop = dr.select(pick, part[-1].propagating, part[+1].propagating)
     ok = ok & ~(o_prop & (dr.abs(cm.dot(o_ray, N)) < GRAZING_RAY_COS))
     if incident.uniaxial:
         verts = {sg: qs[sg][3] for sg in (+1, -1)}
@@ -197,12 +197,16 @@ def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_i
         flux_in = 0.5 * cm.norm2(cm.cross(k_in, E_in)) * D * dr.abs(dd_in)
         flux_r = 0.5 * cm.norm2(cm.cross(k_r, E_r)) * D * dr.abs(dd_r)
     partner = {}
+    slot = dr.select(swap, -sig, sig) * (1 + 0 * q_in)  # the partner's slot: ±1 per lane
     for sg, w in part.items():
-        if isinstance(mode, int) and mode != sg:
-            continue
-        partner[sg] = graze if isinstance(mode, int) else (graze & (mode == sg))
+        partner[sg] = graze & (slot == sg)
         w.flux = dr.select(partner[sg], flux_r, w.flux)
     return partner, dr.select(graze, dr.maximum(flux_in, floor), inc_flux)
+
+
+def _select(mask, a, b):
+    """dr.select over a scalar or a 3-tuple."""
+    return cm.vselect(mask, a, b) if isinstance(a, tuple) else dr.select(mask, a, b)
 
 
 def join_unresolved_pair(med, N, t1, wf: Wave, ws: Wave):
