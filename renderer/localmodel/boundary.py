@@ -181,7 +181,7 @@ def solve(P, incident: MediumArrays, transmitted: MediumArrays, normal, wave_nor
 
     # outgoing waves
     waves = []
-    partner = {}  # σ: lanes where the reflected wave of sheet σ took its grazing flux from the slope
+    partner = {}  # σ: lanes where the reflected wave in slot σ took its grazing flux from the slope
     known = {}
     for sigma in (+1, -1):
         if iso_in or (isinstance(mode, int) and mode == sigma):

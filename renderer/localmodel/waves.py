@@ -133,7 +133,7 @@ def _quadratic_flux(k, E, q, vertex, delta=None):
 
 def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_in, mode, pair, qs, inc_flux):
     """Normal fluxes of the incident wave and its mirror partner (the reflected wave on the incident
-    sheet) where both rays graze, from the sheet's slope: S = ½|k × E|² ∇F, so the flux is
+    sheet nearest q_in, in either slot) where both rays graze, from the sheet's slope: S = ½|k × E|² ∇F, so the flux is
     ½|k × E|² |F'(q)|, and both slopes are taken from one difference so that their ratio keeps full
     precision (from Re(E × H*)·N each carries ~eps / ray-cos, which R = |r|² F_r / F_in would inherit).
 
@@ -143,8 +143,8 @@ def grazing_mirror_fluxes(P, incident, kt, N, kt2, k_in, q_in, n_in, E_in, res_i
     divided differences in closed form, :func:`second_divided_difference`); used only where the sheet is smooth
     between the roots (not next to a conical point) and both rays graze (a far partner would gain
     nothing).
-    Sets the partner's flux in place. Returns ({σ: lanes where the wave of sheet σ is the partner
-    taking this flux}, the incident flux).
+    Sets the partner's flux in place. Returns ({σ: lanes where the wave in slot σ (fast +1, slow −1)
+    is the partner taking this flux}, the incident flux).
     """
     floor = 1e-300 if P.name == "float64" else 1e-37
     part = dict(zip((+1, -1), pair))

@@ -109,43 +109,94 @@ def solve(n_inc, R_inc, n_trn, R_trn, wave_normal, mode=None, e_inc=None):
     ``R``, ``T`` (floats), ``q_reflected`` and ``q_transmitted`` (complex).
     """
     with mp.workdps(DIGITS):
-        ea, eb = _eps(n_inc, R_inc), _eps(n_trn, R_trn)
-        s = [mp.mpf(float(x)) for x in wave_normal]
-        ns = mp.sqrt(sum(x * x for x in s))
-        s = [x / ns for x in s]
-        P = mp.matrix([[(1 if a == b else 0) - s[a] * s[b] for b in range(3)] for a in range(3)])
-        f = [mp.det(ea - x * P) for x in (0, 1, 2)]
-        A2 = (f[2] - 2 * f[1] + f[0]) / 2
-        A1 = f[1] - f[0] - A2
-        A0 = f[0]
-        disc = mp.sqrt(max(A1 * A1 - 4 * A2 * A0, 0))
-        x_fast, x_slow = sorted([(-A1 + disc) / (2 * A2), (-A1 - disc) / (2 * A2)])
-        n_in = mp.sqrt(x_slow if mode == -1 else x_fast)
-        k_in = [n_in * c for c in s]
-        kt = k_in[:2]
-        if mode is None:
-            E = [mp.mpf(float(c)) for c in (e_inc if e_inc is not None else (0.0, 1.0, 0.0))]
-            d = sum(a * b for a, b in zip(E, s))
-            E = [a - d * b for a, b in zip(E, s)]
-            nE = mp.sqrt(sum(a * a for a in E))
-            E = [a / nE for a in E]
-            H = _cross(k_in, E)
-            inc = {"E": E, "H": H, "Sz": mp.re(_cross(E, H)[2])}
-        else:
-            inc = _wave(ea, kt, k_in[2])
-        ups, downs = _outgoing(ea, kt, True), _outgoing(eb, kt, False)
-        cols = [[g * w["E"][0], g * w["E"][1], g * w["H"][0], g * w["H"][1]]
-                for w, g in ((ups[0], 1), (ups[1], 1), (downs[0], -1), (downs[1], -1))]
-        A = mp.matrix([[cols[c][r] for c in range(4)] for r in range(4)])
-        x = mp.lu_solve(A, mp.matrix([-inc["E"][0], -inc["E"][1], -inc["H"][0], -inc["H"][1]]))
-        F_in = -inc["Sz"]
+        return _solve(_eps(n_inc, R_inc), _eps(n_trn, R_trn), [mp.mpf(float(x)) for x in wave_normal],
+                      mode, e_inc)
 
-        def flux(ws, amps):
-            E = [sum(a * w["E"][j] for a, w in zip(amps, ws)) for j in range(3)]
-            H = [sum(a * w["H"][j] for a, w in zip(amps, ws)) for j in range(3)]
-            return mp.re(_cross(E, [mp.conj(h) for h in H])[2])
 
-        return {"R": float(flux(ups, [x[0], x[1]]) / F_in),
-                "T": float(-flux(downs, [x[2], x[3]]) / F_in),
-                "q_reflected": [complex(w["q"]) for w in ups],
-                "q_transmitted": [complex(w["q"]) for w in downs]}
+def solve_tensor(eps_inc, eps_trn, normal, wave_normal, mode):
+    """:func:`solve` for anisotropic incidence on media given by their permittivity tensors (3×3,
+    world frame) and an interface normal in the world frame (into the incident medium): the problem
+    is turned into the frame with ``normal`` along +z in 40-digit arithmetic, so the tensors are
+    taken exactly as given (no eigen-decomposition). The returned q are in that frame."""
+    with mp.workdps(DIGITS):
+        z = _unit([mp.mpf(float(x)) for x in normal])
+        ref = [mp.mpf(1), mp.mpf(0), mp.mpf(0)] if abs(z[0]) < 0.9 else [mp.mpf(0), mp.mpf(1), mp.mpf(0)]
+        x = _unit(_cross(ref, z))
+        Q = mp.matrix([x, _cross(z, x), z])  # rows: the frame's axes, exactly orthonormal
+        ea, eb = (Q * mp.matrix([[mp.mpf(float(v)) for v in row] for row in e]) * Q.T
+                  for e in (eps_inc, eps_trn))
+        s = Q * mp.matrix([mp.mpf(float(v)) for v in wave_normal])
+        return _solve(ea, eb, [s[0], s[1], s[2]], mode, None)
+
+
+def sheet_indices(eps, wave_normal):
+    """The two phase indices (fast, slow) of a wave normal in a medium of permittivity ``eps``
+    (an mp matrix, or 3×3 floats), from det(ε − n² (I − s sᵀ)) = 0, a quadratic in n²."""
+    with mp.workdps(DIGITS):
+        if not isinstance(eps, mp.matrix):
+            eps = mp.matrix([[mp.mpf(float(v)) for v in row] for row in eps])
+        s = [x if isinstance(x, mp.mpf) else mp.mpf(float(x)) for x in wave_normal]
+        return _indices(eps, s)
+
+
+def _indices(ea, s):
+    ns = mp.sqrt(sum(x * x for x in s))
+    s = [x / ns for x in s]
+    P = mp.matrix([[(1 if a == b else 0) - s[a] * s[b] for b in range(3)] for a in range(3)])
+    f = [mp.det(ea - x * P) for x in (0, 1, 2)]
+    A2 = (f[2] - 2 * f[1] + f[0]) / 2
+    A1 = f[1] - f[0] - A2
+    A0 = f[0]
+    disc = mp.sqrt(max(A1 * A1 - 4 * A2 * A0, 0))
+    x_fast, x_slow = sorted([(-A1 + disc) / (2 * A2), (-A1 - disc) / (2 * A2)])
+    return mp.sqrt(x_fast), mp.sqrt(x_slow)
+
+
+def _solve(ea, eb, s, mode, e_inc):
+    """The solve in the frame with the normal along +z (inside ``mp.workdps(DIGITS)``)."""
+    ns = mp.sqrt(sum(x * x for x in s))
+    s = [x / ns for x in s]
+    n_fast, n_slow = _indices(ea, s)
+    n_in = n_slow if mode == -1 else n_fast
+    k_in = [n_in * c for c in s]
+    kt = k_in[:2]
+    if mode is None:
+        E = [mp.mpf(float(c)) for c in (e_inc if e_inc is not None else (0.0, 1.0, 0.0))]
+        d = sum(a * b for a, b in zip(E, s))
+        E = [a - d * b for a, b in zip(E, s)]
+        nE = mp.sqrt(sum(a * a for a in E))
+        E = [a / nE for a in E]
+        H = _cross(k_in, E)
+        inc = {"E": E, "H": H, "Sz": mp.re(_cross(E, H)[2])}
+    else:
+        inc = _wave(ea, kt, k_in[2])
+    ups, downs = _outgoing(ea, kt, True), _outgoing(eb, kt, False)
+    cols = [[g * w["E"][0], g * w["E"][1], g * w["H"][0], g * w["H"][1]]
+            for w, g in ((ups[0], 1), (ups[1], 1), (downs[0], -1), (downs[1], -1))]
+    A = mp.matrix([[cols[c][r] for c in range(4)] for r in range(4)])
+    x = mp.lu_solve(A, mp.matrix([-inc["E"][0], -inc["E"][1], -inc["H"][0], -inc["H"][1]]))
+    F_in = -inc["Sz"]
+
+    def flux(ws, amps):
+        E = [sum(a * w["E"][j] for a, w in zip(amps, ws)) for j in range(3)]
+        H = [sum(a * w["H"][j] for a, w in zip(amps, ws)) for j in range(3)]
+        return mp.re(_cross(E, [mp.conj(h) for h in H])[2])
+
+    def sheet(w, eps):
+        """+1 (fast) or −1 (slow): the sheet whose index along the wave normal is |k|; 0 when evanescent."""
+        if mp.im(w["q"]) != 0:
+            return 0
+        k = [kt[0], kt[1], w["q"]]
+        n_f, n_s = _indices(eps, k)
+        n = mp.sqrt(sum(c * c for c in k))
+        return +1 if abs(n - n_f) < abs(n - n_s) else -1
+
+    return {"R": float(flux(ups, [x[0], x[1]]) / F_in),
+            "T": float(-flux(downs, [x[2], x[3]]) / F_in),
+            "q_reflected": [complex(w["q"]) for w in ups],
+            "q_transmitted": [complex(w["q"]) for w in downs],
+            "sheets_reflected": [sheet(w, ea) for w in ups],
+            "sheets_transmitted": [sheet(w, eb) for w in downs],
+            # each wave's own flux (the pair's cross term vanishes for eigenwaves of distinct q)
+            "powers_reflected": [float(abs(x[i]) ** 2 * ups[i]["Sz"] / F_in) for i in range(2)],
+            "powers_transmitted": [float(-abs(x[2 + i]) ** 2 * downs[i]["Sz"] / F_in) for i in range(2)]}
