@@ -236,3 +236,16 @@ CRITICAL = CaseSet("hard-critical", build_critical, [
     Check("hard.critical_fresnel", "3.1 / hard", "around the critical angle: Fresnel powers, error in units of "
           "the condition-scaled tolerance 1e-12 + 8 eps |dR/dtheta|", 1.0, m_critical_fresnel, unit="tol"),
 ])
+
+
+def build_regressions(rng, cfg):
+    from .regressions import REGRESSIONS
+
+    return [dict(req) for _, req in REGRESSIONS], {}
+
+
+REGRESSION = CaseSet("hard-regressions", build_regressions, [
+    Check("hard.regressions", "3 / hard", "fixed cases where a solve once went wrong (grazing waves in "
+          "tensor and uniaxial media, 1e-9 rad from a binormal, next to a conical point, a tensor medium's "
+          "two reflected waves both labelled slow): powers sum to 1", 1e-12, m_energy_signed_note),
+])

@@ -24,7 +24,7 @@ from .birefringence import BIREF_NORMAL, BIREF_OBLIQUE, EXIT
 from .brewster import BREWSTER
 from .energy import ENERGY
 from .framework import CaseSet, Check, Config, Context, Outcome, Result, drop_unsupported, evaluate, unsupported_ids
-from .hard import CRITICAL, FIG15, GRAZING, NEAR_AXIS
+from .hard import CRITICAL, FIG15, GRAZING, NEAR_AXIS, REGRESSION
 from .laws import UNIVERSAL
 from .protocol_checks import PROTOCOL
 from .snell import SNELL
@@ -33,7 +33,7 @@ from .tir import TIR
 #: The case sets in the order they run; a set's index is part of its seed, and the printed
 #: table and the JSON list the checks in this order.
 CASE_SETS = [SNELL, TIR, BREWSTER, BIREF_NORMAL, BIREF_OBLIQUE, EXIT, ENERGY, FIG15, NEAR_AXIS, GRAZING,
-             CRITICAL, PROTOCOL]
+             CRITICAL, REGRESSION, PROTOCOL]
 
 
 def case_set_requests(n_set: int, cfg: Config):
