@@ -37,48 +37,126 @@ class RequestError(Exception):
         self.message = message
 
 
-def _vec(obj, field: str, unit: bool = True) -> np.ndarray:
-    if not isinstance(obj, (list, tuple)) or len(obj) != 3 or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in obj):
-        raise RequestError("invalid_request", f"'{field}' must be an array of three numbers")
-    v = np.array(obj, dtype=float)
-    if not all(map(math.isfinite, v.tolist())):
+def _vec3(obj, field: str, unit: bool = True) -> tuple:
+    """A request's 3-vector as Python floats (unit: divided by its norm, which must be 1 within 1e-6);
+    Python's arithmetic, so that a request gets the same numbers however it is answered."""
+    if type(obj) not in (list, tuple) or len(obj) != 3 or not all(
+            type(x) in (int, float) for x in obj):
+        if not isinstance(obj, (list, tuple)) or len(obj) != 3 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in obj):
+            raise RequestError("invalid_request", f"'{field}' must be an array of three numbers")
+    try:
+        x, y, z = float(obj[0]), float(obj[1]), float(obj[2])
+    except OverflowError:
+        raise RequestError("invalid_request", f"'{field}' has a non-finite component") from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise RequestError("invalid_request", f"'{field}' has a non-finite component")
     if unit:
-        n = math.sqrt(v.dot(v))  # np.linalg.norm's own sum, without its overhead
+        n = math.sqrt(x * x + y * y + z * z)
         if n == 0:
             raise RequestError("invalid_request", f"'{field}' is the zero vector")
         if abs(n - 1) > 1e-6:
             raise RequestError("invalid_request", f"'{field}' must be a unit vector (its norm is {n:.9g})")
-        v = v / n
-    return v
+        return x / n, y / n, z / n
+    return x, y, z
+
+
+def _vec(obj, field: str, unit: bool = True) -> np.ndarray:
+    """:func:`_vec3` as an array."""
+    return np.array(_vec3(obj, field, unit))
+
+
+def _dot3(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def _num(obj, field: str, minimum: float | None = None) -> float:
-    if not isinstance(obj, (int, float)) or isinstance(obj, bool) or not math.isfinite(obj):
+    if type(obj) not in (float, int) and (not isinstance(obj, (int, float)) or isinstance(obj, bool)) \
+            or not math.isfinite(obj):
         raise RequestError("invalid_request", f"'{field}' must be a finite number")
     if minimum is not None and obj < minimum:
         raise RequestError("invalid_request", f"'{field}' must be >= {minimum}, got {obj}")
     return float(obj)
 
 
-def parse_medium(spec, field: str):
-    """Protocol medium -> (principal indices ascending, axes rows, kind, uniaxial sign info)."""
-    from ..optics import axes_from_optic_axis
+#: the isotropic media's principal axes (shared: nothing writes to it)
+_EYE = np.eye(3)
+_EYE.flags.writeable = False
 
+
+def _uniaxial_axes(c: tuple) -> np.ndarray:
+    """Principal axes (rows x, y, z) with z along the unit optic axis ``c``: x from the first of the
+    world axes (1,0,0), (0,1,0), (0,0,1) not within 0.9 of ``c``, y = z x x."""
+    ref = (1.0, 0.0, 0.0)
+    if abs(c[0]) > 0.9:
+        ref = (0.0, 1.0, 0.0) if abs(c[1]) < 0.9 else (0.0, 0.0, 1.0)
+    d = _dot3(ref, c)
+    x = [ref[j] - d * c[j] for j in range(3)]
+    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    x = [v / n for v in x]
+    y = [c[1] * x[2] - c[2] * x[1], c[2] * x[0] - c[0] * x[2], c[0] * x[1] - c[1] * x[0]]
+    return x, y, list(c)
+
+
+def _matrix3(obj) -> list | None:
+    """A JSON 3x3 array of finite numbers as rows of Python floats, else None."""
+    if type(obj) is not list or len(obj) != 3:
+        return None
+    rows = []
+    for r in obj:
+        if type(r) is not list or len(r) != 3 or not all(type(x) in (float, int) for x in r):
+            return None
+        try:
+            row = [float(x) for x in r]
+        except OverflowError:
+            return None
+        if not all(map(math.isfinite, row)):
+            return None
+        rows.append(row)
+    return rows
+
+
+def _eigh(matrices: list) -> list:
+    """(eigenvalues ascending, eigenvector columns) of each symmetric part 0.5 (E + E^T), as lists:
+    one LAPACK call per matrix, the same numbers whether the matrices come one or many at a time."""
+    E = np.array(matrices, dtype=float).reshape(-1, 3, 3)
+    w, V = np.linalg.eigh(0.5 * (E + np.swapaxes(E, 1, 2)))
+    return list(zip(w.tolist(), V.tolist()))
+
+
+def tensor_eigen(reqs: list) -> dict:
+    """The eigen-decompositions of every tensor medium of ``reqs`` that is a 3x3 array of finite
+    numbers, in one call (:func:`_eigh`), keyed by the medium object's ``id`` for :func:`parse_medium`."""
+    specs, mats = [], []
+    for req in reqs:
+        media = req.get("media") if isinstance(req, dict) else None
+        if not isinstance(media, dict):
+            continue
+        for spec in (media.get("incident"), media.get("transmitted")):
+            if isinstance(spec, dict) and spec.get("type") == "tensor":
+                E = _matrix3(spec.get("epsilon"))
+                if E is not None:
+                    specs.append(spec)
+                    mats.append(E)
+    return dict(zip(map(id, specs), _eigh(mats))) if mats else {}
+
+
+def parse_medium(spec, field: str, eig: dict | None = None):
+    """Protocol medium -> (principal indices ascending, axes rows, kind, uniaxial sign info);
+    ``eig``: tensor media's eigen-decompositions made ahead (:func:`tensor_eigen`)."""
     if not isinstance(spec, dict):
         raise RequestError("invalid_request", f"'{field}' must be an object")
     t = spec.get("type")
     if t == "isotropic":
         n = _num(spec.get("n"), f"{field}.n", 1e-6)
-        return dict(kind="isotropic", n=(n, n, n), axes=np.eye(3))
+        return dict(kind="isotropic", n=(n, n, n), axes=_EYE)
     if t == "uniaxial":
         no = _num(spec.get("n_o"), f"{field}.n_o", 1e-6)
         ne = _num(spec.get("n_e"), f"{field}.n_e", 1e-6)
-        c = _vec(spec.get("optic_axis"), f"{field}.optic_axis")
-        x, y, z = axes_from_optic_axis(c)
+        c = _vec3(spec.get("optic_axis"), f"{field}.optic_axis")
         if no == ne:
-            return dict(kind="isotropic", n=(no, no, no), axes=np.eye(3))
+            return dict(kind="isotropic", n=(no, no, no), axes=_EYE)
+        x, y, z = _uniaxial_axes(c)
         if ne > no:  # positive: o is fast
             return dict(kind="uniaxial", n=(no, no, ne), axes=np.array([x, y, z]), fast="o")
         return dict(kind="uniaxial", n=(ne, no, no), axes=np.array([z, x, y]), fast="e")
@@ -92,41 +170,40 @@ def parse_medium(spec, field: str):
         axes = spec.get("axes")
         if not isinstance(axes, list) or len(axes) != 3:
             raise RequestError("invalid_request", f"'{field}.axes' must be three unit vectors")
-        A = np.array([_vec(a, f"{field}.axes[{i}]") for i, a in enumerate(axes)])
-        if np.max(np.abs(A @ A.T - np.eye(3))) > 1e-6:
+        A = [_vec3(a, f"{field}.axes[{i}]") for i, a in enumerate(axes)]
+        if max(abs(_dot3(A[i], A[j]) - (i == j)) for i in range(3) for j in range(i, 3)) > 1e-6:
             raise RequestError("invalid_request", f"'{field}.axes' are not orthonormal")
         kind = "biaxial"
         if n[0] == n[2]:
             kind = "isotropic"
         elif n[0] == n[1] or n[1] == n[2]:
             kind = "uniaxial_as_biaxial"
-        return dict(kind=kind, n=tuple(n), axes=A)
+        return dict(kind=kind, n=tuple(n), axes=np.array(A))
     if t == "tensor":
-        eps = spec.get("epsilon")
-        try:
-            E = np.array(eps, dtype=float)
-        except (TypeError, ValueError):
-            E = None
-        if E is None or E.shape != (3, 3) or not np.all(np.isfinite(E)):
+        E = _matrix3(spec.get("epsilon"))
+        if E is None:
             raise RequestError("invalid_request", f"'{field}.epsilon' must be a 3x3 array of numbers")
-        if np.max(np.abs(E - E.T)) > 1e-9 * max(1.0, np.max(np.abs(E))):
+        big = max(1.0, max(abs(x) for row in E for x in row))
+        if max(abs(E[i][j] - E[j][i]) for i, j in ((0, 1), (0, 2), (1, 2))) > 1e-9 * big:
             raise RequestError("invalid_request", f"'{field}.epsilon' must be symmetric")
-        w, V = np.linalg.eigh(0.5 * (E + E.T))
+        w, V = eig[id(spec)] if eig and id(spec) in eig else _eigh([E])[0]
         if w[0] <= 0:
             raise RequestError("invalid_request", f"'{field}.epsilon' must be positive definite")
-        n = np.sqrt(w)  # ascending
+        n = [math.sqrt(x) for x in w]  # ascending
         # merge eigenvalues equal to rounding so optic axes are exact
         tol = 1e-12 * n[2]
         if n[2] - n[0] <= tol:
-            return dict(kind="isotropic", n=(n[1],) * 3, axes=np.eye(3))
+            return dict(kind="isotropic", n=(n[1],) * 3, axes=_EYE)
         if n[1] - n[0] <= tol:
-            n = np.array([n[0], n[0], n[2]])
+            n = [n[0], n[0], n[2]]
         elif n[2] - n[1] <= tol:
-            n = np.array([n[0], n[2], n[2]])
-        A = V.T.copy()
-        if np.linalg.det(A) < 0:
-            A[2] = -A[2]
-        return dict(kind="biaxial", n=tuple(float(x) for x in n), axes=A)
+            n = [n[0], n[2], n[2]]
+        a = [[V[0][j], V[1][j], V[2][j]] for j in range(3)]  # the eigenvectors as rows
+        det = (a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+               + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]))
+        if det < 0:
+            a[2] = [-x for x in a[2]]
+        return dict(kind="biaxial", n=tuple(n), axes=np.array(a))
     raise RequestError("invalid_request" if t is None else "unsupported",
                        f"'{field}.type' must be isotropic, uniaxial, biaxial or tensor, got {t!r}")
 
@@ -181,32 +258,33 @@ def _static_flags(m: dict) -> tuple:
     return iso, (not iso) and (n[0] == n[1] or n[1] == n[2]) and n[0] != n[2]
 
 
-def parse_geometry(req) -> tuple:
+def parse_geometry(req, eig: dict | None = None) -> tuple:
     """A request's interface: (normal, incident medium, transmitted medium, 'incident' object, wave
     normal), validated (RequestError naming the field); the adapters validate with it too."""
     if not isinstance(req, dict):
         raise RequestError("invalid_request", "a request must be a JSON object")
     if "wavelength_nm" in req:
         _num(req["wavelength_nm"], "wavelength_nm", 1e-9)
-    normal = _vec(req.get("normal"), "normal")
+    normal = _vec3(req.get("normal"), "normal")
     media = req.get("media")
     if not isinstance(media, dict):
         raise RequestError("invalid_request", "'media' must be an object with 'incident' and 'transmitted'")
-    mi_ = parse_medium(media.get("incident"), "media.incident")
-    mt_ = parse_medium(media.get("transmitted"), "media.transmitted")
+    mi_ = parse_medium(media.get("incident"), "media.incident", eig)
+    mt_ = parse_medium(media.get("transmitted"), "media.transmitted", eig)
     inc = req.get("incident")
     if not isinstance(inc, dict):
         raise RequestError("invalid_request", "'incident' must be an object")
-    s = _vec(inc.get("wave_normal"), "incident.wave_normal")
-    if np.dot(s, normal) >= 0:
+    s = _vec3(inc.get("wave_normal"), "incident.wave_normal")
+    if _dot3(s, normal) >= 0:
         raise RequestError("invalid_request",
                            "'incident.wave_normal' must point towards the interface (wave_normal . normal < 0)")
-    return normal, mi_, mt_, inc, s
+    return np.array(normal), mi_, mt_, inc, np.array(s)
 
 
-def parse_request(req) -> Parsed:
-    """Check one decoded request (raises RequestError naming the first bad field)."""
-    normal, mi_, mt_, inc, s = parse_geometry(req)
+def parse_request(req, eig: dict | None = None) -> Parsed:
+    """Check one decoded request (raises RequestError naming the first bad field); ``eig``: see
+    :func:`parse_medium`."""
+    normal, mi_, mt_, inc, s = parse_geometry(req, eig)
     if mi_["kind"] == "isotropic":
         stokes = inc.get("stokes", [1, 0, 0, 0])
         if not isinstance(stokes, list) or len(stokes) != 4:
@@ -217,10 +295,10 @@ def parse_request(req) -> Parsed:
         e1 = inc.get("e1")
         if e1 is None:
             raise RequestError("invalid_request", "'incident.e1' is required for an isotropic incident medium")
-        e1 = _vec(e1, "incident.e1")
-        if abs(np.dot(e1, s)) > 1e-6:
+        e1 = _vec3(e1, "incident.e1")
+        if abs(_dot3(e1, s)) > 1e-6:
             raise RequestError("invalid_request", "'incident.e1' must be orthogonal to 'incident.wave_normal'")
-        return Parsed(req.get("id"), normal, mi_, mt_, s, st, e1, None, st[0])
+        return Parsed(req.get("id"), normal, mi_, mt_, s, st, np.array(e1), None, st[0])
     power_in = _num(inc.get("power", 1.0), "incident.power", 0.0)
     m = inc.get("mode")
     if mi_["kind"] == "uniaxial" and m in ("o", "e"):
@@ -533,13 +611,17 @@ def answer_lines(lines: list[str]) -> list[dict]:
     are grouped by :meth:`Parsed.key` and each group is solved over its lanes at once."""
     out: list = [None] * len(lines)
     groups: dict = {}
+    decoded = []
     for i, line in enumerate(lines):
         ok, req = _decode(line)
-        if not ok:
+        if ok:
+            decoded.append((i, req))
+        else:
             out[i] = req
-            continue
+    eig = tensor_eigen([req for _, req in decoded])
+    for i, req in decoded:
         try:
-            p = parse_request(req)
+            p = parse_request(req, eig)
         except Exception as exc:
             out[i] = _error(req.get("id") if isinstance(req, dict) else None, exc)
             continue

@@ -26,7 +26,7 @@ PYELLI = [sys.executable, "-m", "crystalbox.verify.adapters.pyelli"]
 ANISOTROPIC = ["biref.normal.directions", "biref.normal.polarization", "biref.normal.index_power", "biref.walkoff",
                "biref.walkoff_published", "biref.oblique.o_snell", "biref.oblique.e_wave",
                "biref.oblique.polarization", "biref.exit.parallel", "biref.exit.polarization", "biref.exit.linear",
-               "hard.fig15_plate", "hard.near_axis"]
+               "hard.fig15_plate", "hard.near_axis", "hard.regressions"]
 #: tests whose every case is an isotropic pair
 ISOTROPIC = ["snell.coplanarity", "snell.reflection_law", "snell.refraction", "snell.fresnel_powers",
              "snell.fresnel_published", "snell.polarization", "tir.no_refracted", "tir.full_reflection",
