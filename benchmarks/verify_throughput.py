@@ -20,6 +20,10 @@ Rows:
     set's time per case times 10^6 (the energy set is built and answered in chunks of 50000
     cases, so its time grows linearly). ``--verify-cases 1000000`` runs ``--full`` itself.
 
+``--baseline REV`` runs the same rows first on git revision REV of this repository (its package
+tree exported to a temporary folder and put first on PYTHONPATH, for this script, its servers and
+its ``crystalbox verify``), then on the working tree: old and new in one run.
+
 Figures vary with the machine's load (printed with them); compare rows of one run.
 """
 from __future__ import annotations
@@ -29,9 +33,12 @@ import json
 import os
 import platform
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -89,11 +96,17 @@ def client_costs(cases: int) -> dict:
     t0 = time.perf_counter()
     resp = Responses([json.loads(a) for a in answers], [True] * len(answers))
     t_decode = time.perf_counter() - t0
+    t0 = time.perf_counter()  # the server's checks of the requests, as its batch path makes them
+    decoded = [json.loads(x) for x in lines]
+    eig = server.tensor_eigen(decoded) if hasattr(server, "tensor_eigen") else None
+    for r in decoded:
+        server.parse_request(r, eig) if eig is not None else server.parse_request(r)
+    t_parse = time.perf_counter() - t0
     t0 = time.perf_counter()
     Batch(reqs, resp)
     t_batch = time.perf_counter() - t0
     return {k: v / cases for k, v in
-            dict(build=t_build, encode=t_encode, decode=t_decode, batch=t_batch).items()}
+            dict(build=t_build, encode=t_encode, decode=t_decode, batch=t_batch).items()}, t_parse / cases
 
 
 def run_verify(cases: int) -> dict:
@@ -109,6 +122,38 @@ def run_verify(cases: int) -> dict:
     return dict(wall=wall, sets=sets, rc=proc.returncode, summary=summary[0] if summary else proc.stderr[-300:])
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def git_head() -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True).stdout.strip()
+
+
+def package_tree(rev: str, into: Path) -> Path:
+    """The ``crystalbox`` package of git revision ``rev`` as pyproject.toml's package-dir lays it out
+    (crystalbox/ with each room folder inside it), under ``into``; returns the folder for PYTHONPATH."""
+    src = into / "src"
+    src.mkdir()
+    archive = subprocess.run(["git", "archive", rev], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    pkg = into / "pkg"
+    shutil.copytree(src / "crystalbox", pkg / "crystalbox")
+    for room in ("scenes", "renderer", "calibrate", "verify", "align", "compare", "study", "site", "data"):
+        if (src / room).is_dir():
+            shutil.copytree(src / room, pkg / "crystalbox" / room)
+    return pkg
+
+
+def run_baseline(rev: str, argv: list[str]) -> None:
+    """This benchmark's rows on revision ``rev``, printed as they come."""
+    with tempfile.TemporaryDirectory(prefix="verify-baseline-") as tmp:
+        pkg = package_tree(rev, Path(tmp))
+        print(f"code: git {rev} (baseline, from {pkg})", flush=True)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pkg)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+        subprocess.run([sys.executable, __file__, *argv], env=env, cwd=tmp, check=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mix", type=int, default=3000, help="requests timed on both servers (default 3000)")
@@ -120,7 +165,12 @@ def main(argv=None) -> int:
     ap.add_argument("--verify-cases", type=int, default=20000,
                     help="crystalbox verify --cases N, then --full extrapolated (default 20000; 0: skip; "
                          "1000000: run --full)")
+    ap.add_argument("--baseline", metavar="REV", help="run the rows on git revision REV first (old vs new)")
     args = ap.parse_args(argv)
+    if args.baseline:
+        rest = [a for a in (argv if argv is not None else sys.argv[1:]) if a not in ("--baseline", args.baseline)]
+        run_baseline(args.baseline, rest)
+        print(f"\ncode: the working tree (git {git_head()})")
 
     print(f"verify throughput: {platform.machine()}, {os.cpu_count()} logical CPUs, python "
           f"{platform.python_version()}, load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -141,11 +191,12 @@ def main(argv=None) -> int:
     print(f"load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
     if args.client_cases:
-        c = client_costs(args.client_cases)
+        c, parse = client_costs(args.client_cases)
         total = sum(c.values())
         print(f"client, per energy case ({args.client_cases} cases): "
               + ", ".join(f"{k} {v * 1e6:.0f} us" for k, v in c.items())
               + f"; total {total * 1e6:.0f} us = {total * 1e6:.0f} s per 10^6 cases")
+        print(f"server, per energy case: decoding and checking the request {parse * 1e6:.0f} us")
 
     if args.verify_cases:
         v = run_verify(args.verify_cases)

@@ -48,6 +48,54 @@ def incident_phase_index(medium: dict, epsilon: np.ndarray, wave_normal: np.ndar
     raise ValueError(f"unknown incident mode {mode!r}")
 
 
+def epsilons(media: list[dict]) -> np.ndarray:
+    """:func:`~.closed_forms.epsilon_of` of each medium, as one (m, 3, 3) array: the media of each
+    type at once."""
+    m = len(media)
+    out = np.empty((m, 3, 3))
+    by_type: dict = {}
+    for i, md in enumerate(media):
+        by_type.setdefault(md["type"], []).append(i)
+    for t, idx in by_type.items():
+        sel = [media[i] for i in idx]
+        if t == "isotropic":
+            n = np.array([md["n"] for md in sel], float)
+            out[idx] = n[:, None, None] ** 2 * np.eye(3)
+        elif t == "uniaxial":
+            c = cf.unit(np.array([md["optic_axis"] for md in sel], float))
+            n_o, n_e = (np.array([md[key] for md in sel], float) for key in ("n_o", "n_e"))
+            out[idx] = n_o[:, None, None] ** 2 * np.eye(3) + (n_e**2 - n_o**2)[:, None, None] * (
+                c[:, :, None] * c[:, None, :])
+        elif t == "biaxial":
+            axes = cf.unit(np.array([md["axes"] for md in sel], float))
+            n = np.array([md["n"] for md in sel], float)
+            out[idx] = np.einsum("mki,mk,mkj->mij", axes, n**2, axes)
+        else:
+            out[idx] = [cf.epsilon_of(md) for md in sel]
+    return out
+
+
+def incident_phase_indices(media: list[dict], eps: np.ndarray, k: np.ndarray, incident: list[dict]) -> np.ndarray:
+    """:func:`incident_phase_index` of each request, the eigenwave indices of all at once."""
+    m = len(media)
+    n = np.empty(m)
+    if m == 0:
+        return n
+    aniso = [i for i, md in enumerate(media) if md["type"] != "isotropic"]
+    if aniso:
+        slow, fast = cf.phase_indices(eps[aniso], k[aniso])
+        both = dict(zip(aniso, zip(slow.tolist(), fast.tolist())))
+    for i, md in enumerate(media):
+        mode = incident[i].get("mode")
+        if md["type"] == "isotropic":
+            n[i] = md["n"]
+        elif mode in ("slow", "fast"):
+            n[i] = both[i][0 if mode == "slow" else 1]
+        else:
+            n[i] = incident_phase_index(md, eps[i], k[i], incident[i])
+    return n
+
+
 _NAN4, _NAN3 = [np.nan] * 4, [np.nan] * 3
 _NUMBER = (float, int)
 
@@ -152,20 +200,12 @@ class Batch:
         self.normal = cf.unit(self.normal) if m else self.normal
         self.k_in = np.array([r["incident"]["wave_normal"] for r in requests], float).reshape(m, 3)
         self.k_in = cf.unit(self.k_in) if m else self.k_in
-        eps_cache: dict = {}
-
-        def eps(medium):
-            key = repr(medium)
-            if key not in eps_cache:
-                eps_cache[key] = cf.epsilon_of(medium)
-            return eps_cache[key]
-
-        self.eps_in = np.array([eps(r["media"]["incident"]) for r in requests]).reshape(m, 3, 3)
-        self.eps_out = np.array([eps(r["media"]["transmitted"]) for r in requests]).reshape(m, 3, 3)
-        self.iso_in = np.array([r["media"]["incident"]["type"] == "isotropic" for r in requests], bool)
+        media_in = [r["media"]["incident"] for r in requests]
+        self.eps_in = epsilons(media_in)
+        self.eps_out = epsilons([r["media"]["transmitted"] for r in requests])
+        self.iso_in = np.array([md["type"] == "isotropic" for md in media_in], bool)
         self.iso_out = np.array([r["media"]["transmitted"]["type"] == "isotropic" for r in requests], bool)
-        self.n_in = np.array([incident_phase_index(r["media"]["incident"], self.eps_in[i], self.k_in[i],
-                                                   r["incident"]) for i, r in enumerate(requests)])
+        self.n_in = incident_phase_indices(media_in, self.eps_in, self.k_in, [r["incident"] for r in requests])
         self.tir = np.zeros(m, bool)
         self.error: list[str | None] = [None] * m
         self.finite = np.ones(m, bool)
