@@ -312,17 +312,29 @@ def parse_request(req, eig: dict | None = None) -> Parsed:
 
 
 def _lanes(ps: list[Parsed], vectorized: bool):
-    """The solve's inputs for requests of one :meth:`Parsed.key`: Python numbers for one request
-    (the solve sees literals, as when it answers one request at a time), else one lane each."""
+    """The solve's inputs for requests of one :meth:`Parsed.key`: ``lanes(get, k)`` gives the ``k``
+    numbers of ``get(p)`` (flattened) as Python numbers for one request (the solve sees literals,
+    as when it answers one request at a time), else as ``k`` arrays of one lane per request."""
     from ..jit import aligned
 
     if not vectorized:
         (p,) = ps
-        return lambda get: get(p)
+
+        def one(get, k):
+            v = get(p)
+            v = v.reshape(k) if isinstance(v, np.ndarray) else v
+            return tuple(v[j] for j in range(k))
+
+        return one
     from ..jit import precision
 
     F = precision("float64").Float
-    return lambda get: F(aligned(np.array([get(p) for p in ps], dtype=float)))
+
+    def lanes(get, k):
+        a = np.array([get(p) for p in ps], dtype=float).reshape(len(ps), k)
+        return tuple(F(aligned(a[:, j])) for j in range(k))
+
+    return lanes
 
 
 def solve_parsed(ps: list[Parsed], vectorized: bool = True) -> list:
@@ -350,19 +362,16 @@ def _solve_parsed(ps: list[Parsed], vectorized: bool) -> list:
     (iso_i, uni_i), (iso_t, uni_t), mode = p0.key()
 
     def arrays(side, iso, uni):
-        n = tuple(lane(lambda p, j=j: getattr(p, side)["n"][j]) for j in range(3))
-        axes = tuple(tuple(lane(lambda p, a=a, c=c: getattr(p, side)["axes"][a][c]) for c in range(3))
-                     for a in range(3))
+        n = lane(lambda p: getattr(p, side)["n"], 3)
+        ax = lane(lambda p: getattr(p, side)["axes"], 9)
+        axes = tuple(tuple(ax[3 * a + c] for c in range(3)) for a in range(3))
         return lm.medium(P, n, axes, isotropic=iso, uniaxial=uni if vectorized else None)
 
-    def vec3(get):
-        return tuple(lane(lambda p, c=c: get(p)[c]) for c in range(3))
-
     A, B = arrays("mi", iso_i, uni_i), arrays("mt", iso_t, uni_t)
-    normal, s = vec3(lambda p: p.normal), vec3(lambda p: p.s)
+    normal, s = lane(lambda p: p.normal, 3), lane(lambda p: p.s, 3)
     if iso_i:
-        sol = lm.solve(P, A, B, normal, s, e1=vec3(lambda p: p.e1))
-        S_in = tuple(lane(lambda p, j=j: p.st[j]) for j in range(4))
+        sol = lm.solve(P, A, B, normal, s, e1=lane(lambda p: p.e1, 3))
+        S_in = lane(lambda p: p.st, 4)
         if not vectorized:
             S_in = tuple(P.Float(v) for v in S_in)
     else:
@@ -488,10 +497,8 @@ class _SolvedLanes:
             tr = np.trace(C, axis1=1, axis2=2).real
             with np.errstate(all="ignore"):
                 C = np.where((tr > 0)[:, None, None], C / tr[:, None, None], C)
-            self._coh[key] = (C.real.tolist(), C.imag.tolist())
-        re, im = self._coh[key]
-        re, im = re[i], im[i]
-        return [[[re[a][b], im[a][b]] for b in range(3)] for a in range(3)]
+            self._coh[key] = np.stack([C.real, C.imag], axis=-1).tolist()  # each lane's [re, im] pairs
+        return self._coh[key][i]
 
     def f(self, i, *key) -> float:
         return self.lists[key][i]
