@@ -76,9 +76,13 @@ class ModelFailure(Exception):
         return f"model {self.kind}: {self.message}"
 
 
+_ENCODE_FINITE = json.JSONEncoder(allow_nan=False, separators=(",", ":"), check_circular=False).encode
+
+
 def _finite_json(obj):
-    """Refuse NaN/Inf so no request ever carries them (the protocol's numbers are JSON numbers)."""
-    return json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    """Refuse NaN/Inf so no request ever carries them (the protocol's numbers are JSON numbers); a
+    request is a tree of dicts and lists without cycles."""
+    return _ENCODE_FINITE(obj)
 
 
 #: the only ways a JSON line can hold a non-finite float: the NaN/Infinity constants, or a number

@@ -752,13 +752,17 @@ def serve(stdin=None, stdout=None, *, batch: bool = True, max_batch: int = MAX_B
     return 0
 
 
+#: json.dumps's output; an answer is a fresh tree of dicts and lists, so no check for cycles
+_ENCODE = json.JSONEncoder(check_circular=False).encode
+
+
 def _answer_block(lines: list) -> str:
     """The answer lines to ``lines`` (request lines, or the UnicodeDecodeError of a line)."""
     answers = iter(answer_lines([x for x in lines if isinstance(x, str)]))
     out = []
     for x in lines:
         if isinstance(x, str):
-            out.append(json.dumps(next(answers)))
+            out.append(_ENCODE(next(answers)))
         else:
             out.append(json.dumps({"id": None, "error": {"code": "invalid_request",
                                                          "message": f"not valid UTF-8: {x.reason} "
