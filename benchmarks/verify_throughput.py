@@ -14,7 +14,8 @@ Rows:
   * one at a time and batched on the same ``--mix`` requests; batched on ``--batched``
     requests (the steady state of long runs);
   * where the client's time goes on the energy set (the bulk of ``--full``), per case:
-    building the requests, JSON encoding, decoding the answers, the Batch of arrays;
+    building the requests, JSON encoding, decoding the answers, the Batch of arrays; and the
+    server's decoding and checking of each request (its batch path, without the solve);
   * ``crystalbox verify --cases N`` (``--verify-cases``) as a subprocess, its wall time, and
     ``--full`` (10^6 energy cases) extrapolated from it: the fixed sets' time plus the energy
     set's time per case times 10^6 (the energy set is built and answered in chunks of 50000
