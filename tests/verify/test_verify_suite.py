@@ -112,10 +112,7 @@ def _regressions():
     from crystalbox.verify.numerical.regressions import REGRESSIONS
 
     for what, req in REGRESSIONS:
-        marks = ()
-        if req["id"] == "regress-0070086":  # the bundled local model's power sum misses 1 by 5.5e-12 here
-            marks = pytest.mark.xfail(reason="the local model labels both reflected waves slow", strict=False)
-        yield pytest.param(what, req, id=req["id"], marks=marks)
+        yield pytest.param(what, req, id=req["id"])
 
 
 @pytest.mark.parametrize("what,req", list(_regressions()))

@@ -86,7 +86,8 @@ REGRESSIONS = [
       'incident': {'wave_normal': [-0.2957194590160023, -0.8240935563385534, 0.4831353971306163],
                    'power': 1.0,
                    'mode': 'slow'}}),
-    ("a tensor medium's slow incident wave whose two reflected waves were both labelled slow; the power sum misses 1 by 5.5e-12",
+    ("a tensor medium's slow wave at grazing incidence whose line of outgoing waves crosses the slow sheet four "
+     "times (both reflected waves slow): the near mirror partner's q was 1.1e-11 off, the power sum 5.5e-12",
      {'id': 'regress-0070086',
       'wavelength_nm': 589.3,
       'normal': [-0.8553087572249674, 0.29299243081390947, -0.4273199799916198],
