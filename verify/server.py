@@ -25,7 +25,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import __version__
 
 PROTOCOL_VERSION = 1
 
@@ -768,34 +767,6 @@ def _answer_block(lines: list) -> str:
                                                          "message": f"not valid UTF-8: {x.reason} "
                                                                     f"(byte {x.start + 1})"}}))
     return "\n".join(out) + "\n"
-
-
-def register_interface(subparsers) -> None:
-    p = subparsers.add_parser(
-        "interface", help="serve the bundled local model over the interface protocol (JSON Lines)",
-        description=(
-            "Serve crystalbox's local model (the plane-wave interface solver the renderer runs) over "
-            "the interface protocol, version 1 (docs/interface-protocol.md): one JSON request per line "
-            "on standard input, one JSON response per line on standard output, in order, flushed, "
-            "until the input ends. The lines that have arrived are answered together, as one "
-            "vectorized solve (a client that waits for each answer gets it at once); --no-batch "
-            "answers each line on its own before reading the next: the answers are the same, "
-            "bit for bit. Example:\n  echo '{\"id\":\"a\",\"normal\":[0,0,1],\"media\":"
-            "{\"incident\":{\"type\":\"isotropic\",\"n\":1},\"transmitted\":{\"type\":\"isotropic\","
-            "\"n\":1.5}},\"incident\":{\"wave_normal\":[0,0,-1],\"stokes\":[1,0,0,0],\"e1\":[1,0,0]}}' "
-            "| crystalbox interface"),
-        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
-    p.add_argument("--version-info", action="store_true", help="print the model and protocol versions and exit")
-    p.add_argument("--no-batch", action="store_true",
-                   help="answer one request at a time, each before reading the next (slower; the same answers)")
-    p.set_defaults(func=_run_interface)
-
-
-def _run_interface(args) -> int:
-    if args.version_info:
-        print(json.dumps({"model": "crystalbox", "version": __version__, "protocol": PROTOCOL_VERSION}))
-        return 0
-    return serve(batch=not args.no_batch)
 
 
 if __name__ == "__main__":  # pragma: no cover
