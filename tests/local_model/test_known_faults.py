@@ -67,3 +67,16 @@ def test_biaxial_tir_into_two_slow_waves_solves_the_wave_equation():
     b = Batch([req], [_answer(req)])
     err = cf.eigenwave_residual(b.wave_eps(), b.n, b.k, b.C)
     assert np.nanmax(err) <= 1e-12, err
+
+
+#: a biaxial crystal's wave (verify --cases 2000's energy-0000684): one outgoing wave misses its wave
+#: equation by 1.25e-12 (tolerance 1e-12)
+BIAXIAL_EIGENWAVE_1E12 = {'id': 'energy-0000684', 'wavelength_nm': 589.3, 'normal': [-0.7199170438584572, -0.5620313848174148, 0.4072347878586985], 'media': {'incident': {'type': 'biaxial', 'n': [1.4366771059209311, 1.6217796191881666, 2.19976821885593], 'axes': [[-0.43995877864137145, -0.8788893140623074, -0.1843633551535641], [-0.8495745577441772, 0.340840850365268, 0.402555071457393], [-0.2909627878787566, 0.3337380534931066, -0.8966379245383579]]}, 'transmitted': {'type': 'uniaxial', 'n_o': 1.4180752116497717, 'n_e': 1.5851662947057228, 'optic_axis': [-0.3519648655296498, 0.7814735577269519, -0.5151891031517224]}}, 'incident': {'wave_normal': [0.49950542806313664, 0.2746854308235297, 0.8216095431704494], 'power': 1.0, 'mode': 'fast'}}
+
+
+@pytest.mark.xfail(strict=True, reason="known fault: an outgoing wave misses its wave equation by 1.25e-12")
+def test_biaxial_case_of_the_2000_case_set_solves_the_wave_equation():
+    req = BIAXIAL_EIGENWAVE_1E12
+    b = Batch([req], [_answer(req)])
+    err = cf.eigenwave_residual(b.wave_eps(), b.n, b.k, b.C)
+    assert np.nanmax(err) <= 1e-12, err

@@ -74,7 +74,7 @@ def test_verdict_says_fail_when_a_tolerance_is_missed(tmp_path, monkeypatch, cap
 
     monkeypatch.setattr(visual, "CONICAL_DIAMETER_TOL", 1e-9)  # no measurement is that good
     cfg = visual.Config.quick()
-    monkeypatch.setattr(visual, "run", lambda _cfg, progress=None: visual.test_conical(cfg))
+    monkeypatch.setattr(visual, "run", lambda _cfg, progress=None, client=None: visual.test_conical(cfg))
 
     class Args:
         output = str(tmp_path / "rep")

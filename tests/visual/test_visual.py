@@ -135,7 +135,7 @@ def test_cli_visual_reports_and_exit_status(tmp_path, monkeypatch):
     """--visual writes report.json/html and PNGs; exit 1 when a test fails, 0 otherwise."""
     from crystalbox.verify import visual, visual_report
 
-    def fake_run(cfg, progress=None):
+    def fake_run(cfg, progress=None, client=None):
         return [visual.Result("a", "4.2", "s", 1.0, 1.0, "t", "pass", images={"img": np.zeros((4, 4))}),
                 visual.Result("b", "4.1", "s", None, None, "t", "blocked", {"reason": "why"})]
 
@@ -153,7 +153,7 @@ def test_cli_visual_reports_and_exit_status(tmp_path, monkeypatch):
     assert doc["passed"] and not doc["complete"] and doc["tests"][1]["details"]["reason"] == "why"
     assert (tmp_path / "rep" / "img.png").exists() and (tmp_path / "rep" / "report.html").exists()
 
-    def failing(cfg, progress=None):
+    def failing(cfg, progress=None, client=None):
         return [visual.Result("a", "4.2", "s", 2.0, 1.0, "t", "FAIL")]
 
     monkeypatch.setattr(visual, "run", failing)
