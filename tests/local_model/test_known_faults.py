@@ -54,6 +54,12 @@ def _answer(req):
     return resp
 
 
+def _worst_eigenwave_residual(req) -> float:
+    """The largest wave-equation residual over the answer's waves (the suite's all.eigenwave law)."""
+    b = Batch([req], [_answer(req)])
+    return float(np.nanmax(cf.eigenwave_residual(b.wave_eps(), b.n, b.k, b.C)))
+
+
 @pytest.mark.xfail(strict=True, reason="known fault: reflected power 23.99 under TIR onto a tensor medium")
 def test_tir_onto_a_tensor_medium_conserves_energy():
     resp = _answer(TIR_ONTO_TENSOR)
@@ -63,10 +69,8 @@ def test_tir_onto_a_tensor_medium_conserves_energy():
 
 @pytest.mark.xfail(strict=True, reason="known fault: a reflected slow wave misses its wave equation by 6e-4")
 def test_biaxial_tir_into_two_slow_waves_solves_the_wave_equation():
-    req = BIAXIAL_TIR_TWO_SLOW
-    b = Batch([req], [_answer(req)])
-    err = cf.eigenwave_residual(b.wave_eps(), b.n, b.k, b.C)
-    assert np.nanmax(err) <= 1e-12, err
+    err = _worst_eigenwave_residual(BIAXIAL_TIR_TWO_SLOW)
+    assert err <= 1e-12, err
 
 
 #: a biaxial crystal's wave (verify --cases 2000's energy-0000684): one outgoing wave misses its wave
@@ -76,7 +80,5 @@ BIAXIAL_EIGENWAVE_1E12 = {'id': 'energy-0000684', 'wavelength_nm': 589.3, 'norma
 
 @pytest.mark.xfail(strict=True, reason="known fault: an outgoing wave misses its wave equation by 1.25e-12")
 def test_biaxial_case_of_the_2000_case_set_solves_the_wave_equation():
-    req = BIAXIAL_EIGENWAVE_1E12
-    b = Batch([req], [_answer(req)])
-    err = cf.eigenwave_residual(b.wave_eps(), b.n, b.k, b.C)
-    assert np.nanmax(err) <= 1e-12, err
+    err = _worst_eigenwave_residual(BIAXIAL_EIGENWAVE_1E12)
+    assert err <= 1e-12, err
