@@ -251,7 +251,7 @@ def run_verify(args) -> int:
         session.command = shlex.join(argv)
         elapsed = time.perf_counter() - t0
         # on Dask the models ran on the workers: the bundled one names itself, another its command
-        info = model_info(session, bundled=args.model is None) if args.model is None else \
+        info = model_info(session, bundled=True) if args.model is None else \
             {"name": session.command, "version": None, "protocol": None, "command": session.command}
         return _report(args, results, session, cases, max_seconds, patterns, elapsed, info)
 
